@@ -1,0 +1,145 @@
+//! The pinhole camera model of the reference (section 3.1).
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+/// Camera intrinsics and mounting height.
+///
+/// Pixel `(u, v)` (column, row; row 0 at the top) has normalised coordinates
+/// `xn = -1 + 2u/(W-1)` and `yn = 1 - 2v/(H-1)` (both grids include their end
+/// points, quirk Q13). With `tx = tan(hfov/2)` and `ty = tx * H / W`, a pixel
+/// with planar depth `d` is the camera-frame point
+/// `(xn * tx * d, yn * ty * d, -d)`: `X` right, `Y` up, the camera looks
+/// along `-Z`. For square images `ty = tx`, exactly the reference.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CameraIntrinsics {
+    /// Image width, pixels.
+    pub width: usize,
+    /// Image height, pixels.
+    pub height: usize,
+    /// Horizontal field of view, radians.
+    pub hfov: f32,
+    /// Camera height above the floor, metres.
+    pub camera_height: f32,
+    /// Largest depth the sensor reports, metres; farther returns read as this.
+    pub max_depth: f32,
+}
+
+impl Default for CameraIntrinsics {
+    /// The reference sensor: 256 x 256, 90 degrees, 1.25 m, 0-10 m.
+    fn default() -> Self {
+        Self {
+            width: 256,
+            height: 256,
+            hfov: std::f32::consts::FRAC_PI_2,
+            camera_height: 1.25,
+            max_depth: 10.0,
+        }
+    }
+}
+
+impl CameraIntrinsics {
+    /// Same camera at another resolution.
+    pub fn with_size(self, width: usize, height: usize) -> Self {
+        Self {
+            width,
+            height,
+            ..self
+        }
+    }
+
+    /// `tan(hfov / 2)`.
+    pub fn tan_x(&self) -> f32 {
+        (0.5 * self.hfov).tan()
+    }
+
+    /// `tan(vfov / 2) = tan(hfov / 2) * H / W`.
+    pub fn tan_y(&self) -> f32 {
+        self.tan_x() * self.height as f32 / self.width as f32
+    }
+
+    /// Normalised coordinates `(xn, yn)` of pixel column `u`, row `v`.
+    pub fn normalised(&self, u: f32, v: f32) -> (f32, f32) {
+        let xn = if self.width > 1 {
+            -1.0 + 2.0 * u / (self.width - 1) as f32
+        } else {
+            0.0
+        };
+        let yn = if self.height > 1 {
+            1.0 - 2.0 * v / (self.height - 1) as f32
+        } else {
+            0.0
+        };
+        (xn, yn)
+    }
+
+    /// Camera-frame direction through pixel `(u, v)` with `Z = -1`, so that
+    /// `direction * d` is the point at planar depth `d`.
+    pub fn ray(&self, u: f32, v: f32) -> Vec3 {
+        let (xn, yn) = self.normalised(u, v);
+        Vec3::new(xn * self.tan_x(), yn * self.tan_y(), -1.0)
+    }
+
+    /// Back-projects pixel `(u, v)` at planar depth `d` to the camera frame.
+    pub fn unproject(&self, u: f32, v: f32, d: f32) -> Vec3 {
+        self.ray(u, v) * d
+    }
+
+    /// Projects a camera-frame point to continuous pixel coordinates
+    /// `(u, v)`, or `None` if it is behind the camera.
+    pub fn project(&self, p: Vec3) -> Option<(f32, f32)> {
+        if p.z >= 0.0 {
+            return None;
+        }
+        let d = -p.z;
+        let xn = p.x / (d * self.tan_x());
+        let yn = p.y / (d * self.tan_y());
+        let u = (xn + 1.0) * 0.5 * (self.width.max(2) - 1) as f32;
+        let v = (1.0 - yn) * 0.5 * (self.height.max(2) - 1) as f32;
+        Some((u, v))
+    }
+
+    /// Focal lengths and principal point `(fx, fy, cx, cy)` in pixels of the
+    /// equivalent standard pinhole (`u = fx * X / -Z + cx`,
+    /// `v = -fy * Y / -Z + cy`), for viewers that want a matrix.
+    pub fn pinhole(&self) -> (f32, f32, f32, f32) {
+        let w1 = (self.width.max(2) - 1) as f32;
+        let h1 = (self.height.max(2) - 1) as f32;
+        (
+            0.5 * w1 / self.tan_x(),
+            0.5 * h1 / self.tan_y(),
+            0.5 * w1,
+            0.5 * h1,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reference_corners_and_centre() {
+        let c = CameraIntrinsics::default();
+        assert!((c.tan_x() - 1.0).abs() < 1e-6);
+        assert_eq!(c.normalised(0.0, 0.0), (-1.0, 1.0));
+        assert_eq!(c.normalised(255.0, 255.0), (1.0, -1.0));
+        let p = c.unproject(255.0, 0.0, 2.0);
+        assert!((p - Vec3::new(2.0, 2.0, -2.0)).length() < 1e-5);
+    }
+
+    #[test]
+    fn project_inverts_unproject() {
+        let c = CameraIntrinsics::default().with_size(128, 96);
+        for &(u, v, d) in &[
+            (0.0f32, 0.0f32, 1.0f32),
+            (64.5, 20.0, 3.0),
+            (127.0, 95.0, 0.7),
+        ] {
+            let p = c.unproject(u, v, d);
+            let (pu, pv) = c.project(p).unwrap();
+            assert!((pu - u).abs() < 1e-3 && (pv - v).abs() < 1e-3);
+        }
+        assert!(c.project(Vec3::new(0.0, 0.0, 1.0)).is_none());
+    }
+}

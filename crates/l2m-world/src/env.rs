@@ -1,0 +1,1 @@
+//! The simulator as an l2m_core::Environment.

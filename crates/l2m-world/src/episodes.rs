@@ -1,0 +1,1 @@
+//! ObjectNav episode generation and habitat-format episode files.

@@ -1,0 +1,1 @@
+//! Navigable grid and geodesic distances.

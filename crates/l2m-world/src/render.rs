@@ -1,0 +1,1 @@
+//! Ray-cast rendering of RGB, depth and semantics.

@@ -1,0 +1,1 @@
+//! The default train and validation scene sets.

@@ -1,0 +1,1 @@
+//! Ground-truth top-down maps.

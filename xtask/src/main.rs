@@ -1,0 +1,168 @@
+//! `xtask`: the l2m orchestrator, invoked as `cargo xtask <command>`.
+//!
+//! It stays thin and std-only so that it compiles in seconds. Project
+//! commands (`scenes`, `episodes`, `render`, `demo`, and later `train`,
+//! `finetune`, `eval`, ...) are forwarded to the release build of the
+//! `l2m` binary of `l2m-cli`, so heavy work always runs optimised. The
+//! `test` command sets the machine up (Mesa's software Vulkan driver for the
+//! wgpu tests) and runs the whole test suite.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+
+const HELP: &str = "\
+cargo xtask <command> [args...]
+
+Orchestrator commands:
+  test [cargo test args]   install what the tests need (Mesa lavapipe for wgpu),
+                           then run the whole workspace test suite
+  lint                     rustfmt --check and clippy -D warnings
+  help                     this text
+
+Project commands (run by the release build of `l2m`, see `cargo xtask <command> --help`):
+  demo        the main job on the embedded defaults
+  scenes      generate a scene set (train | val)
+  episodes    generate ObjectNav episodes for a split
+  render      render observations and a top-down map for an episode
+  (and every other `l2m` subcommand)
+";
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let Some(cmd) = args.first().map(String::as_str) else {
+        print!("{HELP}");
+        return ExitCode::from(2);
+    };
+    let rest = &args[1..];
+    let result = match cmd {
+        "help" | "--help" | "-h" => {
+            print!("{HELP}");
+            Ok(())
+        }
+        "test" => test(rest),
+        "lint" => lint(),
+        _ => forward(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("xtask: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn cargo() -> Command {
+    Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+}
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("xtask sits in the workspace root")
+        .to_path_buf()
+}
+
+fn run(mut c: Command) -> Result<(), String> {
+    let shown = format!("{c:?}");
+    let status = c
+        .status()
+        .map_err(|e| format!("could not start {shown}: {e}"))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!("{shown} failed with {status}"))
+    }
+}
+
+/// Runs `l2m <args>` from the release build.
+fn forward(args: &[String]) -> Result<(), String> {
+    let mut c = cargo();
+    c.current_dir(root())
+        .args([
+            "run",
+            "--quiet",
+            "--release",
+            "--package",
+            "l2m-cli",
+            "--bin",
+            "l2m",
+            "--",
+        ])
+        .args(args);
+    run(c)
+}
+
+fn lint() -> Result<(), String> {
+    let mut c = cargo();
+    c.current_dir(root())
+        .args(["fmt", "--all", "--", "--check"]);
+    run(c)?;
+    let mut c = cargo();
+    c.current_dir(root()).args([
+        "clippy",
+        "--workspace",
+        "--all-targets",
+        "--",
+        "-D",
+        "warnings",
+    ]);
+    run(c)
+}
+
+/// True if a Vulkan ICD for Mesa's lavapipe (or any ICD) is installed.
+fn vulkan_icd_present() -> bool {
+    ["/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d"]
+        .iter()
+        .any(|d| {
+            std::fs::read_dir(d)
+                .map(|mut it| it.any(|e| e.is_ok()))
+                .unwrap_or(false)
+        })
+}
+
+fn ensure_system_packages() -> Result<(), String> {
+    if vulkan_icd_present() {
+        return Ok(());
+    }
+    let is_root = Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| o.stdout.starts_with(b"0"))
+        .unwrap_or(false);
+    let has_apt = Path::new("/usr/bin/apt-get").exists();
+    if !(is_root && has_apt) {
+        eprintln!(
+            "xtask: no Vulkan driver found; wgpu tests will fall back or fail. \
+             Install Mesa's software Vulkan driver (Debian: `apt-get install mesa-vulkan-drivers`)."
+        );
+        return Ok(());
+    }
+    eprintln!("xtask: installing mesa-vulkan-drivers (software Vulkan for the wgpu tests)");
+    let mut up = Command::new("apt-get");
+    up.args(["-qq", "update"]);
+    run(up)?;
+    let mut inst = Command::new("apt-get");
+    inst.args([
+        "-qq",
+        "install",
+        "-y",
+        "--no-install-recommends",
+        "mesa-vulkan-drivers",
+    ])
+    .env("DEBIAN_FRONTEND", "noninteractive");
+    run(inst)
+}
+
+fn test(rest: &[String]) -> Result<(), String> {
+    ensure_system_packages()?;
+    let mut c = cargo();
+    c.current_dir(root())
+        .args(["test", "--workspace"])
+        .args(rest);
+    if vulkan_icd_present() {
+        // A driver is installed, so the wgpu tests must find an adapter.
+        c.env("L2M_REQUIRE_GPU_ADAPTER", "1");
+    }
+    run(c)
+}
