@@ -1,0 +1,1 @@
+//! The wgpu backend: device selection, pipeline cache, and one WGSL compute kernel per op.
