@@ -7,6 +7,7 @@
 use clap::{Parser, Subcommand};
 
 mod cmd;
+mod imageio;
 
 /// Learning to Map for active semantic goal navigation.
 #[derive(Parser)]

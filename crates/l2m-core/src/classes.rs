@@ -219,6 +219,42 @@ impl GoalCategory {
     }
 }
 
+/// A fixed display palette for the 27 semantic classes (RGB), used for
+/// colourised label images and map plots. Void is black, free-space light
+/// grey, structure dark grey; object classes get distinct saturated colours.
+pub const SEMANTIC_PALETTE: [[u8; 3]; NUM_SEMANTIC] = [
+    [0, 0, 0],       // void
+    [230, 25, 75],   // chair
+    [170, 110, 40],  // door
+    [255, 225, 25],  // table
+    [245, 130, 48],  // cushion
+    [145, 30, 180],  // sofa
+    [70, 240, 240],  // bed
+    [60, 180, 75],   // plant
+    [0, 130, 200],   // sink
+    [240, 50, 230],  // toilet
+    [210, 245, 60],  // tv_monitor
+    [0, 128, 128],   // shower
+    [220, 190, 255], // bathtub
+    [128, 0, 0],     // counter
+    [170, 255, 195], // appliances
+    [80, 80, 80],    // structure
+    [128, 128, 0],   // other
+    [200, 200, 200], // free-space
+    [255, 215, 180], // picture
+    [0, 0, 128],     // cabinet
+    [255, 250, 200], // chest_of_drawers
+    [250, 190, 212], // stool
+    [100, 149, 237], // towel
+    [255, 69, 0],    // fireplace
+    [47, 79, 79],    // gym_equipment
+    [154, 205, 50],  // seating
+    [186, 85, 211],  // clothes
+];
+
+/// Occupancy display colours: void black, occupied dark grey, free light grey.
+pub const OCCUPANCY_PALETTE: [[u8; 3]; NUM_OCCUPANCY] = [[0, 0, 0], [60, 60, 60], [220, 220, 220]];
+
 /// The 9 semantic classes used for map metrics (section 2.5).
 pub const METRIC_CLASSES: [SemanticClass; 9] = [
     SemanticClass::Void,

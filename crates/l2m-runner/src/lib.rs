@@ -1,1 +1,32 @@
-//! `l2m-runner`: the episode loop, metrics, result files, tables. Depends on `l2m-core` and the traits only.
+//! `l2m-runner`: the ObjectNav episode loop, navigation and map-quality
+//! metrics, episode records and summary tables.
+//!
+//! It joins the pieces only through the traits of `l2m-core`
+//! ([`l2m_core::Environment`], [`l2m_core::Oracle`]) and its own [`Agent`]
+//! trait, so it depends on `l2m-core` (plus `serde`, `serde_json` and
+//! `thiserror`) and on no other l2m crate. The oracle is used for metrics
+//! and for the OracleStop option only.
+//!
+//! * [`run_episode`] runs one episode (step budget and order of events in
+//!   [`episode`]); [`run_episodes`] runs many across threads, with results
+//!   identical to a serial run.
+//! * [`metrics`]: Success, SPL, Soft SPL and DTS as habitat defines them,
+//!   [`EpisodeRecord`] and its JSON Lines files.
+//! * [`summary`]: means and standard errors overall, per category and per
+//!   difficulty, and the paper's Markdown table.
+//! * [`mapeval`]: confusion matrices, accuracy, IoU and F1.
+
+pub mod episode;
+pub mod mapeval;
+pub mod metrics;
+pub mod summary;
+
+pub use episode::{
+    Agent, D0Source, EpisodeParts, EpisodeSpec, RunConfig, RunError, episode_seed, run_episode,
+    run_episodes,
+};
+pub use mapeval::{ClassScores, ConfusionMatrix, MapEvalError, MapScores, argmax_labels};
+pub use metrics::{EpisodeRecord, SuccessRule, read_jsonl, soft_spl, spl, write_jsonl};
+pub use summary::{
+    GroupSummary, Stat, Summary, comparison_table, mean_se, summarize, summary_markdown,
+};
