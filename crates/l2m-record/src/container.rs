@@ -1,0 +1,490 @@
+//! The MCAP plumbing shared by datasets and episode recordings: atomic
+//! writing through a temporary file, validated opening, metadata records and
+//! a streaming message cursor over the chunk index.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, ErrorKind, Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+
+use mcap::records::{MessageHeader, Metadata, Record};
+use mcap::sans_io::indexed_reader::{IndexedReadEvent, IndexedReader, IndexedReaderOptions};
+use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+use mcap::{Compression, Summary, WriteOptions};
+
+use crate::error::{Error, Result};
+use crate::tensor::{self, Dtype, Element};
+
+/// Message encoding of tensor channels.
+pub const TENSOR_MESSAGE_ENCODING: &str = "l2m.tensor";
+/// Schema encoding of tensor channels (the schema data is a JSON descriptor).
+pub const TENSOR_SCHEMA_ENCODING: &str = "l2m.tensor.descriptor+json";
+
+/// The temporary path a writer for `path` writes to before the final rename:
+/// the same directory, the file name with `.tmp` appended.
+pub fn temp_path(path: &Path) -> PathBuf {
+    let mut name = path
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(".tmp");
+    path.with_file_name(name)
+}
+
+/// An MCAP file being written to its temporary path; [`finish`](Self::finish)
+/// renames it into place. Dropped unfinished, it leaves an incomplete file
+/// (no summary, no footer) at the temporary path only.
+pub(crate) struct AtomicMcap {
+    path: PathBuf,
+    tmp: PathBuf,
+    writer: Option<mcap::Writer<BufWriter<File>>>,
+    buf: Vec<u8>,
+}
+
+impl AtomicMcap {
+    pub fn create(path: &Path, profile: &str) -> Result<Self> {
+        if path.file_name().is_none() {
+            return Err(Error::invalid(
+                "output path",
+                format!("`{}` has no file name", path.display()),
+            ));
+        }
+        let tmp = temp_path(path);
+        let file = File::create(&tmp).map_err(|e| Error::io(&tmp, "creating", e))?;
+        // Single-threaded zstd keeps the output byte-for-byte deterministic.
+        let options = WriteOptions::new()
+            .profile(profile)
+            .compression(Some(Compression::Zstd))
+            .compression_threads(0);
+        let writer = options
+            .create(BufWriter::new(file))
+            .map_err(|e| Error::mcap(&tmp, "writing the header", e))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            tmp,
+            writer: Some(writer),
+            buf: Vec::new(),
+        })
+    }
+
+    /// The temporary path being written.
+    pub fn temp(&self) -> &Path {
+        &self.tmp
+    }
+
+    /// The final path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn writer(&mut self) -> &mut mcap::Writer<BufWriter<File>> {
+        self.writer.as_mut().expect("writer present until finish")
+    }
+
+    pub fn add_tensor_channel(
+        &mut self,
+        topic: &str,
+        dtype: Dtype,
+        axes: &[&str],
+        description: &str,
+    ) -> Result<u16> {
+        let schema = tensor::schema_descriptor(dtype, axes, description);
+        let name = format!(
+            "l2m.tensor.{}",
+            topic.trim_start_matches('/').replace('/', ".")
+        );
+        let tmp = self.tmp.clone();
+        let w = self.writer();
+        let schema_id = w
+            .add_schema(&name, TENSOR_SCHEMA_ENCODING, &schema)
+            .map_err(|e| Error::mcap(&tmp, format!("adding the schema of {topic}"), e))?;
+        w.add_channel(schema_id, topic, TENSOR_MESSAGE_ENCODING, &BTreeMap::new())
+            .map_err(|e| Error::mcap(&tmp, format!("adding channel {topic}"), e))
+    }
+
+    pub fn add_json_channel(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        json_schema: &serde_json::Value,
+    ) -> Result<u16> {
+        let schema = serde_json::to_vec_pretty(json_schema).expect("static JSON schema");
+        let tmp = self.tmp.clone();
+        let w = self.writer();
+        let schema_id = w
+            .add_schema(schema_name, "jsonschema", &schema)
+            .map_err(|e| Error::mcap(&tmp, format!("adding the schema of {topic}"), e))?;
+        w.add_channel(schema_id, topic, "json", &BTreeMap::new())
+            .map_err(|e| Error::mcap(&tmp, format!("adding channel {topic}"), e))
+    }
+
+    pub fn write_raw(
+        &mut self,
+        channel_id: u16,
+        sequence: u32,
+        log_time: u64,
+        data: &[u8],
+    ) -> Result<()> {
+        let tmp = self.tmp.clone();
+        self.writer()
+            .write_to_known_channel(
+                &MessageHeader {
+                    channel_id,
+                    sequence,
+                    log_time,
+                    publish_time: log_time,
+                },
+                data,
+            )
+            .map_err(|e| Error::mcap(&tmp, "writing a message", e))
+    }
+
+    /// Encodes and writes one tensor message.
+    pub fn write_tensor<T: Element>(
+        &mut self,
+        field: &str,
+        channel_id: u16,
+        sequence: u32,
+        log_time: u64,
+        id: u64,
+        step: u32,
+        shape: &[usize],
+        values: &[T],
+    ) -> Result<()> {
+        let mut buf = std::mem::take(&mut self.buf);
+        tensor::encode(&mut buf, id, step, shape, values).map_err(|detail| Error::Shape {
+            field: field.to_string(),
+            expected: "a rank 1-8 array whose length is the product of its shape".into(),
+            found: detail,
+        })?;
+        let r = self.write_raw(channel_id, sequence, log_time, &buf);
+        self.buf = buf;
+        r
+    }
+
+    /// Writes the metadata record, the summary and the footer, syncs the file
+    /// and renames it to the final path. Returns the final path.
+    pub fn finish(mut self, name: &str, metadata: BTreeMap<String, String>) -> Result<PathBuf> {
+        let tmp = self.tmp.clone();
+        let mut w = self.writer.take().expect("writer present until finish");
+        w.write_metadata(&Metadata {
+            name: name.to_string(),
+            metadata,
+        })
+        .map_err(|e| Error::mcap(&tmp, "writing the metadata record", e))?;
+        w.finish()
+            .map_err(|e| Error::mcap(&tmp, "writing the summary", e))?;
+        let file = w
+            .into_inner()
+            .into_inner()
+            .map_err(|e| Error::io(&tmp, "flushing", e.into_error()))?;
+        file.sync_all().map_err(|e| Error::io(&tmp, "syncing", e))?;
+        drop(file);
+        std::fs::rename(&tmp, &self.path)
+            .map_err(|e| Error::io(&tmp, format!("renaming to {}", self.path.display()), e))?;
+        // Make the rename durable where the platform allows opening directories.
+        if let Some(dir) = self.path.parent() {
+            let dir = if dir.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                dir
+            };
+            if let Ok(d) = File::open(dir) {
+                let _ = d.sync_all();
+            }
+        }
+        Ok(self.path.clone())
+    }
+}
+
+impl Drop for AtomicMcap {
+    fn drop(&mut self) {
+        if let Some(w) = self.writer.take() {
+            // `into_inner` hands the stream back without writing a summary or
+            // footer (the `mcap` writer's own drop would finish the file), so
+            // an abandoned temporary file is recognisably incomplete.
+            drop(w.into_inner());
+        }
+    }
+}
+
+/// An opened, validated MCAP file.
+pub(crate) struct McapFile<R> {
+    pub path: PathBuf,
+    pub reader: R,
+    pub summary: Summary,
+}
+
+fn read_exact_at<R: Read + Seek>(
+    r: &mut R,
+    path: &Path,
+    offset: u64,
+    buf: &mut [u8],
+    what: &str,
+) -> Result<()> {
+    r.seek(SeekFrom::Start(offset))
+        .map_err(|e| Error::io(path, format!("seeking to {what}"), e))?;
+    r.read_exact(buf).map_err(|e| {
+        if e.kind() == ErrorKind::UnexpectedEof {
+            Error::Truncated {
+                path: path.to_path_buf(),
+                detail: format!("the file ends inside {what}"),
+            }
+        } else {
+            Error::io(path, format!("reading {what}"), e)
+        }
+    })
+}
+
+/// Checks the magic at both ends and reads the summary section.
+pub(crate) fn open_mcap<R: Read + Seek>(mut r: R, path: &Path) -> Result<McapFile<R>> {
+    let size = r
+        .seek(SeekFrom::End(0))
+        .map_err(|e| Error::io(path, "seeking to the end", e))?;
+    let magic_len = mcap::MAGIC.len() as u64;
+    if size < magic_len {
+        return Err(Error::Truncated {
+            path: path.to_path_buf(),
+            detail: format!("the file is {size} bytes long, shorter than the 8-byte MCAP magic"),
+        });
+    }
+    let mut head = [0u8; 8];
+    read_exact_at(&mut r, path, 0, &mut head, "the start magic")?;
+    if head != mcap::MAGIC {
+        return Err(Error::NotMcap {
+            path: path.to_path_buf(),
+        });
+    }
+    // Header magic + footer record (1 + 8 + 20 bytes) + end magic.
+    let min = 2 * magic_len + 29;
+    let mut tail = [0u8; 8];
+    if size < min {
+        return Err(Error::Truncated {
+            path: path.to_path_buf(),
+            detail: format!(
+                "the file is only {size} bytes long, too short for a footer and the end magic"
+            ),
+        });
+    }
+    read_exact_at(&mut r, path, size - magic_len, &mut tail, "the end magic")?;
+    if tail != mcap::MAGIC {
+        return Err(Error::Truncated {
+            path: path.to_path_buf(),
+            detail: "it does not end with the MCAP magic bytes".into(),
+        });
+    }
+    r.seek(SeekFrom::Start(0))
+        .map_err(|e| Error::io(path, "seeking to the start", e))?;
+    let mut sr =
+        SummaryReader::new_with_options(SummaryReaderOptions::default().with_file_size(size));
+    while let Some(event) = sr.next_event() {
+        match event.map_err(|e| Error::mcap(path, "reading the summary section", e))? {
+            SummaryReadEvent::ReadRequest(need) => {
+                let n = r
+                    .read(sr.insert(need))
+                    .map_err(|e| Error::io(path, "reading the summary section", e))?;
+                sr.notify_read(n);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let pos = r
+                    .seek(to)
+                    .map_err(|e| Error::io(path, "seeking in the summary section", e))?;
+                sr.notify_seeked(pos);
+            }
+        }
+    }
+    let summary = sr.finish().ok_or_else(|| Error::Truncated {
+        path: path.to_path_buf(),
+        detail: "it has no summary section".into(),
+    })?;
+    if summary.stats.is_none() {
+        return Err(Error::Truncated {
+            path: path.to_path_buf(),
+            detail: "its summary has no statistics record".into(),
+        });
+    }
+    Ok(McapFile {
+        path: path.to_path_buf(),
+        reader: r,
+        summary,
+    })
+}
+
+impl<R: Read + Seek> McapFile<R> {
+    /// The metadata record called `name`, if the summary indexes one.
+    pub fn metadata(&mut self, name: &str) -> Result<Option<BTreeMap<String, String>>> {
+        let Some(index) = self
+            .summary
+            .metadata_indexes
+            .iter()
+            .find(|m| m.name == name)
+            .cloned()
+        else {
+            return Ok(None);
+        };
+        let len = usize::try_from(index.length).map_err(|_| Error::Corrupt {
+            path: self.path.clone(),
+            topic: format!("metadata {name}"),
+            detail: format!("record length {} is too large", index.length),
+        })?;
+        let mut buf = vec![0u8; len];
+        read_exact_at(
+            &mut self.reader,
+            &self.path,
+            index.offset,
+            &mut buf,
+            "a metadata record",
+        )?;
+        let corrupt = |detail: String| Error::Corrupt {
+            path: self.path.clone(),
+            topic: format!("metadata {name}"),
+            detail,
+        };
+        if buf.len() < 9 {
+            return Err(corrupt(
+                "the metadata index points at a record shorter than 9 bytes".into(),
+            ));
+        }
+        let body_len = u64::from_le_bytes(buf[1..9].try_into().expect("8 bytes"));
+        let body = buf
+            .get(9..9 + body_len as usize)
+            .ok_or_else(|| corrupt("the record is longer than its index entry".into()))?;
+        match mcap::read::parse_record(buf[0], body) {
+            Ok(Record::Metadata(m)) if m.name == name => Ok(Some(m.metadata)),
+            Ok(_) => Err(corrupt(
+                "the metadata index does not point at this metadata record".into(),
+            )),
+            Err(e) => Err(Error::mcap(
+                &self.path,
+                format!("parsing metadata record {name}"),
+                e,
+            )),
+        }
+    }
+
+    /// Number of messages on `topic` according to the summary statistics.
+    pub fn message_count(&self, topic: &str) -> u64 {
+        let stats = self.summary.stats.as_ref().expect("checked on open");
+        self.summary
+            .channels
+            .values()
+            .filter(|c| c.topic == topic)
+            .map(|c| {
+                stats
+                    .channel_message_counts
+                    .get(&c.id)
+                    .copied()
+                    .unwrap_or(0)
+            })
+            .sum()
+    }
+}
+
+/// A cursor over the messages of `reader` (described by `summary`) with
+/// `start <= log_time < end` (all when `None`), in log-time order, loading one
+/// chunk at a time.
+pub(crate) fn cursor<'a, R: Read + Seek>(
+    reader: &'a mut R,
+    path: &'a Path,
+    summary: &Summary,
+    range: Option<(u64, u64)>,
+) -> Result<MessageCursor<'a, R>> {
+    let mut options = IndexedReaderOptions::new();
+    if let Some((start, end)) = range {
+        options = options.starting_at(start).ending_before(end);
+    }
+    let indexed = IndexedReader::new_with_options(summary, options)
+        .map_err(|e| Error::mcap(path, "indexing the chunks", e))?;
+    Ok(MessageCursor {
+        file: reader,
+        path,
+        reader: indexed,
+        buf: Vec::new(),
+    })
+}
+
+/// Streams messages from an indexed MCAP file, one decompressed chunk at a time.
+pub(crate) struct MessageCursor<'a, R> {
+    file: &'a mut R,
+    path: &'a Path,
+    reader: IndexedReader,
+    buf: Vec<u8>,
+}
+
+impl<R: Read + Seek> MessageCursor<'_, R> {
+    /// Calls `f` on the next message; `None` at the end.
+    pub fn next_with<T>(
+        &mut self,
+        mut f: impl FnMut(&MessageHeader, &[u8]) -> Result<T>,
+    ) -> Option<Result<T>> {
+        loop {
+            let (offset, length) = match self.reader.next_event() {
+                None => return None,
+                Some(Err(e)) => return Some(Err(Error::mcap(self.path, "reading messages", e))),
+                Some(Ok(IndexedReadEvent::Message { header, data })) => {
+                    return Some(f(&header, data));
+                }
+                Some(Ok(IndexedReadEvent::ReadChunkRequest { offset, length })) => (offset, length),
+            };
+            self.buf.resize(length, 0);
+            if let Err(e) = read_exact_at(self.file, self.path, offset, &mut self.buf, "a chunk") {
+                return Some(Err(e));
+            }
+            if let Err(e) = self.reader.insert_chunk_record_data(offset, &self.buf) {
+                return Some(Err(Error::mcap(self.path, "decoding a chunk", e)));
+            }
+        }
+    }
+}
+
+/// Reads a required metadata field.
+pub(crate) fn field<'m>(
+    meta: &'m BTreeMap<String, String>,
+    path: &Path,
+    record: &'static str,
+    key: &str,
+) -> Result<&'m str> {
+    meta.get(key)
+        .map(String::as_str)
+        .ok_or_else(|| Error::Metadata {
+            path: path.to_path_buf(),
+            record,
+            field: key.to_string(),
+            detail: "missing".into(),
+        })
+}
+
+/// Reads and parses a required metadata field.
+pub(crate) fn parse_field<T: std::str::FromStr>(
+    meta: &BTreeMap<String, String>,
+    path: &Path,
+    record: &'static str,
+    key: &str,
+) -> Result<T>
+where
+    T::Err: std::fmt::Display,
+{
+    let s = field(meta, path, record, key)?;
+    s.parse().map_err(|e: T::Err| Error::Metadata {
+        path: path.to_path_buf(),
+        record,
+        field: key.to_string(),
+        detail: format!("cannot parse `{s}`: {e}"),
+    })
+}
+
+/// Reads and parses a required JSON metadata field.
+pub(crate) fn json_field<T: serde::de::DeserializeOwned>(
+    meta: &BTreeMap<String, String>,
+    path: &Path,
+    record: &'static str,
+    key: &str,
+) -> Result<T> {
+    let s = field(meta, path, record, key)?;
+    serde_json::from_str(s).map_err(|e| Error::Metadata {
+        path: path.to_path_buf(),
+        record,
+        field: key.to_string(),
+        detail: format!("invalid JSON: {e}"),
+    })
+}

@@ -1,0 +1,112 @@
+#!/usr/bin/env python3
+"""Reads l2m MCAP files with the reference Python `mcap` reader (PyPI `mcap`).
+
+Usage: python3 read_with_python.py FILE.mcap [FILE.mcap ...]
+
+For each file, prints one JSON object on stdout with the header profile, the
+channels and their schemas, the message count per topic (counted by iterating
+every message, which also decompresses every chunk and checks its CRC), the
+summary statistics' counts, the metadata records, and for each channel the
+decoded header of its first message (`l2m.tensor`: dtype, shape, payload
+length checked against the shape; `json`: the keys of the object).
+
+Exits 1 with a message on stderr if a file cannot be read or a message does
+not match its documented encoding. Requires only the `mcap` package (which
+pulls in `zstandard` and `lz4`): `python3 -m pip install mcap`.
+"""
+
+import json
+import struct
+import sys
+
+from mcap.reader import make_reader
+
+TENSOR_HEADER = struct.Struct("<4sBBBBQII")  # 24 bytes, see docs/formats-mcap.md
+DTYPES = {1: ("u8", 1), 2: ("f32", 4)}
+
+
+def decode_tensor(data):
+    magic, version, dtype, ndim, _reserved, seq_id, step, _reserved2 = TENSOR_HEADER.unpack_from(data, 0)
+    if magic != b"L2MT":
+        raise ValueError(f"bad tensor magic {magic!r}")
+    if version != 1:
+        raise ValueError(f"tensor encoding version {version}")
+    name, size = DTYPES[dtype]
+    dims = list(struct.unpack_from(f"<{ndim}I", data, TENSOR_HEADER.size))
+    payload = len(data) - TENSOR_HEADER.size - 4 * ndim
+    expected = size
+    for d in dims:
+        expected *= d
+    if payload != expected:
+        raise ValueError(f"shape {dims} of {name} needs {expected} bytes, got {payload}")
+    return {"dtype": name, "shape": dims, "id": seq_id, "step": step}
+
+
+def describe(path):
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        header = reader.get_header()
+        summary = reader.get_summary()
+        if summary is None:
+            raise ValueError("no summary section")
+        channels = []
+        for cid, ch in sorted(summary.channels.items()):
+            schema = summary.schemas.get(ch.schema_id)
+            schema_doc = None
+            if schema is not None and schema.data:
+                schema_doc = json.loads(schema.data.decode("utf-8"))
+            channels.append(
+                {
+                    "id": cid,
+                    "topic": ch.topic,
+                    "message_encoding": ch.message_encoding,
+                    "schema_name": schema.name if schema else None,
+                    "schema_encoding": schema.encoding if schema else None,
+                    "schema_is_json": schema_doc is not None,
+                }
+            )
+        counts = {}
+        first = {}
+        last_log_time = -1
+        for _schema, channel, message in reader.iter_messages(log_time_order=True):
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if message.log_time < last_log_time:
+                raise ValueError("messages are not in log-time order")
+            last_log_time = message.log_time
+            if channel.topic not in first:
+                if channel.message_encoding == "l2m.tensor":
+                    first[channel.topic] = decode_tensor(message.data)
+                elif channel.message_encoding == "json":
+                    first[channel.topic] = {"keys": sorted(json.loads(message.data).keys())}
+        stats = {}
+        if summary.statistics is not None:
+            for cid, n in summary.statistics.channel_message_counts.items():
+                stats[summary.channels[cid].topic] = n
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        return {
+            "file": str(path),
+            "profile": header.profile,
+            "library": header.library,
+            "channels": channels,
+            "message_counts": counts,
+            "statistics_counts": stats,
+            "metadata": metadata,
+            "first_messages": first,
+        }
+
+
+def main(argv):
+    if len(argv) < 2:
+        print(__doc__, file=sys.stderr)
+        return 2
+    for path in argv[1:]:
+        try:
+            print(json.dumps(describe(path), sort_keys=True))
+        except Exception as e:  # report which file failed and why
+            print(f"{path}: {type(e).__name__}: {e}", file=sys.stderr)
+            return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
