@@ -154,8 +154,33 @@ fn ensure_system_packages() -> Result<(), String> {
     run(inst)
 }
 
+/// True if `python3 -c "import mcap"` succeeds.
+fn python_mcap_present() -> bool {
+    Command::new("python3")
+        .args(["-c", "import mcap"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
+}
+
+/// Installs the reference Python `mcap` reader (PyPI) that the format tests
+/// open our files with.
+fn ensure_python_packages() -> Result<(), String> {
+    if python_mcap_present() {
+        return Ok(());
+    }
+    eprintln!("xtask: installing the Python `mcap` reader (python3 -m pip install mcap)");
+    let mut c = Command::new("python3");
+    c.args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "mcap"]);
+    if let Err(e) = run(c) {
+        eprintln!("xtask: could not install the Python mcap reader: {e}");
+    }
+    Ok(())
+}
+
 fn test(rest: &[String]) -> Result<(), String> {
     ensure_system_packages()?;
+    ensure_python_packages()?;
     let mut c = cargo();
     c.current_dir(root())
         .args(["test", "--workspace"])
@@ -163,6 +188,10 @@ fn test(rest: &[String]) -> Result<(), String> {
     if vulkan_icd_present() {
         // A driver is installed, so the wgpu tests must find an adapter.
         c.env("L2M_REQUIRE_GPU_ADAPTER", "1");
+    }
+    if python_mcap_present() {
+        // The reader is installed, so the cross-reader tests must run.
+        c.env("L2M_REQUIRE_PYTHON_MCAP", "1");
     }
     run(c)
 }
