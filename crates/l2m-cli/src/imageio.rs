@@ -10,12 +10,24 @@ use l2m_core::image::{DepthImage, LabelImage, RgbImage};
 
 /// Writes an 8-bit RGB PNG atomically (temporary name, then rename).
 pub fn write_rgb(path: &Path, width: usize, height: usize, rgb: &[u8]) -> Result<()> {
-    write_png(path, width, height, png::ColorType::Rgb, png::BitDepth::Eight, rgb)
+    write_png(
+        path,
+        width,
+        height,
+        png::ColorType::Rgb,
+        png::BitDepth::Eight,
+        rgb,
+    )
 }
 
 /// Writes an observation's RGB image.
 pub fn write_rgb_image(path: &Path, img: &RgbImage) -> Result<()> {
-    anyhow::ensure!(img.channels == 3, "{}: expected 3 channels, got {}", path.display(), img.channels);
+    anyhow::ensure!(
+        img.channels == 3,
+        "{}: expected 3 channels, got {}",
+        path.display(),
+        img.channels
+    );
     write_rgb(path, img.width, img.height, &img.data)
 }
 
@@ -23,10 +35,21 @@ pub fn write_rgb_image(path: &Path, img: &RgbImage) -> Result<()> {
 pub fn write_depth_mm(path: &Path, depth: &DepthImage) -> Result<()> {
     let mut bytes = Vec::with_capacity(depth.data.len() * 2);
     for &d in &depth.data {
-        let mm = if d.is_finite() && d > 0.0 { (d * 1000.0).round().min(65535.0) as u16 } else { 0 };
+        let mm = if d.is_finite() && d > 0.0 {
+            (d * 1000.0).round().min(65535.0) as u16
+        } else {
+            0
+        };
         bytes.extend_from_slice(&mm.to_be_bytes());
     }
-    write_png(path, depth.width, depth.height, png::ColorType::Grayscale, png::BitDepth::Sixteen, &bytes)
+    write_png(
+        path,
+        depth.width,
+        depth.height,
+        png::ColorType::Grayscale,
+        png::BitDepth::Sixteen,
+        &bytes,
+    )
 }
 
 /// Colourises class indices with the display palette.
@@ -57,9 +80,13 @@ fn write_png(
         let mut enc = png::Encoder::new(BufWriter::new(file), width as u32, height as u32);
         enc.set_color(colour);
         enc.set_depth(depth);
-        let mut w = enc.write_header().with_context(|| format!("writing {}", tmp.display()))?;
-        w.write_image_data(data).with_context(|| format!("writing {}", tmp.display()))?;
+        let mut w = enc
+            .write_header()
+            .with_context(|| format!("writing {}", tmp.display()))?;
+        w.write_image_data(data)
+            .with_context(|| format!("writing {}", tmp.display()))?;
     }
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
     Ok(())
 }

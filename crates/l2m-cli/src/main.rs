@@ -7,6 +7,8 @@
 use clap::{Parser, Subcommand};
 
 mod cmd;
+mod data;
+mod draw;
 mod imageio;
 
 /// Learning to Map for active semantic goal navigation.
@@ -19,12 +21,24 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The main job on the embedded defaults.
+    Demo(cmd::demo::Args),
+    /// Write a default scene set (train or val) as scene files.
+    Scenes(cmd::scenes::Args),
+    /// Generate ObjectNav episodes for a split.
+    Episodes(cmd::episodes::Args),
+    /// Render an episode's observations and top-down map.
+    Render(cmd::render::Args),
     /// Print the class vocabularies.
     Classes(cmd::classes::Args),
 }
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
+        Command::Demo(a) => a.run(),
+        Command::Scenes(a) => a.run(),
+        Command::Episodes(a) => a.run(),
+        Command::Render(a) => a.run(),
         Command::Classes(a) => a.run(),
     }
 }

@@ -21,7 +21,8 @@ pub struct CameraIntrinsics {
     pub hfov: f32,
     /// Camera height above the floor, metres.
     pub camera_height: f32,
-    /// Largest depth the sensor reports, metres; farther returns read as this.
+    /// Range of the depth sensor, metres: returns beyond it read 0 ("no
+    /// return"), like pixels that hit nothing.
     pub max_depth: f32,
 }
 

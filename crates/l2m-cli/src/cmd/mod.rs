@@ -1,3 +1,7 @@
 //! Subcommands.
 
 pub mod classes;
+pub mod demo;
+pub mod episodes;
+pub mod render;
+pub mod scenes;

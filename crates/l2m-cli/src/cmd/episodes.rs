@@ -1,0 +1,59 @@
+//! `l2m episodes`: generate ObjectNav episodes for a split.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use l2m_world::sets::Split;
+
+use crate::data;
+
+/// Generate ObjectNav episodes (habitat's gzip JSON layout) over a split's
+/// scenes. Default: 11 goal categories x 20 episodes, easy and hard.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Which split: train or val.
+    #[arg(long, value_parser = data::parse_split)]
+    split: Split,
+    /// Output file (default: datasets/episodes/<split>.json.gz).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Scene folder (default: datasets/scenes/<split>, or the seeded set).
+    #[arg(long)]
+    scenes: Option<PathBuf>,
+    /// The paper-sized set: 2,480 episodes, 1,685 easy and 795 hard.
+    #[arg(long)]
+    paper_size: bool,
+    /// Seed.
+    #[arg(long, default_value_t = data::EPISODE_SEED)]
+    seed: u64,
+}
+
+impl Args {
+    pub fn run(self) -> Result<()> {
+        let t0 = Instant::now();
+        let scenes = data::load_scenes(self.split, self.scenes.as_deref())?;
+        eprintln!(
+            "loaded {} {} scenes; generating episodes ...",
+            scenes.len(),
+            self.split.name()
+        );
+        let set = data::generate_default_episodes(self.split, &scenes, self.paper_size, self.seed)?;
+        let out = self
+            .out
+            .unwrap_or_else(|| data::default_episodes_path(self.split));
+        if let Some(dir) = out.parent() {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        set.save(&out)
+            .with_context(|| format!("writing {}", out.display()))?;
+        let (easy, hard) = set.difficulty_counts();
+        eprintln!(
+            "wrote {} episodes ({easy} easy, {hard} hard) to {} in {:.1} s",
+            set.episodes.len(),
+            out.display(),
+            t0.elapsed().as_secs_f32()
+        );
+        Ok(())
+    }
+}

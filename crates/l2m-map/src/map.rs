@@ -1,0 +1,581 @@
+//! The global map of one episode: occupancy, semantics, per-class
+//! uncertainty, the explored mask, registered by Bayes updates in the first
+//! pose's frame (reference section 5).
+
+use l2m_core::classes::{NUM_OCCUPANCY, NUM_SEMANTIC};
+use l2m_core::grid::{CELL_SIZE, CROP_SIZE, GLOBAL_SIZE};
+use l2m_core::{EgoGrid, Pose2};
+
+use crate::error::{MapError, check_buffer};
+use crate::frame::MapFrame;
+use crate::warp::{
+    CropRect, Plan, Window, ego_to_global_plan, ego_to_global_plan_rect, sample_global,
+};
+
+/// The constant the reference adds to every warped observation.
+pub const OBSERVATION_EPS: f32 = 1e-12;
+
+/// How a class distribution is updated with an observation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum BayesMode {
+    /// The reference rule (section 5.3): `O <- O + 1e-12`, then
+    /// `P_k <- P_k O_k / sum_j P_j O_j`, in `f32` probability space without
+    /// clamping. A cell whose denominator is 0 or not finite keeps its prior.
+    /// Repeated consistent evidence drives the other classes to exactly 0
+    /// (below `f32`'s range after a few tens of observations), after which
+    /// no evidence can revive them.
+    Exact,
+    /// The numerically safe rule: the observation is clamped to at least
+    /// `floor`, the posterior is computed as above, then every class is
+    /// clamped to at least `floor` and the cell renormalised. Probabilities
+    /// never reach 0 (they stay at least `floor / (1 + C floor)`), so
+    /// contradicting evidence can always change the map, and no NaN arises.
+    Floor {
+        /// Smallest probability kept (e.g. `1e-6`).
+        floor: f32,
+    },
+}
+
+impl Default for BayesMode {
+    /// The reference rule, [`BayesMode::Exact`].
+    fn default() -> Self {
+        Self::Exact
+    }
+}
+
+/// How per-class uncertainty (ensemble variance) accumulates over time.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum UncertaintyMode {
+    /// A true running mean (quirk Q1 fixed): each cell counts the crops that
+    /// covered it, `n <- n + 1`, and every class gets `V <- V + (v - V) / n`.
+    #[default]
+    RunningMean,
+    /// The published halving (section 5.4): `V <- (V + v) / 2` for every
+    /// entry whose warped value `v` exceeds `threshold` (`1e-7` in the
+    /// reference); other entries are untouched.
+    Halving {
+        /// Entries with `v <= threshold` are skipped.
+        threshold: f32,
+    },
+}
+
+impl UncertaintyMode {
+    /// The reference halving with its `1e-7` threshold.
+    pub fn published() -> Self {
+        Self::Halving { threshold: 1e-7 }
+    }
+}
+
+/// Configuration of a [`GlobalMap`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MapConfig {
+    /// Side of the map, cells (384).
+    pub size: usize,
+    /// Cell side, metres (0.1).
+    pub cell: f32,
+    /// Occupancy classes (3).
+    pub occupancy_classes: usize,
+    /// Semantic classes (27).
+    pub semantic_classes: usize,
+    /// Bayes rule for occupancy and semantics.
+    pub bayes: BayesMode,
+    /// Uncertainty accumulation.
+    pub uncertainty: UncertaintyMode,
+    /// A cell is explored when its largest occupancy probability exceeds
+    /// this (0.5).
+    pub explored_threshold: f32,
+}
+
+impl Default for MapConfig {
+    fn default() -> Self {
+        Self {
+            size: GLOBAL_SIZE,
+            cell: CELL_SIZE,
+            occupancy_classes: NUM_OCCUPANCY,
+            semantic_classes: NUM_SEMANTIC,
+            bayes: BayesMode::default(),
+            uncertainty: UncertaintyMode::default(),
+            explored_threshold: 0.5,
+        }
+    }
+}
+
+impl MapConfig {
+    fn validate(&self) -> Result<(), MapError> {
+        if self.size == 0 {
+            return Err(MapError::InvalidConfig {
+                field: "size",
+                expected: "at least 1 cell",
+            });
+        }
+        if !(self.cell.is_finite() && self.cell > 0.0) {
+            return Err(MapError::InvalidConfig {
+                field: "cell",
+                expected: "a positive cell size in metres",
+            });
+        }
+        if self.occupancy_classes == 0 || self.semantic_classes == 0 {
+            return Err(MapError::InvalidConfig {
+                field: "occupancy_classes / semantic_classes",
+                expected: "at least 1 class",
+            });
+        }
+        if let BayesMode::Floor { floor } = self.bayes
+            && !(floor > 0.0
+                && floor * (self.semantic_classes.max(self.occupancy_classes) as f32) < 1.0)
+        {
+            return Err(MapError::InvalidConfig {
+                field: "bayes.floor",
+                expected: "a floor > 0 with classes * floor < 1",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// One of the map's layers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Layer {
+    /// Observed occupancy `P` (3 channels, initially 1/3).
+    Occupancy,
+    /// Semantic map `M` (27 channels, initially 1/27).
+    Semantic,
+    /// Per-class uncertainty `V` (27 channels, initially 0).
+    Uncertainty,
+}
+
+impl Layer {
+    fn name(self) -> &'static str {
+        match self {
+            Layer::Occupancy => "occupancy",
+            Layer::Semantic => "semantic",
+            Layer::Uncertainty => "uncertainty",
+        }
+    }
+}
+
+/// The global map of an episode, in the frame of its first pose.
+///
+/// Every layer is channel-major `C x N x N` (`N = 384` by default): channel
+/// `k` of the occupancy is `&occupancy()[k*N*N..(k+1)*N*N]`, row-major, and
+/// [`GlobalMap::occupancy_channel`] returns exactly that slice. Row 0 is
+/// ahead of the start pose, columns grow to its right, the start cell is
+/// `(191, 191)` ([`MapFrame`]).
+///
+/// Poses are world-frame poses, as the environment reports them; the map
+/// keeps the start pose and works out the relative transform itself.
+/// Registrations take egocentric `C x G x G` crops (any `G`, usually 64)
+/// with the pose they were taken at, resample them into the map
+/// ([`crate::warp`]) and update only the window the rotated crop covers.
+#[derive(Clone, Debug)]
+pub struct GlobalMap {
+    config: MapConfig,
+    frame: MapFrame,
+    occupancy: Vec<f32>,
+    semantic: Vec<f32>,
+    uncertainty: Vec<f32>,
+    counts: Vec<u32>,
+    explored: Vec<bool>,
+}
+
+impl GlobalMap {
+    /// A fresh map whose frame is the ego frame of `start`.
+    pub fn new(config: MapConfig, start: Pose2) -> Result<Self, MapError> {
+        config.validate()?;
+        let n = config.size;
+        let plane = n * n;
+        Ok(Self {
+            frame: MapFrame::new(start, EgoGrid::new(n, config.cell)),
+            occupancy: vec![
+                1.0 / config.occupancy_classes as f32;
+                config.occupancy_classes * plane
+            ],
+            semantic: vec![1.0 / config.semantic_classes as f32; config.semantic_classes * plane],
+            uncertainty: vec![0.0; config.semantic_classes * plane],
+            counts: vec![0; plane],
+            explored: vec![false; plane],
+            config,
+        })
+    }
+
+    /// Starts a new episode at `start`: every layer back to its initial
+    /// value, reusing the buffers (about 34 MB for the reference sizes).
+    pub fn reset(&mut self, start: Pose2) {
+        self.frame = MapFrame::new(start, self.frame.grid);
+        let (occ, sem) = (
+            self.initial_value(Layer::Occupancy),
+            self.initial_value(Layer::Semantic),
+        );
+        self.occupancy.fill(occ);
+        self.semantic.fill(sem);
+        self.uncertainty.fill(0.0);
+        self.counts.fill(0);
+        self.explored.fill(false);
+    }
+
+    /// The reference map (384 x 384, 0.1 m, 3 and 27 classes) at `start`.
+    pub fn with_defaults(start: Pose2) -> Self {
+        Self::new(MapConfig::default(), start).expect("the default configuration is valid")
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &MapConfig {
+        &self.config
+    }
+
+    /// The map's frame (start pose and grid geometry).
+    pub fn frame(&self) -> &MapFrame {
+        &self.frame
+    }
+
+    /// Side of the map, cells.
+    pub fn size(&self) -> usize {
+        self.config.size
+    }
+
+    /// Cells per channel, `N * N`.
+    pub fn plane(&self) -> usize {
+        self.config.size * self.config.size
+    }
+
+    /// Channels of a layer.
+    pub fn channels(&self, layer: Layer) -> usize {
+        match layer {
+            Layer::Occupancy => self.config.occupancy_classes,
+            Layer::Semantic | Layer::Uncertainty => self.config.semantic_classes,
+        }
+    }
+
+    /// The value a layer starts with (and that `ego_crop` uses outside the map).
+    pub fn initial_value(&self, layer: Layer) -> f32 {
+        match layer {
+            Layer::Uncertainty => 0.0,
+            _ => 1.0 / self.channels(layer) as f32,
+        }
+    }
+
+    /// A whole layer, `C x N x N` channel-major.
+    pub fn layer(&self, layer: Layer) -> &[f32] {
+        match layer {
+            Layer::Occupancy => &self.occupancy,
+            Layer::Semantic => &self.semantic,
+            Layer::Uncertainty => &self.uncertainty,
+        }
+    }
+
+    /// Channel `k` of a layer, `N x N` row-major. Panics if `k` is out of range.
+    pub fn channel(&self, layer: Layer, k: usize) -> &[f32] {
+        let c = self.channels(layer);
+        assert!(
+            k < c,
+            "channel {k} of the {} layer with {c} channels",
+            layer.name()
+        );
+        let n = self.plane();
+        &self.layer(layer)[k * n..(k + 1) * n]
+    }
+
+    /// Observed occupancy `P`, `3 x N x N`.
+    pub fn occupancy(&self) -> &[f32] {
+        &self.occupancy
+    }
+
+    /// Occupancy channel `k` (0 void, 1 occupied, 2 free), `N x N`.
+    pub fn occupancy_channel(&self, k: usize) -> &[f32] {
+        self.channel(Layer::Occupancy, k)
+    }
+
+    /// Semantic map `M`, `27 x N x N`.
+    pub fn semantic(&self) -> &[f32] {
+        &self.semantic
+    }
+
+    /// Semantic channel `k`, `N x N`.
+    pub fn semantic_channel(&self, k: usize) -> &[f32] {
+        self.channel(Layer::Semantic, k)
+    }
+
+    /// Per-class uncertainty `V`, `27 x N x N`.
+    pub fn uncertainty(&self) -> &[f32] {
+        &self.uncertainty
+    }
+
+    /// Uncertainty channel `k`, `N x N`.
+    pub fn uncertainty_channel(&self, k: usize) -> &[f32] {
+        self.channel(Layer::Uncertainty, k)
+    }
+
+    /// How many uncertainty crops covered each cell, `N x N`.
+    pub fn uncertainty_counts(&self) -> &[u32] {
+        &self.counts
+    }
+
+    /// The explored mask, `N x N` row-major: `max_k P_k > explored_threshold`,
+    /// recomputed for every cell an occupancy registration touches.
+    pub fn explored(&self) -> &[bool] {
+        &self.explored
+    }
+
+    /// True if global cell `(row, col)` is explored.
+    pub fn is_explored(&self, row: usize, col: usize) -> bool {
+        self.explored[row * self.size() + col]
+    }
+
+    /// The class distribution of a layer at one cell.
+    pub fn cell(&self, layer: Layer, row: usize, col: usize) -> Vec<f32> {
+        let n = self.plane();
+        let i = row * self.size() + col;
+        let data = self.layer(layer);
+        (0..self.channels(layer)).map(|k| data[k * n + i]).collect()
+    }
+
+    /// The agent's global cell `(row, col)` at `pose`, `None` outside the
+    /// map (see [`MapFrame::agent_cell`]).
+    pub fn agent_cell(&self, pose: &Pose2) -> Option<(usize, usize)> {
+        self.frame.agent_cell(pose)
+    }
+
+    /// The window a crop of geometry `crop` taken at `pose` touches.
+    pub fn window(&self, pose: &Pose2, crop: &EgoGrid) -> Window {
+        crate::warp::crop_window(&self.frame, pose, crop)
+    }
+
+    /// Bayes-updates the occupancy `P` with a `3 x G x G` egocentric
+    /// observation (e.g. `l2m_projection::occupancy_crop`) taken at `pose`,
+    /// and refreshes the explored mask where it changed.
+    ///
+    /// Cells where the observation is uniform (all channels equal) carry no
+    /// evidence, so only the bounding box of the crop's other cells is
+    /// resampled: registering the reference's full 384 single-frame grid
+    /// costs about as much as its 64 centre. Returns the window of global
+    /// cells that may have changed (empty if the crop is uniform).
+    pub fn register_occupancy(
+        &mut self,
+        pose: &Pose2,
+        crop: &[f32],
+        crop_grid: &EgoGrid,
+    ) -> Result<Window, MapError> {
+        let c = self.config.occupancy_classes;
+        check_buffer("occupancy crop", crop, c, crop_grid.size)?;
+        let Some(rect) = informative_rect(crop, c, crop_grid.size) else {
+            return Ok(Window::default());
+        };
+        let plan = ego_to_global_plan_rect(&self.frame, pose, crop_grid, rect);
+        let (plane, mode) = (self.plane(), self.config.bayes);
+        bayes_update(&mut self.occupancy, c, plane, &plan, crop, crop_grid, mode);
+        let n = self.plane();
+        let t = self.config.explored_threshold;
+        for tap in &plan.taps {
+            let i = tap.target;
+            let max = (0..c)
+                .map(|k| self.occupancy[k * n + i])
+                .fold(f32::MIN, f32::max);
+            self.explored[i] = max > t;
+        }
+        Ok(plan.window)
+    }
+
+    /// Bayes-updates the semantic map `M` with a `27 x G x G` class
+    /// distribution (e.g. the ensemble mean) taken at `pose`. Only the
+    /// non-uniform part of the crop is visited, as for
+    /// [`GlobalMap::register_occupancy`]; returns the window that may have
+    /// changed.
+    pub fn register_semantic(
+        &mut self,
+        pose: &Pose2,
+        crop: &[f32],
+        crop_grid: &EgoGrid,
+    ) -> Result<Window, MapError> {
+        let c = self.config.semantic_classes;
+        check_buffer("semantic crop", crop, c, crop_grid.size)?;
+        let Some(rect) = informative_rect(crop, c, crop_grid.size) else {
+            return Ok(Window::default());
+        };
+        let plan = ego_to_global_plan_rect(&self.frame, pose, crop_grid, rect);
+        let (plane, mode) = (self.plane(), self.config.bayes);
+        bayes_update(&mut self.semantic, c, plane, &plan, crop, crop_grid, mode);
+        Ok(plan.window)
+    }
+
+    /// Accumulates a `27 x G x G` per-class variance crop taken at `pose`
+    /// into `V` with the configured [`UncertaintyMode`]. Every map cell whose
+    /// centre falls inside the crop counts as one observation. Returns the
+    /// crop's window.
+    pub fn register_uncertainty(
+        &mut self,
+        pose: &Pose2,
+        crop: &[f32],
+        crop_grid: &EgoGrid,
+    ) -> Result<Window, MapError> {
+        let c = self.config.semantic_classes;
+        check_buffer("uncertainty crop", crop, c, crop_grid.size)?;
+        let plan = ego_to_global_plan(&self.frame, pose, crop_grid);
+        let n = self.plane();
+        let cplane = crop_grid.size * crop_grid.size;
+        for tap in &plan.taps {
+            let i = tap.target;
+            match self.config.uncertainty {
+                UncertaintyMode::RunningMean => {
+                    self.counts[i] += 1;
+                    let inv = 1.0 / self.counts[i] as f32;
+                    for k in 0..c {
+                        let v = tap.sample(&crop[k * cplane..(k + 1) * cplane]);
+                        let old = self.uncertainty[k * n + i];
+                        self.uncertainty[k * n + i] = old + (v - old) * inv;
+                    }
+                }
+                UncertaintyMode::Halving { threshold } => {
+                    self.counts[i] += 1;
+                    for k in 0..c {
+                        let v = tap.sample(&crop[k * cplane..(k + 1) * cplane]);
+                        if v > threshold {
+                            let e = &mut self.uncertainty[k * n + i];
+                            *e = 0.5 * (*e + v);
+                        }
+                    }
+                }
+            }
+        }
+        Ok(plan.window)
+    }
+
+    /// Cuts channels `channels` of `layer` into the ego frame of `pose` as a
+    /// `channels.len() x G x G` channel-major buffer (bilinear; outside the
+    /// map the layer's initial value).
+    pub fn ego_crop_channels(
+        &self,
+        layer: Layer,
+        channels: &[usize],
+        pose: &Pose2,
+        crop_grid: &EgoGrid,
+    ) -> Result<Vec<f32>, MapError> {
+        let c = self.channels(layer);
+        if let Some(&k) = channels.iter().find(|&&k| k >= c) {
+            return Err(MapError::ChannelOutOfRange {
+                layer: layer.name(),
+                channel: k,
+                channels: c,
+            });
+        }
+        Ok(sample_global(
+            &self.frame,
+            pose,
+            self.layer(layer),
+            channels,
+            crop_grid,
+            self.initial_value(layer),
+        ))
+    }
+
+    /// Cuts a whole layer into the ego frame of `pose`, `C x G x G`.
+    pub fn ego_crop(&self, layer: Layer, pose: &Pose2, crop_grid: &EgoGrid) -> Vec<f32> {
+        let channels: Vec<usize> = (0..self.channels(layer)).collect();
+        sample_global(
+            &self.frame,
+            pose,
+            self.layer(layer),
+            &channels,
+            crop_grid,
+            self.initial_value(layer),
+        )
+    }
+
+    /// The predictor's input `p_t`: the accumulated occupancy re-cut into
+    /// the current ego frame, `3 x 64 x 64` (reference section 5.6 step 3).
+    pub fn occupancy_input(&self, pose: &Pose2) -> Vec<f32> {
+        self.ego_crop(
+            Layer::Occupancy,
+            pose,
+            &EgoGrid::new(CROP_SIZE, self.config.cell),
+        )
+    }
+}
+
+/// The bounding box of the crop cells whose channels are not all equal.
+fn informative_rect(crop: &[f32], c: usize, g: usize) -> Option<CropRect> {
+    let plane = g * g;
+    let mut rect: Option<CropRect> = None;
+    for i in 0..plane {
+        let v0 = crop[i];
+        if (1..c).all(|k| crop[k * plane + i] == v0) {
+            continue;
+        }
+        let (r, col) = (i / g, i % g);
+        rect = Some(match rect {
+            None => CropRect {
+                r0: r,
+                r1: r,
+                c0: col,
+                c1: col,
+            },
+            Some(q) => CropRect {
+                r0: q.r0.min(r),
+                r1: q.r1.max(r),
+                c0: q.c0.min(col),
+                c1: q.c1.max(col),
+            },
+        });
+    }
+    rect
+}
+
+/// `P <- P O / sum(P O)` over the covered cells of `plan`.
+fn bayes_update(
+    layer: &mut [f32],
+    c: usize,
+    plane: usize,
+    plan: &Plan,
+    crop: &[f32],
+    crop_grid: &EgoGrid,
+    mode: BayesMode,
+) {
+    let cplane = crop_grid.size * crop_grid.size;
+    let mut obs = vec![0f32; c];
+    let mut post = vec![0f32; c];
+    for tap in &plan.taps {
+        let i = tap.target;
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for k in 0..c {
+            let o = tap.sample(&crop[k * cplane..(k + 1) * cplane]);
+            obs[k] = o;
+            lo = lo.min(o);
+            hi = hi.max(o);
+        }
+        // A uniform observation carries no evidence: leave the prior exactly.
+        if lo == hi {
+            continue;
+        }
+        let mut sum = 0f32;
+        match mode {
+            BayesMode::Exact => {
+                for k in 0..c {
+                    post[k] = layer[k * plane + i] * (obs[k] + OBSERVATION_EPS);
+                    sum += post[k];
+                }
+                if !(sum > 0.0 && sum.is_finite()) {
+                    continue;
+                }
+                for k in 0..c {
+                    layer[k * plane + i] = post[k] / sum;
+                }
+            }
+            BayesMode::Floor { floor } => {
+                for k in 0..c {
+                    post[k] = layer[k * plane + i].max(floor) * obs[k].max(floor);
+                    sum += post[k];
+                }
+                if !(sum > 0.0 && sum.is_finite()) {
+                    continue;
+                }
+                let mut sum2 = 0f32;
+                for p in post.iter_mut() {
+                    *p = (*p / sum).max(floor);
+                    sum2 += *p;
+                }
+                for k in 0..c {
+                    layer[k * plane + i] = post[k] / sum2;
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,333 @@
+//! Depth to camera points, the reference point filters, the occupancy label
+//! of a point and the per-cell occupancy construction (reference sections
+//! 3.1 to 3.6).
+
+use glam::Vec3;
+use l2m_core::classes::NUM_OCCUPANCY;
+use l2m_core::image::DepthImage;
+use l2m_core::{CameraIntrinsics, EgoGrid, Grid, OccupancyClass};
+
+use crate::crop::EgoCrop;
+use crate::error::ProjectionError;
+
+/// The constant the reference adds to a non-zero count (sections 3.6, 3.7).
+pub const COUNT_EPS: f32 = 1e-5;
+
+/// What to do with a point whose cell falls outside the grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum OutOfGrid {
+    /// Clamp the row and column to `[0, G-1]`, as the reference does
+    /// (quirk Q14). With the default 3 m depth filter no point leaves a
+    /// 64-cell crop, so this only matters for other parameters.
+    #[default]
+    Clamp,
+    /// Drop the point.
+    Drop,
+}
+
+/// The point filters and the occupancy threshold, expressed relative to the
+/// floor so that other camera heights work.
+///
+/// The reference (camera 1.25 m above the floor) keeps points with
+/// `0.5 < d < 3.0` m and camera-frame `Y < 1.0`, and labels a point occupied
+/// if `Y > -1.0`. A point's height above the floor is
+/// `camera_height + Y` (the camera is level), so these are
+/// `height < 2.25` m and `height > 0.25` m: the defaults here. The comparison
+/// is made in the camera frame against `max_height - camera_height` and
+/// `obstacle_height - camera_height`, which are exactly `1.0` and `-1.0` for
+/// the reference camera.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ProjectionParams {
+    /// Keep points with planar depth strictly above this, metres (0.5).
+    pub min_depth: f32,
+    /// Keep points with planar depth strictly below this, metres (3.0).
+    pub max_depth: f32,
+    /// Keep points strictly lower than this above the floor, metres (2.25).
+    pub max_height: f32,
+    /// A kept point strictly higher than this above the floor is occupied,
+    /// otherwise free, metres (0.25).
+    pub obstacle_height: f32,
+    /// Handling of points outside the grid (reference: clamp).
+    pub out_of_grid: OutOfGrid,
+}
+
+impl Default for ProjectionParams {
+    fn default() -> Self {
+        Self {
+            min_depth: 0.5,
+            max_depth: 3.0,
+            max_height: 2.25,
+            obstacle_height: 0.25,
+            out_of_grid: OutOfGrid::Clamp,
+        }
+    }
+}
+
+impl ProjectionParams {
+    /// Checks that the thresholds are finite and ordered.
+    pub fn validate(&self) -> Result<(), ProjectionError> {
+        let finite = |name: &'static str, value: f32| {
+            if value.is_finite() {
+                Ok(())
+            } else {
+                Err(ProjectionError::InvalidParameter {
+                    name,
+                    value,
+                    expected: "a finite number",
+                })
+            }
+        };
+        finite("min_depth", self.min_depth)?;
+        finite("max_depth", self.max_depth)?;
+        finite("max_height", self.max_height)?;
+        finite("obstacle_height", self.obstacle_height)?;
+        if self.min_depth < 0.0 {
+            return Err(ProjectionError::InvalidParameter {
+                name: "min_depth",
+                value: self.min_depth,
+                expected: "at least 0",
+            });
+        }
+        if self.max_depth <= self.min_depth {
+            return Err(ProjectionError::InvalidParameter {
+                name: "max_depth",
+                value: self.max_depth,
+                expected: "greater than min_depth",
+            });
+        }
+        Ok(())
+    }
+
+    /// The camera-frame `Y` bound of the height filter (`Y < bound`).
+    pub fn max_camera_y(&self, camera: &CameraIntrinsics) -> f32 {
+        self.max_height - camera.camera_height
+    }
+
+    /// The camera-frame `Y` above which a point is occupied.
+    pub fn obstacle_camera_y(&self, camera: &CameraIntrinsics) -> f32 {
+        self.obstacle_height - camera.camera_height
+    }
+
+    /// True if a point at planar depth `d` and camera-frame `y` passes the
+    /// depth and height filters.
+    pub fn keeps(&self, camera: &CameraIntrinsics, d: f32, y: f32) -> bool {
+        d > self.min_depth && d < self.max_depth && y < self.max_camera_y(camera)
+    }
+
+    /// The occupancy label of a kept point at camera-frame `y`.
+    pub fn label(&self, camera: &CameraIntrinsics, y: f32) -> OccupancyClass {
+        if y > self.obstacle_camera_y(camera) {
+            OccupancyClass::Occupied
+        } else {
+            OccupancyClass::Free
+        }
+    }
+
+    /// The egocentric cell of camera-frame point `p`: forward `-Z`, right
+    /// `X`, discretised by [`EgoGrid::cell_of`]; `None` if it falls outside
+    /// the grid and [`OutOfGrid::Drop`] is set.
+    pub fn cell(&self, grid: &EgoGrid, p: Vec3) -> Option<(usize, usize)> {
+        let (forward, right) = ego_offsets(p);
+        let (row, col) = grid.cell_of(forward, right);
+        if grid.contains(row, col) {
+            return Some((row as usize, col as usize));
+        }
+        match self.out_of_grid {
+            OutOfGrid::Drop => None,
+            OutOfGrid::Clamp => {
+                let hi = grid.size as i64 - 1;
+                Some((row.clamp(0, hi) as usize, col.clamp(0, hi) as usize))
+            }
+        }
+    }
+}
+
+/// (forward, right) metres of camera-frame point `p` relative to the agent:
+/// the camera looks along `-Z` and its `X` is the agent's right.
+pub fn ego_offsets(p: Vec3) -> (f32, f32) {
+    (-p.z, p.x)
+}
+
+/// A back-projected depth pixel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraPoint {
+    /// Pixel column.
+    pub u: usize,
+    /// Pixel row.
+    pub v: usize,
+    /// Planar depth, metres.
+    pub depth: f32,
+    /// Camera-frame point (`X` right, `Y` up, `Z` backwards).
+    pub point: Vec3,
+}
+
+/// A depth value counts as a return if it is finite and positive; NaN,
+/// infinities, zero and negative values are "no return" and produce no point.
+pub fn is_return(d: f32) -> bool {
+    d.is_finite() && d > 0.0
+}
+
+pub(crate) fn check_depth(
+    depth: &DepthImage,
+    camera: &CameraIntrinsics,
+) -> Result<(), ProjectionError> {
+    if depth.width != camera.width || depth.height != camera.height || depth.channels != 1 {
+        return Err(ProjectionError::DepthShape {
+            width: depth.width,
+            height: depth.height,
+            channels: depth.channels,
+            expected_width: camera.width,
+            expected_height: camera.height,
+        });
+    }
+    if depth.width == 0 || depth.height == 0 {
+        return Err(ProjectionError::EmptyImage {
+            what: "depth",
+            width: depth.width,
+            height: depth.height,
+        });
+    }
+    Ok(())
+}
+
+/// Back-projects every returning pixel of a planar depth image (metres) with
+/// the reference camera model ([`CameraIntrinsics::unproject`]), unfiltered.
+/// Pixels without a return (see [`is_return`]) are skipped.
+pub fn camera_points(
+    depth: &DepthImage,
+    camera: &CameraIntrinsics,
+) -> Result<Vec<CameraPoint>, ProjectionError> {
+    check_depth(depth, camera)?;
+    let mut out = Vec::with_capacity(depth.width * depth.height);
+    for v in 0..depth.height {
+        for u in 0..depth.width {
+            let d = depth.data[v * depth.width + u];
+            if is_return(d) {
+                out.push(CameraPoint {
+                    u,
+                    v,
+                    depth: d,
+                    point: camera.unproject(u as f32, v as f32, d),
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The points of [`camera_points`] that pass the reference filters
+/// (`min_depth < d < max_depth`, height below `max_height`).
+pub fn filtered_points(
+    depth: &DepthImage,
+    camera: &CameraIntrinsics,
+    params: &ProjectionParams,
+) -> Result<Vec<CameraPoint>, ProjectionError> {
+    params.validate()?;
+    let mut pts = camera_points(depth, camera)?;
+    pts.retain(|p| params.keeps(camera, p.depth, p.point.y));
+    Ok(pts)
+}
+
+/// Per-cell counts of occupied- and free-labelled points of one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OccupancyCounts {
+    /// Geometry of the grid.
+    pub grid: EgoGrid,
+    /// Occupied-labelled points per cell, `G x G`.
+    pub occupied: Grid<u32>,
+    /// Free-labelled points per cell, `G x G`.
+    pub free: Grid<u32>,
+}
+
+impl OccupancyCounts {
+    /// The reference per-cell probabilities (section 3.6) as a `3 x G x G`
+    /// crop: every channel starts at 1/3; in a cell with `n_k > 0` points of
+    /// class `k` (occupied or free), channel `k` becomes `n_k + 1e-5`; the
+    /// void channel stays 1/3; then each cell is divided by its sum. Cells
+    /// without points stay `(1/3, 1/3, 1/3)`.
+    pub fn probabilities(&self) -> EgoCrop {
+        let g = self.grid.size;
+        let n = g * g;
+        let third = 1.0f32 / 3.0;
+        let mut crop = EgoCrop::filled(NUM_OCCUPANCY, g, third);
+        for i in 0..n {
+            let occ = self.occupied.data[i];
+            let free = self.free.data[i];
+            if occ == 0 && free == 0 {
+                continue;
+            }
+            let mut p = [third; NUM_OCCUPANCY];
+            if occ > 0 {
+                p[OccupancyClass::Occupied.index()] = occ as f32 + COUNT_EPS;
+            }
+            if free > 0 {
+                p[OccupancyClass::Free.index()] = free as f32 + COUNT_EPS;
+            }
+            let s: f32 = p.iter().sum();
+            for (k, pk) in p.iter().enumerate() {
+                crop.data[k * n + i] = pk / s;
+            }
+        }
+        crop
+    }
+}
+
+/// Counts the occupied- and free-labelled filtered points of one depth image
+/// per egocentric cell.
+pub fn occupancy_counts(
+    depth: &DepthImage,
+    camera: &CameraIntrinsics,
+    params: &ProjectionParams,
+    grid: &EgoGrid,
+) -> Result<OccupancyCounts, ProjectionError> {
+    let pts = filtered_points(depth, camera, params)?;
+    let g = grid.size;
+    let mut occupied = Grid::new(g, g, 0u32);
+    let mut free = Grid::new(g, g, 0u32);
+    for p in &pts {
+        let Some((row, col)) = params.cell(grid, p.point) else {
+            continue;
+        };
+        match params.label(camera, p.point.y) {
+            OccupancyClass::Occupied => occupied[(row, col)] += 1,
+            _ => free[(row, col)] += 1,
+        }
+    }
+    Ok(OccupancyCounts {
+        grid: *grid,
+        occupied,
+        free,
+    })
+}
+
+/// The egocentric occupancy crop of one depth image: `3 x G x G`
+/// (channels void, occupied, free), the reference construction of
+/// section 3.6 (see [`OccupancyCounts::probabilities`]).
+///
+/// Use `EgoGrid::default()` (64) for the predictor-sized crop and
+/// `EgoGrid::new(384, 0.1)` for the reference's full-size single-frame grid;
+/// the 64 crop is exactly rows and columns `160..224` of the 384 grid.
+pub fn occupancy_crop(
+    depth: &DepthImage,
+    camera: &CameraIntrinsics,
+    params: &ProjectionParams,
+    grid: &EgoGrid,
+) -> Result<EgoCrop, ProjectionError> {
+    Ok(occupancy_counts(depth, camera, params, grid)?.probabilities())
+}
+
+/// Resizes a one-channel image by nearest neighbour with PyTorch's
+/// `nearest` rule: output pixel `(u, v)` takes input pixel
+/// `(floor(u * W_in / W_out), floor(v * H_in / H_out))`. For 256 to 128 that
+/// is every second pixel starting at 0.
+pub fn resize_nearest(image: &DepthImage, width: usize, height: usize) -> DepthImage {
+    let mut out = DepthImage::new(width, height, 1, 0.0);
+    for v in 0..height {
+        let sv = (v * image.height / height.max(1)).min(image.height.saturating_sub(1));
+        for u in 0..width {
+            let su = (u * image.width / width.max(1)).min(image.width.saturating_sub(1));
+            out.data[v * width + u] = image.data[(sv * image.width + su) * image.channels];
+        }
+    }
+    out
+}
