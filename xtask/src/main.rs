@@ -171,7 +171,14 @@ fn ensure_python_packages() -> Result<(), String> {
     }
     eprintln!("xtask: installing the Python `mcap` reader (python3 -m pip install mcap)");
     let mut c = Command::new("python3");
-    c.args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "mcap"]);
+    c.args([
+        "-m",
+        "pip",
+        "install",
+        "--quiet",
+        "--disable-pip-version-check",
+        "mcap",
+    ]);
     if let Err(e) = run(c) {
         eprintln!("xtask: could not install the Python mcap reader: {e}");
     }
