@@ -8,14 +8,17 @@ use l2m_world::Scene;
 use l2m_world::episodes::{EpisodeConfig, EpisodeSet, generate_episodes};
 use l2m_world::sets::{Split, default_scene_names, default_set};
 
-/// Seed of the default episode sets (per split, mixed with the split's name).
-pub const EPISODE_SEED: u64 = 2022;
+/// Seed of the default episode sets.
+pub const EPISODE_SEED: u64 = l2m_world::episodes::DEFAULT_EPISODE_SEED;
 
 /// The `datasets/` folder: `$L2M_DATASETS`, or the workspace's own.
 pub fn datasets_dir() -> PathBuf {
     match std::env::var_os("L2M_DATASETS") {
         Some(p) => PathBuf::from(p),
-        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets"),
+        None => {
+            let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets");
+            p.canonicalize().unwrap_or(p)
+        }
     }
 }
 

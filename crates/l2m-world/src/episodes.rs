@@ -31,6 +31,9 @@ use crate::nav::{DistanceField, NAV_CELL, NavGrid, SUCCESS_DISTANCE, SceneOracle
 use crate::scene::Scene;
 use crate::sets::Split;
 
+/// Seed of the default episode sets (`datasets/episodes/<split>.json.gz`).
+pub const DEFAULT_EPISODE_SEED: u64 = 2022;
+
 /// Episode difficulty (reference section 9.3).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
