@@ -1,7 +1,7 @@
 //! Offline training data: one MCAP file per collection shard, one channel per
 //! stream, streamed back sequence by sequence.
 //!
-//! Layout (see `docs/formats-mcap.md`): every frame of every sequence writes
+//! Layout (see `docs/formats.md (MCAP section)`): every frame of every sequence writes
 //! one message on each of [`topics::ALL`] (and [`topics::SEGM_PROJ`] when the
 //! file carries the projected segmentation), all with
 //! `log_time = publish_time = sequence_id * steps_per_sequence + step` (a

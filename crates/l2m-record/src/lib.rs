@@ -15,7 +15,7 @@
 //! Both use one MCAP channel per stream with documented schemas (the
 //! `l2m.tensor` binary array encoding of [`tensor`], JSON for poses and step
 //! records) so other tools, e.g. the Python `mcap` reader, can open them; the
-//! layout is specified in `docs/formats-mcap.md`. Files appear at their final
+//! layout is specified in `docs/formats.md (MCAP section)`. Files appear at their final
 //! path only once complete; truncated or unfinished files are rejected with
 //! [`Error::Truncated`] naming the file.
 //!

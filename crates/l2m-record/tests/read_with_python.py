@@ -21,7 +21,7 @@ import sys
 
 from mcap.reader import make_reader
 
-TENSOR_HEADER = struct.Struct("<4sBBBBQII")  # 24 bytes, see docs/formats-mcap.md
+TENSOR_HEADER = struct.Struct("<4sBBBBQII")  # 24 bytes, see docs/formats.md (MCAP section)
 DTYPES = {1: ("u8", 1), 2: ("f32", 4)}
 
 

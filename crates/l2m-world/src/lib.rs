@@ -23,4 +23,12 @@ pub mod scene;
 pub mod sets;
 pub mod topdown;
 
-pub use scene::{Door, Instance, Room, RoomKind, Scene, SceneError, Solid};
+pub use agent::{AgentConfig, CollisionWorld};
+pub use env::SimEnv;
+pub use episodes::{Episode, EpisodeConfig, EpisodeSet, EpisodeTask, generate_episodes};
+pub use house::{HouseConfig, generate_house};
+pub use nav::{NavGrid, SceneOracle};
+pub use render::{RenderOptions, Renderer};
+pub use scene::{Door, Instance, Room, RoomKind, Scene, SceneBuilder, SceneError, Solid};
+pub use sets::Split;
+pub use topdown::{TopDownConfig, TopDownMaps, topdown_maps};
