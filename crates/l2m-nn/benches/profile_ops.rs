@@ -1,0 +1,212 @@
+//! Where the time of one hierarchical training step goes: a delegating
+//! backend that accumulates wall time per op family.
+//!
+//! Run: `cargo bench -p l2m-nn --bench profile_ops -- [width]` (default 1.0).
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use l2m_nn::backend::*;
+use l2m_nn::cpu::CpuBackend;
+use l2m_nn::model::{Architecture, Model, ModelConfig};
+use l2m_nn::optim::{Adam, AdamConfig};
+use l2m_nn::rng::SplitMix64;
+use l2m_nn::{Labels, Result, Tensor};
+
+#[derive(Debug, Default)]
+struct Timed {
+    inner: CpuBackend,
+    times: Mutex<BTreeMap<&'static str, (f64, usize)>>,
+}
+
+impl Timed {
+    fn t<R>(&self, name: &'static str, f: impl FnOnce() -> R) -> R {
+        let t0 = Instant::now();
+        let r = f();
+        let mut m = self.times.lock().unwrap();
+        let e = m.entry(name).or_default();
+        e.0 += t0.elapsed().as_secs_f64();
+        e.1 += 1;
+        r
+    }
+}
+
+impl Backend for Timed {
+    fn device(&self) -> Device {
+        Device::Cpu
+    }
+    fn conv2d(&self, x: &Tensor, w: &Tensor, b: Option<&Tensor>, p: ConvParams) -> Result<Tensor> {
+        self.t("conv2d", || self.inner.conv2d(x, w, b, p))
+    }
+    fn conv2d_backward(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        dy: &Tensor,
+        p: ConvParams,
+        hb: bool,
+        nd: bool,
+    ) -> Result<ConvGrads> {
+        self.t("conv2d_backward", || {
+            self.inner.conv2d_backward(x, w, dy, p, hb, nd)
+        })
+    }
+    fn batch_norm_train(
+        &self,
+        x: &Tensor,
+        g: &Tensor,
+        b: &Tensor,
+        eps: f32,
+    ) -> Result<(Tensor, BnBatchStats)> {
+        self.t("bn_train", || self.inner.batch_norm_train(x, g, b, eps))
+    }
+    fn batch_norm_train_backward(
+        &self,
+        x: &Tensor,
+        g: &Tensor,
+        s: &BnBatchStats,
+        dy: &Tensor,
+    ) -> Result<(Tensor, Tensor, Tensor)> {
+        self.t("bn_train_backward", || {
+            self.inner.batch_norm_train_backward(x, g, s, dy)
+        })
+    }
+    fn batch_norm_eval(
+        &self,
+        x: &Tensor,
+        g: &Tensor,
+        b: &Tensor,
+        m: &Tensor,
+        v: &Tensor,
+        eps: f32,
+    ) -> Result<Tensor> {
+        self.t("bn_eval", || self.inner.batch_norm_eval(x, g, b, m, v, eps))
+    }
+    fn batch_norm_eval_backward(
+        &self,
+        x: &Tensor,
+        g: &Tensor,
+        m: &Tensor,
+        v: &Tensor,
+        eps: f32,
+        dy: &Tensor,
+    ) -> Result<(Tensor, Tensor, Tensor)> {
+        self.t("bn_eval_backward", || {
+            self.inner.batch_norm_eval_backward(x, g, m, v, eps, dy)
+        })
+    }
+    fn relu(&self, x: &Tensor) -> Tensor {
+        self.t("relu", || self.inner.relu(x))
+    }
+    fn relu_backward(&self, x: &Tensor, dy: &Tensor) -> Result<Tensor> {
+        self.t("relu_backward", || self.inner.relu_backward(x, dy))
+    }
+    fn max_pool2d(&self, x: &Tensor, p: PoolParams) -> Result<(Tensor, Vec<u32>)> {
+        self.t("max_pool", || self.inner.max_pool2d(x, p))
+    }
+    fn max_pool2d_backward(
+        &self,
+        s: &[usize],
+        a: &[u32],
+        dy: &Tensor,
+        p: PoolParams,
+    ) -> Result<Tensor> {
+        self.t("max_pool_backward", || {
+            self.inner.max_pool2d_backward(s, a, dy, p)
+        })
+    }
+    fn upsample_bilinear2x(&self, x: &Tensor) -> Result<Tensor> {
+        self.t("upsample", || self.inner.upsample_bilinear2x(x))
+    }
+    fn upsample_bilinear2x_backward(&self, s: &[usize], dy: &Tensor) -> Result<Tensor> {
+        self.t("upsample_backward", || {
+            self.inner.upsample_bilinear2x_backward(s, dy)
+        })
+    }
+    fn add(&self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
+        self.t("add", || self.inner.add(a, b))
+    }
+    fn concat_channels(&self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
+        self.t("concat", || self.inner.concat_channels(a, b))
+    }
+    fn split_channels(&self, x: &Tensor, ca: usize) -> Result<(Tensor, Tensor)> {
+        self.t("split", || self.inner.split_channels(x, ca))
+    }
+    fn cross_entropy(&self, z: &Tensor, t: &Labels, o: &CeOptions) -> Result<(f64, Tensor)> {
+        self.t("cross_entropy", || self.inner.cross_entropy(z, t, o))
+    }
+    fn adam_update(
+        &self,
+        p: &mut Tensor,
+        g: &Tensor,
+        m: &mut Tensor,
+        v: &mut Tensor,
+        h: AdamStep,
+    ) -> Result<()> {
+        self.t("adam", || self.inner.adam_update(p, g, m, v, h))
+    }
+}
+
+fn main() {
+    let w: f64 = std::env::args()
+        .skip(1)
+        .find_map(|a| a.parse().ok())
+        .unwrap_or(1.0);
+    let (b, s) = (8, 64);
+    let mut rng = SplitMix64::new(3);
+    let occ = Tensor::new(
+        &[b, 3, s, s],
+        (0..b * 3 * s * s).map(|_| rng.uniform() as f32).collect(),
+    )
+    .unwrap();
+    let segm = Tensor::new(
+        &[b, 27, s, s],
+        (0..b * 27 * s * s).map(|_| rng.uniform() as f32).collect(),
+    )
+    .unwrap();
+    let y_occ = Labels::new(
+        &[b, s, s],
+        (0..b * s * s).map(|_| rng.below(3) as i64).collect(),
+    )
+    .unwrap();
+    let y_sem = Labels::new(
+        &[b, s, s],
+        (0..b * s * s).map(|_| rng.below(27) as i64).collect(),
+    )
+    .unwrap();
+    let timed = Arc::new(Timed::default());
+    let be: Arc<dyn Backend> = timed.clone();
+    let cfg = ModelConfig {
+        arch: Architecture::Hierarchical {
+            n_occ: 3,
+            n_sem: 27,
+        },
+        width: w,
+    };
+    let mut model = Model::new(cfg, 1, be).unwrap();
+    let mut opt = Adam::new(AdamConfig::default());
+    let inputs = [occ, segm];
+    let targets = [y_occ, y_sem];
+    model
+        .train_step(&inputs, &targets, &CeOptions::default(), &mut opt)
+        .unwrap();
+    timed.times.lock().unwrap().clear();
+    let t0 = Instant::now();
+    model
+        .train_step(&inputs, &targets, &CeOptions::default(), &mut opt)
+        .unwrap();
+    let total = t0.elapsed().as_secs_f64();
+    let m = timed.times.lock().unwrap();
+    let ops: f64 = m.values().map(|v| v.0).sum();
+    println!(
+        "hierarchical w={w}, batch {b}, {s}x{s}: step {:.1} ms, in backend ops {:.1} ms",
+        total * 1e3,
+        ops * 1e3
+    );
+    let mut v: Vec<_> = m.iter().collect();
+    v.sort_by(|a, b| b.1.0.total_cmp(&a.1.0));
+    for (k, (t, n)) in v {
+        println!("  {k:<20} {:>9.1} ms  {n:>4} calls", t * 1e3);
+    }
+}

@@ -1,0 +1,242 @@
+//! The backend interface: one trait composed of the op families the models
+//! need, a [`Device`] choice, and the hyper-parameter structs of the ops.
+//!
+//! Every backend consumes and produces host [`Tensor`]s, so the CPU backend
+//! ([`crate::cpu::CpuBackend`]) is the reference that any other backend is
+//! compared against, and results of every backend are readable on the CPU.
+//! A device backend (the wgpu kernels in [`crate::gpu`]) implements the same
+//! trait; the autograd [`crate::autograd::Graph`] and the modules only ever
+//! talk to `dyn Backend`.
+
+use std::sync::Arc;
+
+use crate::cpu::CpuBackend;
+use crate::error::{NnError, Result};
+use crate::gpu_backend::GpuBackend;
+use crate::tensor::{Labels, Tensor};
+
+/// Which compute device to use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Device {
+    /// The faer-based CPU backend (the reference).
+    Cpu,
+    /// The wgpu backend.
+    Gpu,
+    /// The GPU when an adapter exists, else the CPU (with a message on stderr).
+    Auto,
+}
+
+impl std::str::FromStr for Device {
+    type Err = NnError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "cpu" => Ok(Device::Cpu),
+            "gpu" => Ok(Device::Gpu),
+            "auto" => Ok(Device::Auto),
+            other => Err(NnError::Invalid(format!(
+                "device `{other}`: expected one of cpu, gpu, auto"
+            ))),
+        }
+    }
+}
+
+/// Creates the backend for `device`.
+///
+/// `Device::Gpu` opens the default wgpu adapter ([`crate::gpu_backend::GpuBackend`])
+/// and fails with [`NnError::Device`] when there is none; `Device::Auto` then
+/// falls back to the CPU with a message on stderr.
+pub fn backend_for(device: Device) -> Result<Arc<dyn Backend>> {
+    match device {
+        Device::Cpu => Ok(Arc::new(CpuBackend::new())),
+        Device::Gpu => Ok(Arc::new(GpuBackend::new()?)),
+        Device::Auto => match GpuBackend::new() {
+            Ok(g) => Ok(Arc::new(g)),
+            Err(e) => {
+                eprintln!("l2m-nn: no GPU adapter ({e}); falling back to the CPU backend");
+                Ok(Arc::new(CpuBackend::new()))
+            }
+        },
+    }
+}
+
+/// Convolution hyper-parameters (square kernel, equal stride/padding on both axes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvParams {
+    /// Stride.
+    pub stride: usize,
+    /// Zero padding on every side.
+    pub padding: usize,
+}
+
+impl ConvParams {
+    /// Output length for input length `l` and kernel `k`: ⌊(l + 2p − k)/s⌋ + 1.
+    pub fn out_len(&self, l: usize, k: usize) -> Result<usize> {
+        if self.stride == 0 {
+            return Err(NnError::Invalid("conv stride must be >= 1".into()));
+        }
+        let padded = l + 2 * self.padding;
+        if padded < k {
+            return Err(NnError::Invalid(format!(
+                "conv: kernel {k} larger than padded input {padded}"
+            )));
+        }
+        Ok((padded - k) / self.stride + 1)
+    }
+}
+
+/// Max-pool hyper-parameters (padding is −∞).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PoolParams {
+    /// Window size.
+    pub kernel: usize,
+    /// Stride.
+    pub stride: usize,
+    /// Padding on every side.
+    pub padding: usize,
+}
+
+/// Gradients of a convolution.
+#[derive(Clone, Debug)]
+pub struct ConvGrads {
+    /// dL/dx (when requested).
+    pub dx: Option<Tensor>,
+    /// dL/dweight.
+    pub dw: Tensor,
+    /// dL/dbias (when the conv has a bias).
+    pub db: Option<Tensor>,
+}
+
+/// Per-channel batch statistics of a train-mode batch norm.
+#[derive(Clone, Debug)]
+pub struct BnBatchStats {
+    /// Batch mean per channel.
+    pub mean: Vec<f32>,
+    /// Biased batch variance per channel.
+    pub var: Vec<f32>,
+    /// 1/√(var + eps) per channel.
+    pub invstd: Vec<f32>,
+    /// Number of values per channel (B·H·W).
+    pub count: usize,
+}
+
+/// Options of the softmax cross-entropy.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CeOptions {
+    /// Per-class weights (length C); the mean divides by the summed weights
+    /// of the counted targets, as PyTorch does.
+    pub class_weights: Option<Vec<f32>>,
+    /// Targets equal to this are skipped.
+    pub ignore_index: Option<i64>,
+}
+
+/// Adam hyper-parameters for one update.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdamStep {
+    /// Learning rate.
+    pub lr: f32,
+    /// β1.
+    pub beta1: f32,
+    /// β2.
+    pub beta2: f32,
+    /// ε (added outside the square root).
+    pub eps: f32,
+    /// Step number t ≥ 1 (for bias correction).
+    pub t: u64,
+}
+
+/// The op families a backend provides. All tensors are NCHW.
+pub trait Backend: Send + Sync + std::fmt::Debug {
+    /// Which device this is.
+    fn device(&self) -> Device;
+    /// Cross-correlation of `x` [N,Ci,H,W] with `w` [Co,Ci,k,k], optional bias [Co].
+    fn conv2d(&self, x: &Tensor, w: &Tensor, b: Option<&Tensor>, p: ConvParams) -> Result<Tensor>;
+    /// Gradients of [`Backend::conv2d`] given dL/dy.
+    fn conv2d_backward(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        dy: &Tensor,
+        p: ConvParams,
+        has_bias: bool,
+        need_dx: bool,
+    ) -> Result<ConvGrads>;
+    /// Train-mode batch norm with batch statistics.
+    fn batch_norm_train(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        beta: &Tensor,
+        eps: f32,
+    ) -> Result<(Tensor, BnBatchStats)>;
+    /// Backward of train-mode batch norm: (dx, dgamma, dbeta).
+    fn batch_norm_train_backward(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        stats: &BnBatchStats,
+        dy: &Tensor,
+    ) -> Result<(Tensor, Tensor, Tensor)>;
+    /// Eval-mode batch norm with given running statistics.
+    fn batch_norm_eval(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        beta: &Tensor,
+        mean: &Tensor,
+        var: &Tensor,
+        eps: f32,
+    ) -> Result<Tensor>;
+    /// Backward of eval-mode batch norm: (dx, dgamma, dbeta).
+    fn batch_norm_eval_backward(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        mean: &Tensor,
+        var: &Tensor,
+        eps: f32,
+        dy: &Tensor,
+    ) -> Result<(Tensor, Tensor, Tensor)>;
+    /// max(x, 0).
+    fn relu(&self, x: &Tensor) -> Tensor;
+    /// dy where x > 0, else 0 (0 at x = 0).
+    fn relu_backward(&self, x: &Tensor, dy: &Tensor) -> Result<Tensor>;
+    /// Max pool; returns the output and, per output element, the flat index
+    /// (within its N·C plane) of the first maximum in row-major window order.
+    fn max_pool2d(&self, x: &Tensor, p: PoolParams) -> Result<(Tensor, Vec<u32>)>;
+    /// Scatters dy to the arg-max positions (gradients add up); `p` is the
+    /// forward's window.
+    fn max_pool2d_backward(
+        &self,
+        x_shape: &[usize],
+        argmax: &[u32],
+        dy: &Tensor,
+        p: PoolParams,
+    ) -> Result<Tensor>;
+    /// Bilinear ×2 upsampling with align_corners = true.
+    fn upsample_bilinear2x(&self, x: &Tensor) -> Result<Tensor>;
+    /// Transpose of [`Backend::upsample_bilinear2x`].
+    fn upsample_bilinear2x_backward(&self, x_shape: &[usize], dy: &Tensor) -> Result<Tensor>;
+    /// a + b (same shapes).
+    fn add(&self, a: &Tensor, b: &Tensor) -> Result<Tensor>;
+    /// Concatenation along channels, `a` first.
+    fn concat_channels(&self, a: &Tensor, b: &Tensor) -> Result<Tensor>;
+    /// Splits along channels into the first `ca` channels and the rest.
+    fn split_channels(&self, x: &Tensor, ca: usize) -> Result<(Tensor, Tensor)>;
+    /// Mean softmax cross-entropy of logits [B,C,...] (or [N,C]) against
+    /// targets [B,...]; returns the loss and dL/dlogits.
+    fn cross_entropy(
+        &self,
+        logits: &Tensor,
+        target: &Labels,
+        opts: &CeOptions,
+    ) -> Result<(f64, Tensor)>;
+    /// One in-place Adam update of `p` with gradient `g` and moments `m`, `v`.
+    fn adam_update(
+        &self,
+        p: &mut Tensor,
+        g: &Tensor,
+        m: &mut Tensor,
+        v: &mut Tensor,
+        h: AdamStep,
+    ) -> Result<()>;
+}

@@ -1,0 +1,1142 @@
+//! The CPU backend: the reference implementation of every op. Matrix products
+//! go through faer ([`gemm::gemm`]), convolutions are im2col + GEMM (with a
+//! direct path for 1×1 stride-1 convolutions), and the im2col buffers are
+//! scratch memory kept in the backend and reused across calls and steps.
+
+pub mod gemm;
+mod implicit;
+
+use std::sync::Mutex;
+
+use rayon::prelude::*;
+
+use crate::backend::{
+    AdamStep, Backend, BnBatchStats, CeOptions, ConvGrads, ConvParams, Device, PoolParams,
+};
+use crate::error::{NnError, Result};
+use crate::tensor::{Labels, Tensor, check_same};
+use gemm::gemm;
+use implicit::Implicit;
+
+/// Convolutions with fewer multiply-adds per sample than this split the
+/// batch across threads (small GEMMs parallelise poorly); larger ones run
+/// one sample at a time with multi-threaded GEMMs.
+pub const SAMPLE_PARALLEL_MAX_MACS: usize = 1 << 25;
+
+/// How the CPU backend lowers a convolution to GEMM.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ConvAlgo {
+    /// Implicit GEMM for stride-1 convolutions with k > 1, at least 8 input
+    /// channels and outputs at least 8 wide; im2col otherwise.
+    #[default]
+    Auto,
+    /// Always im2col (+ a direct GEMM for 1×1 stride-1).
+    Im2col,
+    /// Implicit GEMM for every stride-1 convolution with k > 1 (im2col otherwise).
+    Implicit,
+}
+
+/// The CPU backend. Holds reusable scratch buffers for im2col.
+#[derive(Debug)]
+pub struct CpuBackend {
+    /// One scratch set per concurrently running sample range.
+    scratch: Mutex<Vec<Scratch>>,
+    algo: ConvAlgo,
+    /// Whether small convolutions of a batch run one sample range per rayon
+    /// worker (with sequential GEMMs).
+    sample_parallel: bool,
+}
+
+#[derive(Debug, Default)]
+struct Scratch {
+    col: Vec<f32>,
+    dcol: Vec<f32>,
+    wide: Vec<f32>,
+}
+
+impl Default for CpuBackend {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl CpuBackend {
+    fn conv_run<'a>(&self, g: ConvGeom, x: &'a Tensor, w: &'a Tensor) -> ConvRun<'a> {
+        let im = self.implicit(&g);
+        let wt = im
+            .as_ref()
+            .map(|im| im.tap_weights(w.data()))
+            .unwrap_or_default();
+        ConvRun {
+            g,
+            im,
+            wt,
+            x: x.data(),
+            w: w.data(),
+        }
+    }
+    /// A backend with empty scratch buffers (they grow on first use).
+    pub fn new() -> Self {
+        Self {
+            scratch: Mutex::new(Vec::new()),
+            algo: ConvAlgo::Auto,
+            sample_parallel: true,
+        }
+    }
+    /// A backend that lowers convolutions with `algo`.
+    pub fn with_conv_algo(algo: ConvAlgo) -> Self {
+        Self {
+            algo,
+            ..Self::new()
+        }
+    }
+    /// Chooses how batched convolutions use the threads: `true` (default)
+    /// splits the batch across rayon workers with sequential GEMMs when a
+    /// sample's GEMM is below [`SAMPLE_PARALLEL_MAX_MACS`]; `false` always
+    /// runs one sample at a time with multi-threaded GEMMs.
+    pub fn with_sample_parallel(mut self, on: bool) -> Self {
+        self.sample_parallel = on;
+        self
+    }
+    /// Current scratch capacity in f32 elements (for tests and diagnostics).
+    pub fn scratch_len(&self) -> usize {
+        let s = self.scratch.lock().unwrap_or_else(|e| e.into_inner());
+        s.iter()
+            .map(|s| s.col.len() + s.dcol.len() + s.wide.len())
+            .sum()
+    }
+    fn take_scratch(&self) -> Scratch {
+        self.scratch
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .pop()
+            .unwrap_or_default()
+    }
+    fn put_scratch(&self, s: Scratch) {
+        self.scratch
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(s);
+    }
+    /// Splits `n` samples into contiguous ranges, one per worker thread.
+    fn sample_chunks(&self, g: &ConvGeom) -> usize {
+        let n = g.n;
+        let macs = g.co * g.ho * g.wo * g.kk();
+        if !self.sample_parallel || macs >= SAMPLE_PARALLEL_MAX_MACS {
+            return n.max(1);
+        }
+        let t = rayon::current_num_threads().max(1).min(n.max(1));
+        n.max(1).div_ceil(t)
+    }
+    fn implicit(&self, g: &ConvGeom) -> Option<Implicit> {
+        let fits = g.s == 1 && g.k > 1;
+        let pays = g.ci >= 8 && g.wo >= 8;
+        let take = match self.algo {
+            ConvAlgo::Auto => fits && pays,
+            ConvAlgo::Im2col => false,
+            ConvAlgo::Implicit => fits,
+        };
+        take.then_some(Implicit {
+            ci: g.ci,
+            co: g.co,
+            h: g.h,
+            w: g.w,
+            k: g.k,
+            p: g.p,
+        })
+    }
+}
+
+/// Geometry of one convolution call.
+#[derive(Clone, Copy, Debug)]
+struct ConvGeom {
+    n: usize,
+    ci: usize,
+    h: usize,
+    w: usize,
+    co: usize,
+    k: usize,
+    ho: usize,
+    wo: usize,
+    s: usize,
+    p: usize,
+}
+
+impl ConvGeom {
+    fn new(x: &Tensor, w: &Tensor, p: ConvParams) -> Result<Self> {
+        let [n, ci, h, wd] = x.dims4("conv2d input")?;
+        let [co, ci2, kh, kw] = w.dims4("conv2d weight")?;
+        if ci2 != ci || kh != kw {
+            return Err(NnError::Shape {
+                what: "conv2d weight [out, in, k, k] against input channels".into(),
+                expected: vec![co, ci, kh, kh],
+                got: w.shape().to_vec(),
+            });
+        }
+        let ho = p.out_len(h, kh)?;
+        let wo = p.out_len(wd, kw)?;
+        Ok(Self {
+            n,
+            ci,
+            h,
+            w: wd,
+            co,
+            k: kh,
+            ho,
+            wo,
+            s: p.stride,
+            p: p.padding,
+        })
+    }
+    fn direct(&self) -> bool {
+        self.k == 1 && self.s == 1 && self.p == 0
+    }
+    fn kk(&self) -> usize {
+        self.ci * self.k * self.k
+    }
+    /// Valid output range [lo, hi) along one axis for kernel offset `kof`.
+    fn range(&self, kof: usize, len_in: usize, len_out: usize) -> (usize, usize) {
+        // input index = o*s + kof - p must lie in [0, len_in)
+        let lo = if self.p > kof {
+            (self.p - kof).div_ceil(self.s)
+        } else {
+            0
+        };
+        let hi = if len_in + self.p > kof {
+            ((len_in - 1 + self.p - kof) / self.s + 1).min(len_out)
+        } else {
+            0
+        };
+        (lo.min(hi), hi)
+    }
+}
+
+fn im2col(g: &ConvGeom, x: &[f32], col: &mut [f32]) {
+    let hw = g.ho * g.wo;
+    let (k, s, p) = (g.k, g.s, g.p);
+    for c in 0..g.ci {
+        let plane = &x[c * g.h * g.w..(c + 1) * g.h * g.w];
+        for ky in 0..k {
+            let (ylo, yhi) = g.range(ky, g.h, g.ho);
+            for kx in 0..k {
+                let (xlo, xhi) = g.range(kx, g.w, g.wo);
+                let row = (c * k + ky) * k + kx;
+                let dst = &mut col[row * hw..(row + 1) * hw];
+                for oy in 0..g.ho {
+                    let d = &mut dst[oy * g.wo..(oy + 1) * g.wo];
+                    if oy < ylo || oy >= yhi {
+                        d.fill(0.0);
+                        continue;
+                    }
+                    let iy = oy * s + ky - p;
+                    let src = &plane[iy * g.w..(iy + 1) * g.w];
+                    d[..xlo].fill(0.0);
+                    d[xhi..].fill(0.0);
+                    if s == 1 {
+                        let ix0 = xlo + kx - p;
+                        d[xlo..xhi].copy_from_slice(&src[ix0..ix0 + (xhi - xlo)]);
+                    } else {
+                        for ox in xlo..xhi {
+                            d[ox] = src[ox * s + kx - p];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn col2im_add(g: &ConvGeom, col: &[f32], dx: &mut [f32]) {
+    let hw = g.ho * g.wo;
+    let (k, s, p) = (g.k, g.s, g.p);
+    for c in 0..g.ci {
+        let plane = &mut dx[c * g.h * g.w..(c + 1) * g.h * g.w];
+        for ky in 0..k {
+            let (ylo, yhi) = g.range(ky, g.h, g.ho);
+            for kx in 0..k {
+                let (xlo, xhi) = g.range(kx, g.w, g.wo);
+                let row = (c * k + ky) * k + kx;
+                let src = &col[row * hw..(row + 1) * hw];
+                for oy in ylo..yhi {
+                    let iy = oy * s + ky - p;
+                    let d = &mut plane[iy * g.w..(iy + 1) * g.w];
+                    let srow = &src[oy * g.wo..(oy + 1) * g.wo];
+                    for ox in xlo..xhi {
+                        d[ox * s + kx - p] += srow[ox];
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn grow(v: &mut Vec<f32>, n: usize) {
+    if v.len() < n {
+        v.resize(n, 0.0);
+    }
+}
+
+fn per_channel(x: &Tensor, what: &str) -> Result<(usize, usize, usize)> {
+    let [n, c, h, w] = x.dims4(what)?;
+    Ok((n, c, h * w))
+}
+
+fn check_vec(t: &Tensor, c: usize, what: &str) -> Result<()> {
+    check_same(&[c], t.shape(), what)
+}
+
+/// Source index pairs and weights of align_corners bilinear ×2 along one axis.
+fn upsample_taps(n: usize) -> Vec<(usize, usize, f32)> {
+    let m = 2 * n;
+    (0..m)
+        .map(|i| {
+            let u = if n == 1 {
+                0.0
+            } else {
+                i as f64 * (n - 1) as f64 / (m - 1) as f64
+            };
+            let i0 = (u.floor() as usize).min(n - 1);
+            let i1 = (i0 + 1).min(n - 1);
+            (i0, i1, (u - i0 as f64) as f32)
+        })
+        .collect()
+}
+
+/// Per-sample convolution kernels, run on a contiguous range of samples
+/// with one scratch set (sequentially, or one range per rayon worker).
+struct ConvRun<'a> {
+    g: ConvGeom,
+    im: Option<Implicit>,
+    /// Tap-major weights for the implicit path.
+    wt: Vec<f32>,
+    x: &'a [f32],
+    w: &'a [f32],
+}
+
+impl ConvRun<'_> {
+    fn forward(&self, first: usize, out: &mut [f32], bias: Option<&[f32]>, sc: &mut Scratch) {
+        let g = &self.g;
+        let (kk, hw, xplane) = (g.kk(), g.ho * g.wo, g.ci * g.h * g.w);
+        for (i, ob) in out.chunks_mut(g.co * hw).enumerate() {
+            let bi = first + i;
+            let xb = &self.x[bi * xplane..(bi + 1) * xplane];
+            if let Some(im) = &self.im {
+                grow(&mut sc.col, im.padded_len());
+                grow(&mut sc.wide, im.wide_len());
+                let xp = &mut sc.col[..im.padded_len()];
+                im.pad(xb, xp);
+                let yw = &mut sc.wide[..im.wide_len()];
+                im.forward(&self.wt, xp, yw);
+                im.narrow(yw, ob);
+            } else if g.direct() {
+                gemm(g.co, hw, kk, self.w, false, xb, false, ob, false);
+            } else {
+                grow(&mut sc.col, kk * hw);
+                let col = &mut sc.col[..kk * hw];
+                im2col(g, xb, col);
+                gemm(g.co, hw, kk, self.w, false, col, false, ob, false);
+            }
+            if let Some(b) = bias {
+                for (c, &bv) in b.iter().enumerate() {
+                    ob[c * hw..(c + 1) * hw].iter_mut().for_each(|v| *v += bv);
+                }
+            }
+        }
+    }
+
+    /// Accumulates dW (tap-major for the implicit path) into `dw` and writes dx.
+    fn backward(
+        &self,
+        first: usize,
+        count: usize,
+        dy: &[f32],
+        dx: Option<&mut [f32]>,
+        dw: &mut [f32],
+        sc: &mut Scratch,
+    ) {
+        let g = &self.g;
+        let (kk, hw, xplane) = (g.kk(), g.ho * g.wo, g.ci * g.h * g.w);
+        let mut dx = dx;
+        for i in 0..count {
+            let bi = first + i;
+            let xb = &self.x[bi * xplane..(bi + 1) * xplane];
+            let dyb = &dy[bi * g.co * hw..(bi + 1) * g.co * hw];
+            let dxb = dx
+                .as_deref_mut()
+                .map(|d| &mut d[i * xplane..(i + 1) * xplane]);
+            if let Some(im) = &self.im {
+                grow(&mut sc.col, im.padded_len());
+                grow(&mut sc.wide, im.wide_len());
+                let xp = &mut sc.col[..im.padded_len()];
+                im.pad(xb, xp);
+                let dyw = &mut sc.wide[..im.wide_len()];
+                im.widen(dyb, dyw);
+                im.weight_grad(dyw, xp, dw);
+                if let Some(dxb) = dxb {
+                    grow(&mut sc.dcol, im.padded_len());
+                    let dxp = &mut sc.dcol[..im.padded_len()];
+                    im.input_grad(&self.wt, dyw, dxp);
+                    im.unpad_add(dxp, dxb);
+                }
+            } else if g.direct() {
+                gemm(g.co, kk, hw, dyb, false, xb, true, dw, true);
+                if let Some(dxb) = dxb {
+                    gemm(kk, hw, g.co, self.w, true, dyb, false, dxb, false);
+                }
+            } else {
+                grow(&mut sc.col, kk * hw);
+                let col = &mut sc.col[..kk * hw];
+                im2col(g, xb, col);
+                gemm(g.co, kk, hw, dyb, false, col, true, dw, true);
+                if let Some(dxb) = dxb {
+                    grow(&mut sc.dcol, kk * hw);
+                    let dcol = &mut sc.dcol[..kk * hw];
+                    gemm(kk, hw, g.co, self.w, true, dyb, false, dcol, false);
+                    col2im_add(g, dcol, dxb);
+                }
+            }
+        }
+    }
+}
+
+impl Backend for CpuBackend {
+    fn device(&self) -> Device {
+        Device::Cpu
+    }
+
+    fn conv2d(&self, x: &Tensor, w: &Tensor, b: Option<&Tensor>, p: ConvParams) -> Result<Tensor> {
+        let g = ConvGeom::new(x, w, p)?;
+        if let Some(b) = b {
+            check_vec(b, g.co, "conv2d bias")?;
+        }
+        let run = self.conv_run(g, x, w);
+        let per_sample = g.co * g.ho * g.wo;
+        let mut out = vec![0.0f32; g.n * per_sample];
+        let bias = b.map(|b| b.data());
+        let chunk = self.sample_chunks(&g);
+        if chunk >= g.n || per_sample == 0 {
+            let mut sc = self.take_scratch();
+            run.forward(0, &mut out, bias, &mut sc);
+            self.put_scratch(sc);
+        } else {
+            out.par_chunks_mut(chunk * per_sample)
+                .enumerate()
+                .for_each(|(ci, oc)| {
+                    let mut sc = self.take_scratch();
+                    gemm::sequential(|| run.forward(ci * chunk, oc, bias, &mut sc));
+                    self.put_scratch(sc);
+                });
+        }
+        Tensor::new(&[g.n, g.co, g.ho, g.wo], out)
+    }
+
+    fn conv2d_backward(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        dy: &Tensor,
+        p: ConvParams,
+        has_bias: bool,
+        need_dx: bool,
+    ) -> Result<ConvGrads> {
+        let g = ConvGeom::new(x, w, p)?;
+        check_same(&[g.n, g.co, g.ho, g.wo], dy.shape(), "conv2d backward dy")?;
+        let hw = g.ho * g.wo;
+        let run = self.conv_run(g, x, w);
+        let xplane = g.ci * g.h * g.w;
+        let mut dx = if need_dx {
+            vec![0.0f32; x.len()]
+        } else {
+            Vec::new()
+        };
+        let chunk = self.sample_chunks(&g);
+        let mut dw = if chunk >= g.n || xplane == 0 {
+            let mut dw = vec![0.0f32; w.len()];
+            let mut sc = self.take_scratch();
+            run.backward(
+                0,
+                g.n,
+                dy.data(),
+                need_dx.then_some(&mut dx[..]),
+                &mut dw,
+                &mut sc,
+            );
+            self.put_scratch(sc);
+            dw
+        } else {
+            let n_chunks = g.n.div_ceil(chunk);
+            let dx_parts: Vec<Option<&mut [f32]>> = if need_dx {
+                dx.chunks_mut(chunk * xplane).map(Some).collect()
+            } else {
+                (0..n_chunks).map(|_| None).collect()
+            };
+            let parts: Vec<Vec<f32>> = dx_parts
+                .into_par_iter()
+                .enumerate()
+                .map(|(ci, dxc)| {
+                    let first = ci * chunk;
+                    let count = chunk.min(g.n - first);
+                    let mut dw = vec![0.0f32; w.len()];
+                    let mut sc = self.take_scratch();
+                    gemm::sequential(|| {
+                        run.backward(first, count, dy.data(), dxc, &mut dw, &mut sc)
+                    });
+                    self.put_scratch(sc);
+                    dw
+                })
+                .collect();
+            let mut it = parts.into_iter();
+            let mut dw = it.next().unwrap_or_else(|| vec![0.0f32; w.len()]);
+            for part in it {
+                dw.iter_mut().zip(&part).for_each(|(a, b)| *a += *b);
+            }
+            dw
+        };
+        if let Some(im) = &run.im {
+            dw = im.untap(&dw);
+        }
+        let db = if has_bias {
+            let mut db = vec![0.0f64; g.co];
+            for bi in 0..g.n {
+                for c in 0..g.co {
+                    let s: f64 = dy.data()[(bi * g.co + c) * hw..(bi * g.co + c + 1) * hw]
+                        .iter()
+                        .map(|&v| v as f64)
+                        .sum();
+                    db[c] += s;
+                }
+            }
+            Some(Tensor::new(
+                &[g.co],
+                db.into_iter().map(|v| v as f32).collect(),
+            )?)
+        } else {
+            None
+        };
+        Ok(ConvGrads {
+            dx: if need_dx {
+                Some(Tensor::new(x.shape(), dx)?)
+            } else {
+                None
+            },
+            dw: Tensor::new(w.shape(), dw)?,
+            db,
+        })
+    }
+
+    fn batch_norm_train(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        beta: &Tensor,
+        eps: f32,
+    ) -> Result<(Tensor, BnBatchStats)> {
+        let (n, c, hw) = per_channel(x, "batch_norm input")?;
+        check_vec(gamma, c, "batch_norm weight")?;
+        check_vec(beta, c, "batch_norm bias")?;
+        let count = n * hw;
+        if count == 0 {
+            return Err(NnError::Invalid("batch_norm: empty batch".into()));
+        }
+        let xd = x.data();
+        let mut y = vec![0.0f32; x.len()];
+        let (mut mean, mut var, mut invstd) = (vec![0.0; c], vec![0.0; c], vec![0.0; c]);
+        for ch in 0..c {
+            let mut s = 0.0f64;
+            for b in 0..n {
+                s += xd[(b * c + ch) * hw..(b * c + ch + 1) * hw]
+                    .iter()
+                    .map(|&v| v as f64)
+                    .sum::<f64>();
+            }
+            let m = s / count as f64;
+            let mut ss = 0.0f64;
+            for b in 0..n {
+                ss += xd[(b * c + ch) * hw..(b * c + ch + 1) * hw]
+                    .iter()
+                    .map(|&v| (v as f64 - m) * (v as f64 - m))
+                    .sum::<f64>();
+            }
+            let v = ss / count as f64;
+            let is = 1.0 / (v + eps as f64).sqrt();
+            let (ga, be) = (gamma.data()[ch] as f64, beta.data()[ch] as f64);
+            let scale = (ga * is) as f32;
+            let shift = (be - m * ga * is) as f32;
+            for b in 0..n {
+                let r = (b * c + ch) * hw..(b * c + ch + 1) * hw;
+                for (o, &xv) in y[r.clone()].iter_mut().zip(&xd[r]) {
+                    *o = xv * scale + shift;
+                }
+            }
+            mean[ch] = m as f32;
+            var[ch] = v as f32;
+            invstd[ch] = is as f32;
+        }
+        Ok((
+            Tensor::new(x.shape(), y)?,
+            BnBatchStats {
+                mean,
+                var,
+                invstd,
+                count,
+            },
+        ))
+    }
+
+    fn batch_norm_train_backward(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        st: &BnBatchStats,
+        dy: &Tensor,
+    ) -> Result<(Tensor, Tensor, Tensor)> {
+        let (n, c, hw) = per_channel(x, "batch_norm backward input")?;
+        check_same(x.shape(), dy.shape(), "batch_norm backward dy")?;
+        check_vec(gamma, c, "batch_norm weight")?;
+        let (xd, dyd) = (x.data(), dy.data());
+        let mut dx = vec![0.0f32; x.len()];
+        let (mut dg, mut db) = (vec![0.0f32; c], vec![0.0f32; c]);
+        let cnt = (n * hw) as f64;
+        for ch in 0..c {
+            let (m, is) = (st.mean[ch] as f64, st.invstd[ch] as f64);
+            let (mut sdy, mut sdyx) = (0.0f64, 0.0f64);
+            for b in 0..n {
+                let r = (b * c + ch) * hw..(b * c + ch + 1) * hw;
+                for (&xv, &d) in xd[r.clone()].iter().zip(&dyd[r]) {
+                    sdy += d as f64;
+                    sdyx += d as f64 * (xv as f64 - m) * is;
+                }
+            }
+            dg[ch] = sdyx as f32;
+            db[ch] = sdy as f32;
+            let k = gamma.data()[ch] as f64 * is;
+            let (a, bq) = (sdy / cnt, sdyx / cnt);
+            for b in 0..n {
+                let r = (b * c + ch) * hw..(b * c + ch + 1) * hw;
+                for ((o, &xv), &d) in dx[r.clone()].iter_mut().zip(&xd[r.clone()]).zip(&dyd[r]) {
+                    let xh = (xv as f64 - m) * is;
+                    *o = (k * (d as f64 - a - xh * bq)) as f32;
+                }
+            }
+        }
+        Ok((
+            Tensor::new(x.shape(), dx)?,
+            Tensor::new(&[c], dg)?,
+            Tensor::new(&[c], db)?,
+        ))
+    }
+
+    fn batch_norm_eval(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        beta: &Tensor,
+        mean: &Tensor,
+        var: &Tensor,
+        eps: f32,
+    ) -> Result<Tensor> {
+        let (n, c, hw) = per_channel(x, "batch_norm input")?;
+        for (t, what) in [
+            (gamma, "weight"),
+            (beta, "bias"),
+            (mean, "running_mean"),
+            (var, "running_var"),
+        ] {
+            check_vec(t, c, &format!("batch_norm {what}"))?;
+        }
+        let mut y = vec![0.0f32; x.len()];
+        for ch in 0..c {
+            let is = 1.0 / (var.data()[ch] as f64 + eps as f64).sqrt();
+            let ga = gamma.data()[ch] as f64;
+            let scale = (ga * is) as f32;
+            let shift = (beta.data()[ch] as f64 - mean.data()[ch] as f64 * ga * is) as f32;
+            for b in 0..n {
+                let r = (b * c + ch) * hw..(b * c + ch + 1) * hw;
+                for (o, &xv) in y[r.clone()].iter_mut().zip(&x.data()[r]) {
+                    *o = xv * scale + shift;
+                }
+            }
+        }
+        Tensor::new(x.shape(), y)
+    }
+
+    fn batch_norm_eval_backward(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        mean: &Tensor,
+        var: &Tensor,
+        eps: f32,
+        dy: &Tensor,
+    ) -> Result<(Tensor, Tensor, Tensor)> {
+        let (n, c, hw) = per_channel(x, "batch_norm backward input")?;
+        check_same(x.shape(), dy.shape(), "batch_norm backward dy")?;
+        let mut dx = vec![0.0f32; x.len()];
+        let (mut dg, mut db) = (vec![0.0f32; c], vec![0.0f32; c]);
+        for ch in 0..c {
+            let is = 1.0 / (var.data()[ch] as f64 + eps as f64).sqrt();
+            let m = mean.data()[ch] as f64;
+            let k = (gamma.data()[ch] as f64 * is) as f32;
+            let (mut sdy, mut sdyx) = (0.0f64, 0.0f64);
+            for b in 0..n {
+                let r = (b * c + ch) * hw..(b * c + ch + 1) * hw;
+                for ((o, &xv), &d) in dx[r.clone()]
+                    .iter_mut()
+                    .zip(&x.data()[r.clone()])
+                    .zip(&dy.data()[r])
+                {
+                    *o = d * k;
+                    sdy += d as f64;
+                    sdyx += d as f64 * (xv as f64 - m) * is;
+                }
+            }
+            dg[ch] = sdyx as f32;
+            db[ch] = sdy as f32;
+        }
+        Ok((
+            Tensor::new(x.shape(), dx)?,
+            Tensor::new(&[c], dg)?,
+            Tensor::new(&[c], db)?,
+        ))
+    }
+
+    fn relu(&self, x: &Tensor) -> Tensor {
+        let d = x
+            .data()
+            .iter()
+            .map(|&v| if v > 0.0 { v } else { 0.0 })
+            .collect();
+        Tensor::new(x.shape(), d).expect("same length")
+    }
+
+    fn relu_backward(&self, x: &Tensor, dy: &Tensor) -> Result<Tensor> {
+        check_same(x.shape(), dy.shape(), "relu backward dy")?;
+        let d = x
+            .data()
+            .iter()
+            .zip(dy.data())
+            .map(|(&v, &g)| if v > 0.0 { g } else { 0.0 })
+            .collect();
+        Tensor::new(x.shape(), d)
+    }
+
+    fn max_pool2d(&self, x: &Tensor, p: PoolParams) -> Result<(Tensor, Vec<u32>)> {
+        let [n, c, h, w] = x.dims4("max_pool2d input")?;
+        if p.kernel == 0 || p.stride == 0 || 2 * p.padding > p.kernel {
+            return Err(NnError::Invalid(format!(
+                "max_pool2d: kernel {} stride {} padding {} (need kernel, stride >= 1 and padding <= kernel/2)",
+                p.kernel, p.stride, p.padding
+            )));
+        }
+        let cp = ConvParams {
+            stride: p.stride,
+            padding: p.padding,
+        };
+        let (ho, wo) = (cp.out_len(h, p.kernel)?, cp.out_len(w, p.kernel)?);
+        let mut y = vec![0.0f32; n * c * ho * wo];
+        let mut idx = vec![0u32; y.len()];
+        for pl in 0..n * c {
+            let src = &x.data()[pl * h * w..(pl + 1) * h * w];
+            for oy in 0..ho {
+                let y0 = (oy * p.stride) as isize - p.padding as isize;
+                let ys = y0.max(0) as usize;
+                let ye = ((y0 + p.kernel as isize) as usize).min(h);
+                for ox in 0..wo {
+                    let x0 = (ox * p.stride) as isize - p.padding as isize;
+                    let xs = x0.max(0) as usize;
+                    let xe = ((x0 + p.kernel as isize) as usize).min(w);
+                    // PyTorch CPU: start at the first valid cell, take v > best or NaN.
+                    let mut best = f32::NEG_INFINITY;
+                    let mut bi = ys * w + xs;
+                    for iy in ys..ye {
+                        for ix in xs..xe {
+                            let v = src[iy * w + ix];
+                            if v > best || v.is_nan() {
+                                best = v;
+                                bi = iy * w + ix;
+                            }
+                        }
+                    }
+                    let o = (pl * ho + oy) * wo + ox;
+                    y[o] = best;
+                    idx[o] = bi as u32;
+                }
+            }
+        }
+        Ok((Tensor::new(&[n, c, ho, wo], y)?, idx))
+    }
+
+    fn max_pool2d_backward(
+        &self,
+        x_shape: &[usize],
+        argmax: &[u32],
+        dy: &Tensor,
+        _p: PoolParams,
+    ) -> Result<Tensor> {
+        let (n, c, h, w) = match x_shape {
+            [n, c, h, w] => (*n, *c, *h, *w),
+            _ => {
+                return Err(NnError::Invalid(format!(
+                    "max_pool2d backward: input shape {x_shape:?} is not 4-d"
+                )));
+            }
+        };
+        if argmax.len() != dy.len() || dy.shape().first() != Some(&n) {
+            return Err(NnError::Invalid(
+                "max_pool2d backward: arg-max and dy disagree".into(),
+            ));
+        }
+        let per = dy.len() / (n * c).max(1);
+        let mut dx = vec![0.0f32; n * c * h * w];
+        for pl in 0..n * c {
+            let d = &mut dx[pl * h * w..(pl + 1) * h * w];
+            for o in pl * per..(pl + 1) * per {
+                d[argmax[o] as usize] += dy.data()[o];
+            }
+        }
+        Tensor::new(x_shape, dx)
+    }
+
+    fn upsample_bilinear2x(&self, x: &Tensor) -> Result<Tensor> {
+        let [n, c, h, w] = x.dims4("upsample input")?;
+        let (ty, tx) = (upsample_taps(h), upsample_taps(w));
+        let (ho, wo) = (2 * h, 2 * w);
+        let mut y = vec![0.0f32; n * c * ho * wo];
+        for pl in 0..n * c {
+            let s = &x.data()[pl * h * w..(pl + 1) * h * w];
+            let d = &mut y[pl * ho * wo..(pl + 1) * ho * wo];
+            for (oy, &(y0, y1, wy)) in ty.iter().enumerate() {
+                let (r0, r1) = (&s[y0 * w..(y0 + 1) * w], &s[y1 * w..(y1 + 1) * w]);
+                for (ox, &(x0, x1, wx)) in tx.iter().enumerate() {
+                    let top = (1.0 - wx) * r0[x0] + wx * r0[x1];
+                    let bot = (1.0 - wx) * r1[x0] + wx * r1[x1];
+                    d[oy * wo + ox] = (1.0 - wy) * top + wy * bot;
+                }
+            }
+        }
+        Tensor::new(&[n, c, ho, wo], y)
+    }
+
+    fn upsample_bilinear2x_backward(&self, x_shape: &[usize], dy: &Tensor) -> Result<Tensor> {
+        let (n, c, h, w) = match x_shape {
+            [n, c, h, w] => (*n, *c, *h, *w),
+            _ => {
+                return Err(NnError::Invalid(format!(
+                    "upsample backward: input shape {x_shape:?} is not 4-d"
+                )));
+            }
+        };
+        check_same(&[n, c, 2 * h, 2 * w], dy.shape(), "upsample backward dy")?;
+        let (ty, tx) = (upsample_taps(h), upsample_taps(w));
+        let (ho, wo) = (2 * h, 2 * w);
+        let mut dx = vec![0.0f32; n * c * h * w];
+        for pl in 0..n * c {
+            let g = &dy.data()[pl * ho * wo..(pl + 1) * ho * wo];
+            let d = &mut dx[pl * h * w..(pl + 1) * h * w];
+            for (oy, &(y0, y1, wy)) in ty.iter().enumerate() {
+                for (ox, &(x0, x1, wx)) in tx.iter().enumerate() {
+                    let v = g[oy * wo + ox];
+                    let (top, bot) = ((1.0 - wy) * v, wy * v);
+                    d[y0 * w + x0] += (1.0 - wx) * top;
+                    d[y0 * w + x1] += wx * top;
+                    d[y1 * w + x0] += (1.0 - wx) * bot;
+                    d[y1 * w + x1] += wx * bot;
+                }
+            }
+        }
+        Tensor::new(x_shape, dx)
+    }
+
+    fn add(&self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
+        let mut o = a.clone();
+        o.add_assign(b)?;
+        Ok(o)
+    }
+
+    fn concat_channels(&self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
+        let [n, ca, h, w] = a.dims4("concat a")?;
+        let [nb, cb, hb, wb] = b.dims4("concat b")?;
+        if (n, h, w) != (nb, hb, wb) {
+            return Err(NnError::Shape {
+                what: "concat b (batch and spatial dims)".into(),
+                expected: vec![n, cb, h, w],
+                got: b.shape().to_vec(),
+            });
+        }
+        let (pa, pb) = (ca * h * w, cb * h * w);
+        let mut o = Vec::with_capacity(a.len() + b.len());
+        for i in 0..n {
+            o.extend_from_slice(&a.data()[i * pa..(i + 1) * pa]);
+            o.extend_from_slice(&b.data()[i * pb..(i + 1) * pb]);
+        }
+        Tensor::new(&[n, ca + cb, h, w], o)
+    }
+
+    fn split_channels(&self, x: &Tensor, ca: usize) -> Result<(Tensor, Tensor)> {
+        let [n, c, h, w] = x.dims4("split input")?;
+        if ca > c {
+            return Err(NnError::Invalid(format!(
+                "split_channels: {ca} > {c} channels"
+            )));
+        }
+        let (pa, pb) = (ca * h * w, (c - ca) * h * w);
+        let (mut a, mut b) = (Vec::with_capacity(n * pa), Vec::with_capacity(n * pb));
+        for i in 0..n {
+            let s = &x.data()[i * (pa + pb)..(i + 1) * (pa + pb)];
+            a.extend_from_slice(&s[..pa]);
+            b.extend_from_slice(&s[pa..]);
+        }
+        Ok((
+            Tensor::new(&[n, ca, h, w], a)?,
+            Tensor::new(&[n, c - ca, h, w], b)?,
+        ))
+    }
+
+    fn cross_entropy(
+        &self,
+        logits: &Tensor,
+        target: &Labels,
+        opts: &CeOptions,
+    ) -> Result<(f64, Tensor)> {
+        let sh = logits.shape();
+        if sh.len() < 2 {
+            return Err(NnError::Invalid(format!(
+                "cross_entropy: logits shape {sh:?} needs [N, C, ...]"
+            )));
+        }
+        let (b, c) = (sh[0], sh[1]);
+        let s: usize = sh[2..].iter().product();
+        let mut tshape = vec![b];
+        tshape.extend_from_slice(&sh[2..]);
+        check_same(&tshape, target.shape(), "cross_entropy target")?;
+        if let Some(wt) = &opts.class_weights
+            && wt.len() != c
+        {
+            return Err(NnError::Shape {
+                what: "cross_entropy class weights".into(),
+                expected: vec![c],
+                got: vec![wt.len()],
+            });
+        }
+        let z = logits.data();
+        let mut grad = vec![0.0f32; z.len()];
+        let (mut total, mut wsum) = (0.0f64, 0.0f64);
+        let mut probs = vec![0.0f64; c];
+        // First pass: loss and unnormalised gradient weights.
+        for bi in 0..b {
+            for si in 0..s {
+                let t = target.data()[bi * s + si];
+                if opts.ignore_index == Some(t) {
+                    continue;
+                }
+                if t < 0 || t as usize >= c {
+                    return Err(NnError::Invalid(format!(
+                        "cross_entropy: target {t} at position {} outside 0..{c}",
+                        bi * s + si
+                    )));
+                }
+                let t = t as usize;
+                let at = |ci: usize| (bi * c + ci) * s + si;
+                let mx = (0..c)
+                    .map(|ci| z[at(ci)] as f64)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                let mut se = 0.0f64;
+                for (ci, p) in probs.iter_mut().enumerate() {
+                    *p = (z[at(ci)] as f64 - mx).exp();
+                    se += *p;
+                }
+                let lse = mx + se.ln();
+                let wt = opts.class_weights.as_ref().map_or(1.0, |w| w[t] as f64);
+                total += wt * (lse - z[at(t)] as f64);
+                wsum += wt;
+                for (ci, p) in probs.iter().enumerate() {
+                    let oh = if ci == t { 1.0 } else { 0.0 };
+                    grad[at(ci)] = (wt * (p / se - oh)) as f32;
+                }
+            }
+        }
+        if wsum == 0.0 {
+            return Ok((0.0, Tensor::new(sh, grad)?));
+        }
+        let inv = (1.0 / wsum) as f32;
+        grad.iter_mut().for_each(|g| *g *= inv);
+        Ok((total / wsum, Tensor::new(sh, grad)?))
+    }
+
+    fn adam_update(
+        &self,
+        p: &mut Tensor,
+        g: &Tensor,
+        m: &mut Tensor,
+        v: &mut Tensor,
+        h: AdamStep,
+    ) -> Result<()> {
+        check_same(p.shape(), g.shape(), "adam gradient")?;
+        check_same(p.shape(), m.shape(), "adam first moment")?;
+        check_same(p.shape(), v.shape(), "adam second moment")?;
+        if h.t == 0 {
+            return Err(NnError::Invalid("adam: step number starts at 1".into()));
+        }
+        let (b1, b2) = (h.beta1 as f64, h.beta2 as f64);
+        let bc1 = 1.0 - b1.powi(h.t as i32);
+        let bc2s = (1.0 - b2.powi(h.t as i32)).sqrt();
+        let step = h.lr as f64 / bc1;
+        for (((pv, &gv), mv), vv) in p
+            .data_mut()
+            .iter_mut()
+            .zip(g.data())
+            .zip(m.data_mut())
+            .zip(v.data_mut())
+        {
+            let gd = gv as f64;
+            let mn = b1 * *mv as f64 + (1.0 - b1) * gd;
+            let vn = b2 * *vv as f64 + (1.0 - b2) * gd * gd;
+            *mv = mn as f32;
+            *vv = vn as f32;
+            let denom = vn.sqrt() / bc2s + h.eps as f64;
+            *pv = (*pv as f64 - step * mn / denom) as f32;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::SplitMix64;
+
+    fn randn(shape: &[usize], rng: &mut SplitMix64) -> Tensor {
+        let n = shape.iter().product();
+        Tensor::new(shape, (0..n).map(|_| rng.normal() as f32).collect()).unwrap()
+    }
+
+    fn close(a: &Tensor, b: &Tensor, what: &str) {
+        assert_eq!(a.shape(), b.shape(), "{what}");
+        let s = b.max_abs().max(1.0);
+        for (i, (x, y)) in a.data().iter().zip(b.data()).enumerate() {
+            assert!((x - y).abs() <= 1e-5 * s, "{what}[{i}]: {x} vs {y}");
+        }
+    }
+
+    /// Implicit GEMM and im2col agree on forward, dx, dw and db for several
+    /// kernel sizes and paddings (including padding 0 and asymmetric shapes).
+    #[test]
+    fn implicit_gemm_matches_im2col() {
+        let (a, b) = (
+            CpuBackend::with_conv_algo(ConvAlgo::Im2col),
+            CpuBackend::with_conv_algo(ConvAlgo::Implicit),
+        );
+        let mut rng = SplitMix64::new(42);
+        for (ci, co, h, w, k, p) in [
+            (3, 4, 6, 7, 3, 1),
+            (5, 2, 5, 9, 3, 0),
+            (2, 3, 9, 8, 7, 3),
+            (4, 4, 4, 4, 2, 1),
+            (1, 1, 3, 3, 3, 2),
+        ] {
+            let x = randn(&[2, ci, h, w], &mut rng);
+            let wt = randn(&[co, ci, k, k], &mut rng);
+            let bias = randn(&[co], &mut rng);
+            let cp = ConvParams {
+                stride: 1,
+                padding: p,
+            };
+            let ya = a.conv2d(&x, &wt, Some(&bias), cp).unwrap();
+            let yb = b.conv2d(&x, &wt, Some(&bias), cp).unwrap();
+            close(&yb, &ya, "forward");
+            let dy = randn(ya.shape(), &mut rng);
+            let ga = a.conv2d_backward(&x, &wt, &dy, cp, true, true).unwrap();
+            let gb = b.conv2d_backward(&x, &wt, &dy, cp, true, true).unwrap();
+            close(gb.dx.as_ref().unwrap(), ga.dx.as_ref().unwrap(), "dx");
+            close(&gb.dw, &ga.dw, "dw");
+            close(gb.db.as_ref().unwrap(), ga.db.as_ref().unwrap(), "db");
+        }
+    }
+
+    /// im2col against a direct six-loop convolution.
+    #[test]
+    fn im2col_conv_matches_direct_loops() {
+        let be = CpuBackend::with_conv_algo(ConvAlgo::Im2col);
+        let mut rng = SplitMix64::new(3);
+        for (k, s, p) in [(3, 2, 1), (7, 2, 3), (1, 2, 0), (3, 1, 0)] {
+            let (n, ci, co, h, w) = (2, 3, 2, 9, 8);
+            let x = randn(&[n, ci, h, w], &mut rng);
+            let wt = randn(&[co, ci, k, k], &mut rng);
+            let y = be
+                .conv2d(
+                    &x,
+                    &wt,
+                    None,
+                    ConvParams {
+                        stride: s,
+                        padding: p,
+                    },
+                )
+                .unwrap();
+            let (ho, wo) = ((h + 2 * p - k) / s + 1, (w + 2 * p - k) / s + 1);
+            assert_eq!(y.shape(), &[n, co, ho, wo]);
+            for b in 0..n {
+                for o in 0..co {
+                    for oy in 0..ho {
+                        for ox in 0..wo {
+                            let mut acc = 0.0f64;
+                            for c in 0..ci {
+                                for ky in 0..k {
+                                    for kx in 0..k {
+                                        let (iy, ix) = (
+                                            (oy * s + ky) as isize - p as isize,
+                                            (ox * s + kx) as isize - p as isize,
+                                        );
+                                        if iy >= 0
+                                            && ix >= 0
+                                            && (iy as usize) < h
+                                            && (ix as usize) < w
+                                        {
+                                            acc += x.data()
+                                                [((b * ci + c) * h + iy as usize) * w + ix as usize]
+                                                as f64
+                                                * wt.data()[((o * ci + c) * k + ky) * k + kx]
+                                                    as f64;
+                                        }
+                                    }
+                                }
+                            }
+                            let got = y.data()[((b * co + o) * ho + oy) * wo + ox] as f64;
+                            assert!((got - acc).abs() < 1e-4, "k{k} s{s} p{p}: {got} vs {acc}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn scratch_is_reused_across_calls() {
+        let be = CpuBackend::new();
+        let x = Tensor::full(&[2, 3, 8, 8], 1.0);
+        let w = Tensor::full(&[4, 3, 3, 3], 0.5);
+        let p = ConvParams {
+            stride: 2,
+            padding: 1,
+        };
+        be.conv2d(&x, &w, None, p).unwrap();
+        let after_first = be.scratch_len();
+        assert!(after_first > 0);
+        for _ in 0..3 {
+            be.conv2d(&x, &w, None, p).unwrap();
+            be.conv2d_backward(&x, &w, &Tensor::full(&[2, 4, 4, 4], 1.0), p, false, true)
+                .unwrap();
+        }
+        let steady = be.scratch_len();
+        for _ in 0..3 {
+            be.conv2d(&x, &w, None, p).unwrap();
+            be.conv2d_backward(&x, &w, &Tensor::full(&[2, 4, 4, 4], 1.0), p, false, true)
+                .unwrap();
+        }
+        assert_eq!(
+            be.scratch_len(),
+            steady,
+            "no growth once every shape has been seen"
+        );
+    }
+}

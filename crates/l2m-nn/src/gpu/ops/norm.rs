@@ -1,0 +1,237 @@
+//! Batch normalisation over N, H, W per channel (PyTorch `BatchNorm2d` semantics).
+
+use super::super::shaders::{BN_APPLY, BN_BWD_DX, BN_BWD_REDUCE, BN_STATS};
+use super::super::{DType, GpuContext, GpuError, GpuTensor};
+use super::{WG, expect_dtype, fw, same_shape, shape_err, vector, w};
+
+/// The batch statistics saved by the train-mode forward for the backward pass.
+#[derive(Clone, Debug)]
+pub struct BatchNormStats {
+    /// Per-channel batch mean `[C]`.
+    pub mean: GpuTensor,
+    /// Per-channel **biased** batch variance `[C]` (divided by N·H·W).
+    pub var: GpuTensor,
+}
+
+/// Running statistics to update in place during a train-mode forward:
+/// `mean <- (1 - momentum) mean + momentum μ`,
+/// `var <- (1 - momentum) var + momentum σ²·count/(count - 1)` (unbiased variance).
+#[derive(Clone, Copy, Debug)]
+pub struct RunningStats<'a> {
+    /// `running_mean` `[C]`, updated in place.
+    pub mean: &'a GpuTensor,
+    /// `running_var` `[C]`, updated in place.
+    pub var: &'a GpuTensor,
+    /// The momentum (PyTorch's default is 0.1).
+    pub momentum: f32,
+}
+
+/// Gradients of a train-mode batch norm.
+#[derive(Clone, Debug)]
+pub struct BatchNormGrads {
+    /// dL/dx, shaped like x.
+    pub dx: GpuTensor,
+    /// dL/dgamma (the BN weight) `[C]`.
+    pub dgamma: GpuTensor,
+    /// dL/dbeta (the BN bias) `[C]`.
+    pub dbeta: GpuTensor,
+}
+
+/// `(n, c, inner)` of an `[N, C, ...]` f32 tensor.
+fn dims(op: &'static str, x: &GpuTensor) -> Result<(usize, usize, usize), GpuError> {
+    expect_dtype(op, "x", x, DType::F32)?;
+    if x.shape.len() < 2 {
+        return Err(shape_err(
+            op,
+            format!("`x` must be [N, C, ...] (rank >= 2), got {:?}", x.shape),
+        ));
+    }
+    Ok((x.shape[0], x.shape[1], x.shape[2..].iter().product()))
+}
+
+fn apply(
+    ctx: &GpuContext,
+    x: &GpuTensor,
+    mean: &GpuTensor,
+    var: &GpuTensor,
+    gamma: &GpuTensor,
+    beta: &GpuTensor,
+    eps: f32,
+    batch: &mut super::super::context::Batch<'_>,
+) -> Result<GpuTensor, GpuError> {
+    let (_, c, hw) = dims("batch_norm", x)?;
+    let y = ctx.zeros(&x.shape, DType::F32)?;
+    let len = x.len();
+    if len > 0 {
+        batch.dispatch(
+            &BN_APPLY,
+            "main",
+            &[],
+            &[w(len), w(c), w(hw), fw(eps)],
+            &[
+                &x.buffer,
+                &mean.buffer,
+                &var.buffer,
+                &gamma.buffer,
+                &beta.buffer,
+                &y.buffer,
+            ],
+            ctx.groups_1d(len, WG),
+        )?;
+    }
+    Ok(y)
+}
+
+/// Train-mode batch norm: normalises with the batch mean and biased variance over
+/// N·H·W per channel, `y = gamma (x - μ)/sqrt(σ² + eps) + beta`, updates `running`
+/// when given, and returns the saved statistics.
+///
+/// `x` is `[N, C, ...]`; `gamma`, `beta` (and the running tensors) are `[C]`. Fails
+/// when a channel has fewer than 2 values (the unbiased variance is undefined), as
+/// PyTorch does.
+pub fn batch_norm_train_forward(
+    ctx: &GpuContext,
+    x: &GpuTensor,
+    gamma: &GpuTensor,
+    beta: &GpuTensor,
+    running: Option<RunningStats<'_>>,
+    eps: f32,
+) -> Result<(GpuTensor, BatchNormStats), GpuError> {
+    const OP: &str = "batch_norm_train_forward";
+    let (n, c, hw) = dims(OP, x)?;
+    vector(OP, "gamma", gamma, c)?;
+    vector(OP, "beta", beta, c)?;
+    if let Some(r) = &running {
+        vector(OP, "running.mean", r.mean, c)?;
+        vector(OP, "running.var", r.var, c)?;
+    }
+    if n * hw < 2 {
+        return Err(shape_err(
+            OP,
+            format!(
+                "expected more than 1 value per channel in training, got x {:?}",
+                x.shape
+            ),
+        ));
+    }
+    let mean = ctx.zeros(&[c], DType::F32)?;
+    let var = ctx.zeros(&[c], DType::F32)?;
+    let mut batch = ctx.batch();
+    if c > 0 {
+        // Without running statistics the kernel still binds two vectors, which it
+        // never writes (update_running = 0).
+        let scratch = match running {
+            Some(_) => None,
+            None => Some((ctx.zeros(&[c], DType::F32)?, ctx.zeros(&[c], DType::F32)?)),
+        };
+        let (rm, rv, upd, mom) = match (&running, &scratch) {
+            (Some(r), _) => (&r.mean.buffer, &r.var.buffer, 1, r.momentum),
+            (None, Some((a, b))) => (&a.buffer, &b.buffer, 0, 0.0),
+            (None, None) => unreachable!("scratch exists when running is None"),
+        };
+        batch.dispatch(
+            &BN_STATS,
+            "main",
+            &[],
+            &[w(n), w(c), w(hw), upd, fw(mom), 0, 0, 0],
+            &[&x.buffer, &mean.buffer, &var.buffer, rm, rv],
+            ctx.groups_1d(c * WG as usize, WG),
+        )?;
+    }
+    let y = apply(ctx, x, &mean, &var, gamma, beta, eps, &mut batch)?;
+    batch.submit();
+    Ok((y, BatchNormStats { mean, var }))
+}
+
+/// Eval-mode batch norm: `y = gamma (x - running_mean)/sqrt(running_var + eps) + beta`.
+pub fn batch_norm_eval_forward(
+    ctx: &GpuContext,
+    x: &GpuTensor,
+    gamma: &GpuTensor,
+    beta: &GpuTensor,
+    running_mean: &GpuTensor,
+    running_var: &GpuTensor,
+    eps: f32,
+) -> Result<GpuTensor, GpuError> {
+    const OP: &str = "batch_norm_eval_forward";
+    let (_, c, _) = dims(OP, x)?;
+    vector(OP, "gamma", gamma, c)?;
+    vector(OP, "beta", beta, c)?;
+    vector(OP, "running_mean", running_mean, c)?;
+    vector(OP, "running_var", running_var, c)?;
+    let mut batch = ctx.batch();
+    let y = apply(
+        ctx,
+        x,
+        running_mean,
+        running_var,
+        gamma,
+        beta,
+        eps,
+        &mut batch,
+    )?;
+    batch.submit();
+    Ok(y)
+}
+
+/// Backward of the train-mode batch norm through the batch statistics:
+/// `dbeta = Σ dy`, `dgamma = Σ dy·x̂`,
+/// `dx = gamma/sqrt(σ² + eps) · (dy − dbeta/count − x̂·dgamma/count)`.
+pub fn batch_norm_backward(
+    ctx: &GpuContext,
+    x: &GpuTensor,
+    dy: &GpuTensor,
+    gamma: &GpuTensor,
+    stats: &BatchNormStats,
+    eps: f32,
+) -> Result<BatchNormGrads, GpuError> {
+    const OP: &str = "batch_norm_backward";
+    let (n, c, hw) = dims(OP, x)?;
+    expect_dtype(OP, "dy", dy, DType::F32)?;
+    same_shape(OP, ("x", x), ("dy", dy))?;
+    vector(OP, "gamma", gamma, c)?;
+    vector(OP, "stats.mean", &stats.mean, c)?;
+    vector(OP, "stats.var", &stats.var, c)?;
+    let dgamma = ctx.zeros(&[c], DType::F32)?;
+    let dbeta = ctx.zeros(&[c], DType::F32)?;
+    let dx = ctx.zeros(&x.shape, DType::F32)?;
+    if c == 0 || x.is_empty() {
+        return Ok(BatchNormGrads { dx, dgamma, dbeta });
+    }
+    let mut batch = ctx.batch();
+    batch.dispatch(
+        &BN_BWD_REDUCE,
+        "main",
+        &[],
+        &[w(n), w(c), w(hw), fw(eps)],
+        &[
+            &x.buffer,
+            &dy.buffer,
+            &stats.mean.buffer,
+            &stats.var.buffer,
+            &dgamma.buffer,
+            &dbeta.buffer,
+        ],
+        ctx.groups_1d(c * WG as usize, WG),
+    )?;
+    let len = x.len();
+    batch.dispatch(
+        &BN_BWD_DX,
+        "main",
+        &[],
+        &[w(len), w(c), w(hw), fw(eps), fw((n * hw) as f32), 0, 0, 0],
+        &[
+            &x.buffer,
+            &dy.buffer,
+            &stats.mean.buffer,
+            &stats.var.buffer,
+            &gamma.buffer,
+            &dgamma.buffer,
+            &dbeta.buffer,
+            &dx.buffer,
+        ],
+        ctx.groups_1d(len, WG),
+    )?;
+    batch.submit();
+    Ok(BatchNormGrads { dx, dgamma, dbeta })
+}

@@ -1,0 +1,252 @@
+//! Named parameters and buffers (a PyTorch-style state dict) and safetensors
+//! checkpoints with exactly those names.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use safetensors::SafeTensors;
+use safetensors::tensor::{Dtype, TensorView};
+
+use crate::error::{NnError, Result};
+use crate::tensor::{Labels, Tensor};
+
+/// Whether an entry is trained by the optimiser or is a BN running statistic.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ParamKind {
+    /// Conv weight/bias, BN weight/bias.
+    Trainable,
+    /// BN `running_mean` / `running_var`.
+    Buffer,
+}
+
+/// A state dict: every parameter and buffer of a model by its PyTorch name.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ParamStore {
+    entries: BTreeMap<String, (Tensor, ParamKind)>,
+}
+
+impl ParamStore {
+    /// Empty store.
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Inserts (or replaces) an entry.
+    pub fn insert(&mut self, name: impl Into<String>, t: Tensor, kind: ParamKind) {
+        self.entries.insert(name.into(), (t, kind));
+    }
+    /// The tensor named `name`.
+    pub fn get(&self, name: &str) -> Result<&Tensor> {
+        self.entries
+            .get(name)
+            .map(|e| &e.0)
+            .ok_or_else(|| NnError::Invalid(format!("no parameter named `{name}`")))
+    }
+    /// Mutable access to the tensor named `name`.
+    pub fn get_mut(&mut self, name: &str) -> Result<&mut Tensor> {
+        self.entries
+            .get_mut(name)
+            .map(|e| &mut e.0)
+            .ok_or_else(|| NnError::Invalid(format!("no parameter named `{name}`")))
+    }
+    /// Kind of the entry `name`, if present.
+    pub fn kind(&self, name: &str) -> Option<ParamKind> {
+        self.entries.get(name).map(|e| e.1)
+    }
+    /// All entries in name order.
+    pub fn iter(&self) -> impl Iterator<Item = (&str, &Tensor, ParamKind)> {
+        self.entries
+            .iter()
+            .map(|(k, (t, kind))| (k.as_str(), t, *kind))
+    }
+    /// Names of the trainable entries.
+    pub fn trainable_names(&self) -> Vec<String> {
+        self.iter()
+            .filter(|e| e.2 == ParamKind::Trainable)
+            .map(|e| e.0.to_string())
+            .collect()
+    }
+    /// Number of entries.
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+    /// (tensor count, value count) of the entries of `kind`.
+    pub fn count(&self, kind: ParamKind) -> (usize, usize) {
+        self.iter()
+            .filter(|e| e.2 == kind)
+            .fold((0, 0), |(n, v), e| (n + 1, v + e.1.len()))
+    }
+
+    /// Replaces every entry's value with the tensor of the same name read
+    /// through `lookup` (name → tensor). Checks every name (a missing one is
+    /// reported first), then every shape, and changes nothing on error. With `strict`, names that `extra` lists
+    /// but the model lacks are reported too.
+    pub fn assign_from(
+        &mut self,
+        file: &str,
+        lookup: impl Fn(&str) -> Option<Tensor>,
+        extra: &[String],
+        strict: bool,
+    ) -> Result<()> {
+        let mut found = Vec::with_capacity(self.entries.len());
+        for (name, (t, _)) in &self.entries {
+            let Some(v) = lookup(name) else {
+                return Err(NnError::MissingTensor {
+                    file: file.into(),
+                    name: name.clone(),
+                    expected: t.shape().to_vec(),
+                });
+            };
+            found.push((name, t, v));
+        }
+        let mut staged = Vec::with_capacity(found.len());
+        for (name, t, v) in found {
+            if v.shape() != t.shape() {
+                return Err(NnError::WrongShape {
+                    file: file.into(),
+                    name: name.clone(),
+                    expected: t.shape().to_vec(),
+                    got: v.shape().to_vec(),
+                });
+            }
+            staged.push((name.clone(), v));
+        }
+        if strict
+            && let Some(x) = extra
+                .iter()
+                .find(|n| !self.entries.contains_key(n.as_str()))
+        {
+            return Err(NnError::UnexpectedTensor {
+                file: file.into(),
+                name: x.clone(),
+            });
+        }
+        for (name, v) in staged {
+            self.entries.get_mut(&name).expect("checked").0 = v;
+        }
+        Ok(())
+    }
+
+    /// Writes every entry as an F32 tensor under its name.
+    pub fn save_safetensors(
+        &self,
+        path: &Path,
+        metadata: Option<BTreeMap<String, String>>,
+    ) -> Result<()> {
+        let map: BTreeMap<String, Tensor> = self
+            .iter()
+            .map(|(k, t, _)| (k.to_string(), t.clone()))
+            .collect();
+        write_safetensors(path, &map, metadata)
+    }
+
+    /// Loads every entry from a safetensors checkpoint written with these
+    /// names (ours or PyTorch's `state_dict`, `num_batches_tracked` ignored).
+    /// Every name and shape is checked; a missing, misshapen, or (with
+    /// `strict`) unknown tensor is a typed error naming it.
+    pub fn load_safetensors(&mut self, path: &Path, strict: bool) -> Result<()> {
+        let bytes = read_file(path)?;
+        let file = path.display().to_string();
+        let st = SafeTensors::deserialize(&bytes).map_err(|e| st_err(&file, e))?;
+        let names: Vec<String> = st
+            .names()
+            .into_iter()
+            .filter(|n| !n.ends_with("num_batches_tracked"))
+            .cloned()
+            .collect();
+        let mut found = BTreeMap::new();
+        for name in self.entries.keys() {
+            if let Ok(v) = st.tensor(name) {
+                found.insert(name.clone(), view_to_tensor(&file, name, &v)?);
+            }
+        }
+        self.assign_from(&file, |name| found.get(name).cloned(), &names, strict)
+    }
+}
+
+pub(crate) fn st_err(path: &str, e: impl std::fmt::Display) -> NnError {
+    NnError::Safetensors {
+        path: path.into(),
+        message: e.to_string(),
+    }
+}
+
+pub(crate) fn read_file(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|source| NnError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// Converts an F32 or F64 view into a tensor.
+pub(crate) fn view_to_tensor(file: &str, name: &str, v: &TensorView<'_>) -> Result<Tensor> {
+    let d = v.data();
+    let data: Vec<f32> = match v.dtype() {
+        Dtype::F32 => d
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect(),
+        Dtype::F64 => d
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
+            .collect(),
+        other => {
+            return Err(NnError::WrongDtype {
+                file: file.into(),
+                name: name.into(),
+                dtype: format!("{other:?}"),
+                expected: "F32 or F64".into(),
+            });
+        }
+    };
+    Tensor::new(v.shape(), data)
+}
+
+/// Converts an I64 view into labels.
+pub(crate) fn view_to_labels(file: &str, name: &str, v: &TensorView<'_>) -> Result<Labels> {
+    if v.dtype() != Dtype::I64 {
+        return Err(NnError::WrongDtype {
+            file: file.into(),
+            name: name.into(),
+            dtype: format!("{:?}", v.dtype()),
+            expected: "I64".into(),
+        });
+    }
+    let data = v
+        .data()
+        .chunks_exact(8)
+        .map(|c| i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+        .collect();
+    Labels::new(v.shape(), data)
+}
+
+/// Writes named f32 tensors to a safetensors file.
+pub fn write_safetensors(
+    path: &Path,
+    tensors: &BTreeMap<String, Tensor>,
+    metadata: Option<BTreeMap<String, String>>,
+) -> Result<()> {
+    let file = path.display().to_string();
+    let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = tensors
+        .iter()
+        .map(|(k, t)| {
+            (
+                k.clone(),
+                t.data().iter().flat_map(|v| v.to_le_bytes()).collect(),
+                t.shape().to_vec(),
+            )
+        })
+        .collect();
+    let views = bytes
+        .iter()
+        .map(|(k, b, s)| TensorView::new(Dtype::F32, s.clone(), b).map(|v| (k.clone(), v)))
+        .collect::<std::result::Result<Vec<_>, _>>()
+        .map_err(|e| st_err(&file, e))?;
+    let meta: Option<std::collections::HashMap<String, String>> =
+        metadata.map(|m| m.into_iter().collect());
+    let out = safetensors::serialize(views, &meta).map_err(|e| st_err(&file, e))?;
+    std::fs::write(path, out).map_err(|source| NnError::Io { path: file, source })
+}

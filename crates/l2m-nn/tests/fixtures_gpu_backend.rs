@@ -1,0 +1,91 @@
+//! The shared PyTorch fixtures through `conformance::run_fixture` on the
+//! wgpu backend (`Device::Gpu`, the `Backend` trait over the WGSL kernels),
+//! with the README's tolerances. Lavapipe is slow, so the models run only the
+//! small hierarchical and block fixtures.
+//!
+//! Without an adapter the tests print `SKIPPED: no GPU adapter` and pass,
+//! and FAIL when `L2M_REQUIRE_GPU_ADAPTER=1` (as the kernel tests do).
+
+use std::path::PathBuf;
+
+use l2m_nn::Device;
+use l2m_nn::conformance::run_fixture;
+use l2m_nn::gpu_backend::GpuBackend;
+
+fn fixtures_dir() -> PathBuf {
+    let dir = std::env::var_os("L2M_FIXTURES_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../../shared/fixtures"
+            ))
+        });
+    assert!(
+        dir.is_dir(),
+        "fixture folder {} not found (set L2M_FIXTURES_DIR)",
+        dir.display()
+    );
+    dir
+}
+
+fn adapter() -> bool {
+    match GpuBackend::new() {
+        Ok(_) => true,
+        Err(e) => {
+            if std::env::var("L2M_REQUIRE_GPU_ADAPTER").as_deref() == Ok("1") {
+                panic!("L2M_REQUIRE_GPU_ADAPTER=1 but no GPU adapter: {e}");
+            }
+            eprintln!("no GPU adapter ({e})\nSKIPPED: no GPU adapter");
+            false
+        }
+    }
+}
+
+fn run(names: &[String]) {
+    let tmp = std::env::temp_dir().join(format!(
+        "l2m-nn-gpu-conf-{}-{}",
+        std::process::id(),
+        names.len()
+    ));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let mut failed = Vec::new();
+    for n in names {
+        let f = fixtures_dir().join(n);
+        let t0 = std::time::Instant::now();
+        let r = run_fixture(&f, &tmp.join(n), Device::Gpu).unwrap_or_else(|e| panic!("{n}: {e}"));
+        println!("{} [{:.1}s]", r.summary(), t0.elapsed().as_secs_f64());
+        if !r.passed() {
+            failed.push(r.summary());
+        }
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    assert!(
+        failed.is_empty(),
+        "fixtures failing on the GPU backend:\n{}",
+        failed.join("\n")
+    );
+}
+
+#[test]
+fn gpu_backend_op_fixtures_pass() {
+    if !adapter() {
+        return;
+    }
+    let mut names: Vec<String> = std::fs::read_dir(fixtures_dir())
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().into_string().ok())
+        .filter(|n| n.starts_with("op_") && n.ends_with(".safetensors"))
+        .collect();
+    names.sort();
+    assert!(!names.is_empty(), "no op fixtures");
+    run(&names);
+}
+
+#[test]
+fn gpu_backend_model_fixture_passes() {
+    if !adapter() {
+        return;
+    }
+    run(&["model_resnet_unet_block_w0.25_in3_out3_b2_64x64.safetensors".to_string()]);
+}

@@ -1,0 +1,370 @@
+//! Model construction (parameter counts against the fixtures README §5.7),
+//! checkpoints (round trip and typed errors), and hand-computed op values.
+
+use std::sync::Arc;
+
+use l2m_nn::backend::{Backend, CeOptions, PoolParams};
+use l2m_nn::conformance::{Fixture, compare};
+use l2m_nn::cpu::CpuBackend;
+use l2m_nn::model::{Architecture, Model, ModelConfig};
+use l2m_nn::optim::{Adam, AdamConfig};
+use l2m_nn::params::ParamKind;
+use l2m_nn::{Labels, NnError, Tensor};
+
+fn cpu() -> Arc<dyn Backend> {
+    Arc::new(CpuBackend::new())
+}
+
+fn counts(arch: Architecture, width: f64) -> ((usize, usize), (usize, usize)) {
+    let m = Model::new(ModelConfig { arch, width }, 1, cpu()).unwrap();
+    (
+        m.params().count(ParamKind::Trainable),
+        m.params().count(ParamKind::Buffer),
+    )
+}
+
+#[test]
+fn parameter_counts_match_the_reference_table() {
+    let block = Architecture::ResnetUnetBlock { n_in: 3, n_out: 3 };
+    let seg = Architecture::ResnetUnet { n_in: 3, n_out: 27 };
+    let hier = Architecture::Hierarchical {
+        n_occ: 3,
+        n_sem: 27,
+    };
+    assert_eq!(counts(block, 1.0), ((87, 5_016_963), (50, 7_168)));
+    assert_eq!(counts(block, 0.25), ((87, 317_283), (50, 1_792)));
+    assert_eq!(counts(hier, 0.25), ((178, 635_932), (102, 3_586)));
+    assert_eq!(counts(seg, 1.0), ((110, 17_806_235), (64, 14_336)));
+    assert_eq!(counts(seg, 0.25), ((110, 1_118_459), (64, 3_584)));
+}
+
+#[test]
+fn init_is_deterministic_per_seed() {
+    let cfg = ModelConfig {
+        arch: Architecture::ResnetUnetBlock { n_in: 3, n_out: 3 },
+        width: 0.125,
+    };
+    let a = Model::new(cfg, 7, cpu()).unwrap();
+    let b = Model::new(cfg, 7, cpu()).unwrap();
+    let c = Model::new(cfg, 8, cpu()).unwrap();
+    assert_eq!(a.params(), b.params());
+    assert_ne!(a.params(), c.params());
+}
+
+#[test]
+fn checkpoint_round_trip_and_typed_errors() {
+    let dir = std::env::temp_dir().join(format!("l2m-nn-ckpt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = ModelConfig {
+        arch: Architecture::ResnetUnetBlock { n_in: 3, n_out: 3 },
+        width: 0.125,
+    };
+    let a = Model::new(cfg, 1, cpu()).unwrap();
+    let path = dir.join("a.safetensors");
+    a.save(&path).unwrap();
+    let mut b = Model::new(cfg, 2, cpu()).unwrap();
+    b.load(&path, true).unwrap();
+    assert_eq!(a.params(), b.params());
+
+    // A model of another width: wrong shape, named.
+    let mut wide = Model::new(ModelConfig { width: 0.25, ..cfg }, 1, cpu()).unwrap();
+    let before = wide.params().clone();
+    match wide.load(&path, true) {
+        Err(NnError::WrongShape {
+            name,
+            expected,
+            got,
+            ..
+        }) => {
+            assert!(expected != got, "{name}");
+        }
+        other => panic!("expected WrongShape, got {other:?}"),
+    }
+    assert_eq!(wide.params(), &before, "a failed load changes nothing");
+
+    // A model with more tensors (n_in differs only in shapes; use the segmenter): missing tensor named.
+    let mut seg = Model::new(
+        ModelConfig {
+            arch: Architecture::ResnetUnet { n_in: 3, n_out: 3 },
+            width: 0.125,
+        },
+        1,
+        cpu(),
+    )
+    .unwrap();
+    match seg.load(&path, false) {
+        Err(NnError::MissingTensor { name, .. }) => assert!(
+            name.starts_with("conv_up3") || name.starts_with("layer4"),
+            "{name}"
+        ),
+        other => panic!("expected MissingTensor, got {other:?}"),
+    }
+    // Strict load of a checkpoint with an extra tensor.
+    let mut extra = a.params().clone();
+    extra.insert("bogus.weight", Tensor::zeros(&[1]), ParamKind::Trainable);
+    let p2 = dir.join("extra.safetensors");
+    extra.save_safetensors(&p2, None).unwrap();
+    match b.load(&p2, true) {
+        Err(NnError::UnexpectedTensor { name, .. }) => assert_eq!(name, "bogus.weight"),
+        other => panic!("expected UnexpectedTensor, got {other:?}"),
+    }
+    b.load(&p2, false).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn cross_entropy_hand_values() {
+    let be = CpuBackend::new();
+    // Two positions, two classes: z = (0, 0) → ln 2; z = (ln 3, 0), target 1 → ln 4.
+    let z = Tensor::new(&[2, 2], vec![0.0, 0.0, 3f32.ln(), 0.0]).unwrap();
+    let t = Labels::new(&[2], vec![0, 1]).unwrap();
+    let (l, g) = be.cross_entropy(&z, &t, &CeOptions::default()).unwrap();
+    assert!((l - (2f64.ln() + 4f64.ln()) / 2.0).abs() < 1e-6);
+    let want = [(0.5 - 1.0) / 2.0, 0.5 / 2.0, 0.75 / 2.0, (0.25 - 1.0) / 2.0];
+    for (a, b) in g.data().iter().zip(want) {
+        assert!((*a as f64 - b).abs() < 1e-6, "{a} vs {b}");
+    }
+    // Weights (1, 3): (1·ln2 + 3·ln4) / 4; ignoring target 1 leaves ln 2.
+    let w = CeOptions {
+        class_weights: Some(vec![1.0, 3.0]),
+        ignore_index: None,
+    };
+    let (lw, _) = be.cross_entropy(&z, &t, &w).unwrap();
+    assert!((lw - (2f64.ln() + 3.0 * 4f64.ln()) / 4.0).abs() < 1e-6);
+    let ig = CeOptions {
+        class_weights: None,
+        ignore_index: Some(1),
+    };
+    let (li, gi) = be.cross_entropy(&z, &t, &ig).unwrap();
+    assert!((li - 2f64.ln()).abs() < 1e-6);
+    assert_eq!(&gi.data()[2..], &[0.0, 0.0]);
+    // Large logits stay finite.
+    let zl = Tensor::new(&[1, 2], vec![1000.0, -1000.0]).unwrap();
+    let (ll, _) = be
+        .cross_entropy(
+            &zl,
+            &Labels::new(&[1], vec![1]).unwrap(),
+            &CeOptions::default(),
+        )
+        .unwrap();
+    assert!((ll - 2000.0).abs() < 1e-3);
+    // Out-of-range targets are an error.
+    assert!(
+        be.cross_entropy(
+            &z,
+            &Labels::new(&[2], vec![0, 2]).unwrap(),
+            &CeOptions::default()
+        )
+        .is_err()
+    );
+}
+
+#[test]
+fn max_pool_takes_the_first_maximum_and_pads_with_minus_infinity() {
+    let be = CpuBackend::new();
+    // 1×1×2×2 of equal negative values: each 3×3/2/1 window sees the whole input.
+    let x = Tensor::new(&[1, 1, 2, 2], vec![-1.0, -1.0, -1.0, -1.0]).unwrap();
+    let (y, idx) = be
+        .max_pool2d(
+            &x,
+            PoolParams {
+                kernel: 3,
+                stride: 2,
+                padding: 1,
+            },
+        )
+        .unwrap();
+    assert_eq!(y.shape(), &[1, 1, 1, 1]);
+    assert_eq!(y.data(), &[-1.0]);
+    assert_eq!(idx, vec![0]);
+    let dx = be
+        .max_pool2d_backward(
+            x.shape(),
+            &idx,
+            &Tensor::full(&[1, 1, 1, 1], 2.0),
+            PoolParams {
+                kernel: 3,
+                stride: 2,
+                padding: 1,
+            },
+        )
+        .unwrap();
+    assert_eq!(dx.data(), &[2.0, 0.0, 0.0, 0.0]);
+}
+
+#[test]
+fn upsample_align_corners_hand_values() {
+    let be = CpuBackend::new();
+    // Length 2 → 4 reads u = i/3: 0, 1/3, 2/3, 1.
+    let x = Tensor::new(&[1, 1, 1, 2], vec![0.0, 3.0]).unwrap();
+    let y = be.upsample_bilinear2x(&x).unwrap();
+    assert_eq!(y.shape(), &[1, 1, 2, 4]);
+    let want = [0.0, 1.0, 2.0, 3.0];
+    for (a, b) in y.data()[..4].iter().zip(want) {
+        assert!((a - b).abs() < 1e-6);
+    }
+    assert_eq!(&y.data()[..4], &y.data()[4..]);
+}
+
+#[test]
+fn adam_first_step_is_lr_sign_and_decay_scales_lr() {
+    let be = CpuBackend::new();
+    let mut params = l2m_nn::params::ParamStore::new();
+    params.insert(
+        "p",
+        Tensor::new(&[3], vec![1.0, 1.0, 1.0]).unwrap(),
+        ParamKind::Trainable,
+    );
+    let mut opt = Adam::new(AdamConfig::default());
+    let mut g = std::collections::BTreeMap::new();
+    g.insert(
+        "p".to_string(),
+        Tensor::new(&[3], vec![0.5, -2.0, 0.0]).unwrap(),
+    );
+    opt.step(&be, &mut params, &g).unwrap();
+    let p = params.get("p").unwrap().data().to_vec();
+    assert!((p[0] - (1.0 - 2e-4)).abs() < 1e-7);
+    assert!((p[1] - (1.0 + 2e-4)).abs() < 1e-7);
+    assert_eq!(p[2], 1.0);
+    opt.decay_lr();
+    assert!((opt.lr() - 2e-4 * 0.99).abs() < 1e-12);
+    // Buffers are not trainable.
+    params.insert("b", Tensor::zeros(&[1]), ParamKind::Buffer);
+    let mut gb = std::collections::BTreeMap::new();
+    gb.insert("b".to_string(), Tensor::zeros(&[1]));
+    assert!(opt.step(&be, &mut params, &gb).is_err());
+}
+
+#[test]
+fn comparison_flags_a_perturbed_key() {
+    let path = std::env::var_os("L2M_FIXTURES_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/fixtures").into())
+        .join("op_conv2d_k3_s1_p1_bias.safetensors");
+    assert!(
+        path.is_file(),
+        "fixture {} not found (set L2M_FIXTURES_DIR)",
+        path.display()
+    );
+    let fx = Fixture::load(&path).unwrap();
+    let mut cand: std::collections::BTreeMap<String, Tensor> = fx
+        .expected_keys()
+        .into_iter()
+        .map(|k| (k.clone(), fx.tensors[&k].clone()))
+        .collect();
+    assert!(
+        compare(&fx, &cand).unwrap().passed(),
+        "the fixture's own values pass"
+    );
+    // A 1e-2 relative error in one element of out.y fails; so does a missing key.
+    let y = cand.get_mut("out.y").unwrap();
+    y.data_mut()[3] *= 1.01;
+    y.data_mut()[3] += 1e-2;
+    let r = compare(&fx, &cand).unwrap();
+    assert_eq!(
+        r.failures()
+            .iter()
+            .map(|k| k.key.as_str())
+            .collect::<Vec<_>>(),
+        vec!["out.y"]
+    );
+    cand.remove("grad.bias");
+    let r = compare(&fx, &cand).unwrap();
+    assert_eq!(r.failures().len(), 2);
+}
+
+#[test]
+fn train_step_updates_parameters_and_buffers_predict_changes_nothing() {
+    let cfg = ModelConfig {
+        arch: Architecture::Hierarchical {
+            n_occ: 3,
+            n_sem: 27,
+        },
+        width: 0.0625,
+    };
+    let mut m = Model::new(cfg, 3, cpu()).unwrap();
+    let mut rng = l2m_nn::rng::SplitMix64::new(4);
+    let mut rand = |shape: &[usize]| {
+        let n: usize = shape.iter().product();
+        Tensor::new(shape, (0..n).map(|_| rng.uniform() as f32).collect()).unwrap()
+    };
+    let (occ, segm) = (rand(&[2, 3, 16, 16]), rand(&[2, 27, 16, 16]));
+    let before = m.params().clone();
+    let probs = m.predict_probs(&[occ.clone(), segm.clone()]).unwrap();
+    assert_eq!(
+        m.params(),
+        &before,
+        "eval-mode forward leaves buffers alone"
+    );
+    assert_eq!(probs[0].shape(), &[2, 3, 16, 16]);
+    assert_eq!(probs[1].shape(), &[2, 27, 16, 16]);
+    let s: f32 = (0..27).map(|c| probs[1].data()[c * 256]).sum();
+    assert!((s - 1.0).abs() < 1e-5);
+    let y_occ = Labels::new(&[2, 16, 16], vec![1; 512]).unwrap();
+    let y_sem = Labels::new(&[2, 16, 16], vec![5; 512]).unwrap();
+    let mut opt = Adam::new(AdamConfig::default());
+    let l0 = m
+        .train_step(
+            &[occ.clone(), segm.clone()],
+            &[y_occ.clone(), y_sem.clone()],
+            &CeOptions::default(),
+            &mut opt,
+        )
+        .unwrap();
+    assert!(l0.is_finite() && l0 > 0.0);
+    let changed = |kind: ParamKind| {
+        m.params()
+            .iter()
+            .filter(|e| e.2 == kind)
+            .filter(|(n, t, _)| before.get(n).unwrap() != *t)
+            .count()
+    };
+    assert_eq!(
+        changed(ParamKind::Buffer),
+        102,
+        "every running statistic moves in train mode"
+    );
+    assert!(changed(ParamKind::Trainable) > 170);
+    // Constant targets are easy: the loss falls within a few steps.
+    let mut last = l0;
+    for _ in 0..5 {
+        last = m
+            .train_step(
+                &[occ.clone(), segm.clone()],
+                &[y_occ.clone(), y_sem.clone()],
+                &CeOptions::default(),
+                &mut opt,
+            )
+            .unwrap();
+    }
+    assert!(last < l0, "loss {l0} -> {last}");
+    // Checkpoint round trip through from_checkpoint.
+    let p = std::env::temp_dir().join(format!("l2m-nn-hier-{}.safetensors", std::process::id()));
+    m.save(&p).unwrap();
+    let m2 = Model::from_checkpoint(cfg, &p, cpu()).unwrap();
+    assert_eq!(m2.params(), m.params());
+    let _ = std::fs::remove_file(&p);
+}
+
+#[test]
+fn adam_weight_decay_is_added_to_the_gradient() {
+    // torch.optim.Adam(weight_decay=0.1): g' = g + 0.1·p, so a zero gradient
+    // on p = 1 still moves p by lr·g'/(|g'| + eps) ≈ lr after one step.
+    let be = CpuBackend::new();
+    let mut params = l2m_nn::params::ParamStore::new();
+    params.insert(
+        "p",
+        Tensor::new(&[2], vec![1.0, -2.0]).unwrap(),
+        ParamKind::Trainable,
+    );
+    let mut opt = Adam::new(AdamConfig {
+        weight_decay: 0.1,
+        ..AdamConfig::default()
+    });
+    let mut g = std::collections::BTreeMap::new();
+    g.insert("p".to_string(), Tensor::zeros(&[2]));
+    opt.step(&be, &mut params, &g).unwrap();
+    let p = params.get("p").unwrap().data().to_vec();
+    assert!((p[0] - (1.0 - 2e-4)).abs() < 1e-7, "{}", p[0]);
+    assert!((p[1] - (-2.0 + 2e-4)).abs() < 1e-7, "{}", p[1]);
+}
