@@ -10,6 +10,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 
+mod tidy;
+
 const HELP: &str = "\
 cargo xtask <command> [args...]
 

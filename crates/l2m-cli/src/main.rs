@@ -29,8 +29,20 @@ enum Command {
     Episodes(cmd::episodes::Args),
     /// Render an episode's observations and top-down map.
     Render(cmd::render::Args),
+    /// Run a PyTorch fixture through our kernels and compare.
+    NnConformance(cmd::nn_conformance::Args),
     /// Print the class vocabularies.
     Classes(cmd::classes::Args),
+    /// Run a classical ObjectNav baseline (random walk, frontier) over episodes.
+    Eval(cmd::eval::Args),
+    /// Map-quality evaluation of the projection baselines (Acc / IoU / F1).
+    MapEval(cmd::map_eval::Args),
+    /// Collect offline map-predictor training data (MCAP) along shortest paths.
+    Collect(cmd::collect::Args),
+    /// Train the image segmenter on a collected dataset.
+    TrainSegmenter(cmd::train::SegmenterArgs),
+    /// Train ensemble members of the map predictor (`--member k` or all).
+    Train(cmd::train::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -39,6 +51,12 @@ fn main() -> anyhow::Result<()> {
         Command::Scenes(a) => a.run(),
         Command::Episodes(a) => a.run(),
         Command::Render(a) => a.run(),
+        Command::NnConformance(a) => a.run(),
         Command::Classes(a) => a.run(),
+        Command::Eval(a) => a.run(),
+        Command::MapEval(a) => a.run(),
+        Command::Collect(a) => a.run(),
+        Command::TrainSegmenter(a) => a.run(),
+        Command::Train(a) => a.run(),
     }
 }

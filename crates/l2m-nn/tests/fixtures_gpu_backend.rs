@@ -1,7 +1,7 @@
 //! The shared PyTorch fixtures through `conformance::run_fixture` on the
 //! wgpu backend (`Device::Gpu`, the `Backend` trait over the WGSL kernels),
-//! with the README's tolerances. Lavapipe is slow, so the models run only the
-//! small hierarchical and block fixtures.
+//! with the README's tolerances: every op fixture and the w = 0.25 block
+//! model. The other model fixtures run in `fixtures_gpu_models.rs`.
 //!
 //! Without an adapter the tests print `SKIPPED: no GPU adapter` and pass,
 //! and FAIL when `L2M_REQUIRE_GPU_ADAPTER=1` (as the kernel tests do).

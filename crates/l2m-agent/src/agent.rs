@@ -1,0 +1,752 @@
+//! The modular agent: one step of reference section 5.6 with a classical
+//! goal policy and the grid planner.
+
+use std::time::Instant;
+
+use l2m_core::classes::NUM_SEMANTIC;
+use l2m_core::grid::GLOBAL_SIZE;
+use l2m_core::{
+    Action, CameraIntrinsics, EgoGrid, GoalCategory, Observation, Pose2, Rng, SemanticClass,
+    StepOutcome, wrap_angle,
+};
+use l2m_map::{GlobalMap, MapConfig, MapFrame, Window, ego_to_global};
+use l2m_policy::{
+    Frontier, FrontierConfig, GoalPolicy, GoalScheduler, GridPlanner, LocalPolicy, MapView,
+    NavStats, Navigator, PlannerConfig, RandomActions, RandomWalk, StopRule,
+};
+use l2m_projection::{ProjectionParams, occupancy_crop};
+use l2m_runner::Agent;
+
+use crate::error::AgentError;
+use crate::oracle::{ArcOracle, SharedGtPath};
+use crate::source::{SemanticInput, SemanticSource, SensorProjection};
+
+/// Which goal policy picks the long-term goal.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum GoalKind {
+    /// Uniformly random reachable-looking cells near the agent ([`RandomWalk`]).
+    RandomWalk,
+    /// The nearest reachable frontier, or the nearest detected target ([`Frontier`]).
+    #[default]
+    Frontier,
+}
+
+/// Which local policy turns the goal into actions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum LocalKind {
+    /// The SemExp / PONI grid planner on the agent's own occupancy map.
+    #[default]
+    Planner,
+    /// Uniformly random FORWARD / LEFT / RIGHT (the paper's random walk).
+    RandomActions,
+    /// The true shortest path to the goal (the GtPath ablation; needs an oracle).
+    GtPath,
+}
+
+/// How the per-frame semantic evidence becomes the agent's semantic map.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum SemanticMode {
+    /// Bayes-accumulated over all steps in the global map ("Multi-view Sem.
+    /// Sensor Proj.", the reference's registration of section 5.3).
+    #[default]
+    MultiView,
+    /// Only the current frame: each step the semantic layer is reset to
+    /// uniform and the frame registered into it ("Sem. Sensor Proj.").
+    SingleView,
+}
+
+/// Which cells the goal policy treats as explored (known), i.e. what the
+/// frontier is the border of.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum ExploredMask {
+    /// The map's explored mask, `max_k P_k > 0.5` (reference section 6.2).
+    Reference,
+    /// The reference mask, plus cells whose occupancy argmax is not void
+    /// (depth saw them; a wall-base cell with as many occupied as free
+    /// points never passes `0.5`), plus every cell within `swept_radius_m`
+    /// of a position the agent has stood at. The camera cannot see the floor
+    /// closer than `camera_height / tan(vfov / 2)` (1.25 m for the reference
+    /// camera), so without the swept disk the strip the agent walks over and
+    /// turns in stays unknown and its border stays a frontier forever (the
+    /// agent shuttles between frontier cells it cannot resolve).
+    #[default]
+    ObservedOrSwept,
+}
+
+/// Settings of a [`SensorMapAgent`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapAgentConfig {
+    /// Goal policy.
+    pub goal: GoalKind,
+    /// Local policy.
+    pub local: LocalKind,
+    /// Semantic accumulation.
+    pub semantic_mode: SemanticMode,
+    /// The stop decision over the agent's semantic map (`None`: never stop
+    /// on its own, e.g. when only OracleStop should end episodes).
+    pub stop: Option<StopRule>,
+    /// Grid planner settings.
+    pub planner: PlannerConfig,
+    /// Frontier settings.
+    pub frontier: FrontierConfig,
+    /// Radius of random-walk goals, metres.
+    pub random_walk_radius_m: f32,
+    /// Steps between goal selections (20).
+    pub replan_interval: usize,
+    /// Re-select when the agent is within this of its goal, metres (0.2).
+    pub replan_near_m: f32,
+    /// The global map.
+    pub map: MapConfig,
+    /// Depth point filters and obstacle height of the map's occupancy `P`
+    /// (the reference's: points below 2.25 m, occupied above 0.25 m). `P`
+    /// is what a learned predictor gets as input.
+    pub projection: ProjectionParams,
+    /// The height band of a second, navigation-only occupancy map that the
+    /// planner and the frontier read (`None`: they read `P`). By default
+    /// points above the agent's height (1.5 m) are dropped, the SemExp
+    /// recipe of obstacles between 0.25 m and the agent's height: with the
+    /// reference's 2.25 m band every lintel above a door (2.1 m in our
+    /// houses) is an obstacle and closes the door in the map.
+    pub navigation: Option<ProjectionParams>,
+    /// Grid of the single-frame occupancy projection: the reference's
+    /// full-size 384 x 384 grid (only its informative part is registered).
+    pub occupancy_grid: EgoGrid,
+    /// The explored mask handed to the goal policy.
+    pub explored: ExploredMask,
+    /// Radius of the disk around each visited position counted as explored
+    /// by [`ExploredMask::ObservedOrSwept`], metres (1.25: the floor blind
+    /// zone of the reference camera).
+    pub swept_radius_m: f32,
+}
+
+impl Default for MapAgentConfig {
+    fn default() -> Self {
+        Self {
+            goal: GoalKind::Frontier,
+            local: LocalKind::Planner,
+            semantic_mode: SemanticMode::MultiView,
+            stop: Some(StopRule::default()),
+            planner: PlannerConfig::default(),
+            frontier: FrontierConfig::default(),
+            random_walk_radius_m: 3.0,
+            replan_interval: 20,
+            replan_near_m: 0.2,
+            map: MapConfig::default(),
+            projection: ProjectionParams::default(),
+            navigation: Some(ProjectionParams {
+                max_height: 1.5,
+                ..ProjectionParams::default()
+            }),
+            occupancy_grid: EgoGrid::new(GLOBAL_SIZE, l2m_core::grid::CELL_SIZE),
+            explored: ExploredMask::ObservedOrSwept,
+            swept_radius_m: 1.25,
+        }
+    }
+}
+
+impl MapAgentConfig {
+    /// Frontier exploration with the grid planner and the reference stop rule.
+    pub fn frontier() -> Self {
+        Self::default()
+    }
+
+    /// The random-walk baseline: random actions (random-walk goals are still
+    /// drawn so the cadence is the same), with the same stop rule over the
+    /// same semantic map.
+    pub fn random_walk() -> Self {
+        Self {
+            goal: GoalKind::RandomWalk,
+            local: LocalKind::RandomActions,
+            ..Self::default()
+        }
+    }
+
+    fn validate(&self) -> Result<(), AgentError> {
+        if self.replan_interval == 0 {
+            return Err(AgentError::Config {
+                field: "replan_interval",
+                message: "must be at least 1 step".into(),
+            });
+        }
+        if !(self.random_walk_radius_m.is_finite() && self.random_walk_radius_m > 0.0) {
+            return Err(AgentError::Config {
+                field: "random_walk_radius_m",
+                message: format!(
+                    "must be a positive radius, got {}",
+                    self.random_walk_radius_m
+                ),
+            });
+        }
+        if !(self.swept_radius_m.is_finite() && self.swept_radius_m >= 0.0) {
+            return Err(AgentError::Config {
+                field: "swept_radius_m",
+                message: format!("must be a radius >= 0, got {}", self.swept_radius_m),
+            });
+        }
+        if self.occupancy_grid.cell != self.map.cell {
+            return Err(AgentError::Config {
+                field: "occupancy_grid.cell",
+                message: format!(
+                    "must equal the map cell {} m, got {} m",
+                    self.map.cell, self.occupancy_grid.cell
+                ),
+            });
+        }
+        if self.map.semantic_classes != NUM_SEMANTIC {
+            return Err(AgentError::Config {
+                field: "map.semantic_classes",
+                message: format!("must be {NUM_SEMANTIC}, got {}", self.map.semantic_classes),
+            });
+        }
+        self.projection
+            .validate()
+            .map_err(|source| AgentError::Config {
+                field: "projection",
+                message: source.to_string(),
+            })?;
+        if let Some(nav) = &self.navigation {
+            nav.validate().map_err(|source| AgentError::Config {
+                field: "navigation",
+                message: source.to_string(),
+            })?;
+        }
+        GlobalMap::new(self.map, Pose2::default()).map_err(|source| AgentError::Config {
+            field: "map",
+            message: source.to_string(),
+        })?;
+        Ok(())
+    }
+}
+
+/// Wall-clock seconds spent in each part of the agent's step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepTimings {
+    /// Depth and semantic projection (the semantic source).
+    pub project_s: f64,
+    /// Registration into the global map.
+    pub register_s: f64,
+    /// Goal selection, stop test and local policy.
+    pub plan_s: f64,
+}
+
+/// Counters of the current episode.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct AgentStats {
+    /// Observations processed.
+    pub steps: usize,
+    /// Steps on which a pipeline stage failed (the stage was skipped).
+    pub errors: usize,
+    /// The first error of the episode, as text.
+    pub first_error: Option<String>,
+    /// True if the stop rule ended the episode.
+    pub stopped_by_rule: bool,
+    /// The navigator's counters.
+    pub nav: NavStats,
+    /// Time per stage, summed over the episode.
+    pub timings: StepTimings,
+}
+
+/// The single-view semantic layer: only the latest frame's projection.
+struct SingleView {
+    layer: Vec<f32>,
+    last: Window,
+    size: usize,
+}
+
+impl SingleView {
+    fn new(size: usize) -> Self {
+        Self {
+            layer: vec![1.0 / NUM_SEMANTIC as f32; NUM_SEMANTIC * size * size],
+            last: Window::default(),
+            size,
+        }
+    }
+
+    /// Resets the previous frame's window to uniform, then writes the new
+    /// frame as a Bayes update of a uniform prior (the posterior is the
+    /// observation plus the reference's `1e-12`, normalised per cell).
+    fn replace(
+        &mut self,
+        frame: &MapFrame,
+        pose: &Pose2,
+        mean: &[f32],
+        grid: &EgoGrid,
+    ) -> Result<(), l2m_map::MapError> {
+        let n = self.size;
+        let plane = n * n;
+        let uniform = 1.0 / NUM_SEMANTIC as f32;
+        let w = self.last;
+        for r in w.row0..w.row0 + w.rows {
+            for c in w.col0..w.col0 + w.cols {
+                for k in 0..NUM_SEMANTIC {
+                    self.layer[k * plane + r * n + c] = uniform;
+                }
+            }
+        }
+        let patch = ego_to_global(frame, pose, mean, NUM_SEMANTIC, grid)?;
+        let pw = patch.window;
+        let area = pw.area();
+        for r in 0..pw.rows {
+            for c in 0..pw.cols {
+                let i = r * pw.cols + c;
+                if !patch.covered[i] {
+                    continue;
+                }
+                let g = (pw.row0 + r) * n + pw.col0 + c;
+                let sum: f32 = (0..NUM_SEMANTIC)
+                    .map(|k| patch.data[k * area + i] + l2m_map::OBSERVATION_EPS)
+                    .sum();
+                if !(sum > 0.0 && sum.is_finite()) {
+                    continue;
+                }
+                for k in 0..NUM_SEMANTIC {
+                    self.layer[k * plane + g] =
+                        (patch.data[k * area + i] + l2m_map::OBSERVATION_EPS) / sum;
+                }
+            }
+        }
+        self.last = pw;
+        Ok(())
+    }
+}
+
+struct EpisodeState {
+    map: GlobalMap,
+    /// The navigation occupancy (occupancy layer only), if configured.
+    nav_map: Option<GlobalMap>,
+    /// The explored mask handed to the goal policy.
+    known: Vec<bool>,
+    /// Cells within the swept radius of a visited position.
+    swept: Vec<bool>,
+    navigator: Navigator<'static>,
+    single: Option<SingleView>,
+    target: SemanticClass,
+    start: Pose2,
+    step: usize,
+    has_variance: bool,
+    rng: Rng,
+    /// Agent cell and heading (map frame) of the last step.
+    last: Option<((usize, usize), f32)>,
+}
+
+impl EpisodeState {
+    /// The map the planner and the frontier read.
+    fn nav_occupancy(&self) -> &GlobalMap {
+        self.nav_map.as_ref().unwrap_or(&self.map)
+    }
+
+    fn view(&self, agent_cell: (usize, usize), yaw_in_map: f32) -> MapView<'_> {
+        let semantic = match &self.single {
+            Some(sv) => sv.layer.as_slice(),
+            None => self.map.semantic(),
+        };
+        MapView {
+            rows: self.map.size(),
+            cols: self.map.size(),
+            cell_size: self.map.config().cell,
+            occupancy: self.nav_occupancy().occupancy(),
+            semantic: Some(semantic),
+            uncertainty: self.has_variance.then(|| self.map.uncertainty()),
+            explored: &self.known,
+            agent_cell,
+            agent_yaw_in_map: yaw_in_map,
+        }
+    }
+}
+
+/// The modular ObjectNav agent of reference section 5.6 with a classical
+/// goal policy: depth → single-frame occupancy → Bayes registration into the
+/// global map; the semantic source's frame (by default the projected
+/// semantic sensor) → the semantic map (multi-view Bayes or single view);
+/// the map view → [`Navigator`] (goal selection every 20 steps, the stop
+/// rule, one local-policy action).
+///
+/// Every episode gets a fresh map and navigator seeded from the episode
+/// seed, so results depend only on the seed and the observations. A stage
+/// that fails (for example an observation without semantic labels) is
+/// skipped for that step and counted in [`AgentStats::errors`].
+pub struct SensorMapAgent<'s> {
+    cfg: MapAgentConfig,
+    camera: CameraIntrinsics,
+    source: Box<dyn SemanticSource + 's>,
+    oracle: Option<ArcOracle>,
+    state: Option<EpisodeState>,
+    stats: AgentStats,
+}
+
+impl SensorMapAgent<'static> {
+    /// The semantic-sensor agent ([`SensorProjection`]) for observations
+    /// from `camera`. `oracle` is the episode's oracle, required by
+    /// [`LocalKind::GtPath`] and unused otherwise.
+    pub fn new(
+        cfg: MapAgentConfig,
+        camera: CameraIntrinsics,
+        oracle: Option<ArcOracle>,
+    ) -> Result<Self, AgentError> {
+        Self::with_source(cfg, camera, oracle, Box::new(SensorProjection::default()))
+    }
+}
+
+impl<'s> SensorMapAgent<'s> {
+    /// An agent whose semantic evidence comes from `source` (a learned map
+    /// predictor instead of the sensor projection).
+    pub fn with_source(
+        cfg: MapAgentConfig,
+        camera: CameraIntrinsics,
+        oracle: Option<ArcOracle>,
+        source: Box<dyn SemanticSource + 's>,
+    ) -> Result<Self, AgentError> {
+        cfg.validate()?;
+        if cfg.local == LocalKind::GtPath && oracle.is_none() {
+            return Err(AgentError::Config {
+                field: "local",
+                message: "GtPath follows the true shortest path and needs the episode's oracle"
+                    .into(),
+            });
+        }
+        Ok(Self {
+            cfg,
+            camera,
+            source,
+            oracle,
+            state: None,
+            stats: AgentStats::default(),
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &MapAgentConfig {
+        &self.cfg
+    }
+
+    /// The semantic source's name.
+    pub fn source_name(&self) -> &str {
+        self.source.name()
+    }
+
+    /// This episode's counters.
+    pub fn stats(&self) -> AgentStats {
+        let mut s = self.stats.clone();
+        if let Some(st) = &self.state {
+            s.nav = st.navigator.stats();
+        }
+        s
+    }
+
+    /// The navigation occupancy map of the current episode, if configured
+    /// ([`MapAgentConfig::navigation`]; its semantic layers are unused).
+    pub fn navigation_map(&self) -> Option<&GlobalMap> {
+        self.state.as_ref().and_then(|s| s.nav_map.as_ref())
+    }
+
+    /// The global map of the current episode (after `reset`).
+    pub fn map(&self) -> Option<&GlobalMap> {
+        self.state.as_ref().map(|s| &s.map)
+    }
+
+    /// The semantic layer the agent decides on (`27 x N x N`): the global
+    /// map's `M` (multi-view) or the latest frame's layer (single view).
+    pub fn semantic_layer(&self) -> Option<&[f32]> {
+        self.state.as_ref().map(|s| match &s.single {
+            Some(sv) => sv.layer.as_slice(),
+            None => s.map.semantic(),
+        })
+    }
+
+    /// The map view the navigator saw at the last step (for inspection and
+    /// visualisation); `None` before the first step.
+    pub fn view(&self) -> Option<MapView<'_>> {
+        let st = self.state.as_ref()?;
+        let (cell, yaw) = st.last?;
+        Some(st.view(cell, yaw))
+    }
+
+    /// The navigator's current goal cell.
+    pub fn goal(&self) -> Option<(usize, usize)> {
+        self.state.as_ref().and_then(|s| s.navigator.goal())
+    }
+
+    fn record(&mut self, e: AgentError) {
+        self.stats.errors += 1;
+        if self.stats.first_error.is_none() {
+            self.stats.first_error = Some(e.to_string());
+        }
+    }
+
+    fn build_navigator(&self, frame: MapFrame, seed: u64) -> Navigator<'static> {
+        let goal: Box<dyn GoalPolicy> = match self.cfg.goal {
+            GoalKind::RandomWalk => Box::new(RandomWalk::new(
+                self.cfg.random_walk_radius_m,
+                Rng::derive(seed, 3).next_u64(),
+            )),
+            GoalKind::Frontier => Box::new(Frontier::new(self.cfg.frontier.clone())),
+        };
+        let local: Box<dyn LocalPolicy> = match self.cfg.local {
+            LocalKind::Planner => {
+                let mut p = GridPlanner::new(self.cfg.planner.clone());
+                p.reseed(Rng::derive(seed, 4).next_u64());
+                Box::new(p)
+            }
+            LocalKind::RandomActions => {
+                Box::new(RandomActions::new(Rng::derive(seed, 5).next_u64()))
+            }
+            LocalKind::GtPath => {
+                let oracle = self
+                    .oracle
+                    .clone()
+                    .expect("GtPath agents are built with an oracle (checked in with_source)");
+                Box::new(SharedGtPath::new(oracle, frame))
+            }
+        };
+        let mut nav = Navigator::new(goal, local, self.cfg.stop);
+        nav.scheduler = GoalScheduler::new(self.cfg.replan_interval, self.cfg.replan_near_m);
+        nav
+    }
+
+    /// Integrates one observation into the maps (steps 1 to 5 of section 5.6).
+    fn integrate(&mut self, obs: &Observation) {
+        let Some(st) = self.state.as_mut() else {
+            return;
+        };
+        let step = st.step;
+        let pose = obs.pose;
+        let mut errors = Vec::new();
+
+        let t0 = Instant::now();
+        let occ = occupancy_crop(
+            &obs.depth,
+            &self.camera,
+            &self.cfg.projection,
+            &self.cfg.occupancy_grid,
+        );
+        let t1 = Instant::now();
+        self.stats.timings.project_s += (t1 - t0).as_secs_f64();
+        match occ {
+            Ok(crop) => {
+                if let Err(source) =
+                    st.map
+                        .register_occupancy(&pose, &crop.data, &self.cfg.occupancy_grid)
+                {
+                    errors.push(AgentError::Map {
+                        what: "occupancy",
+                        step,
+                        source,
+                    });
+                }
+            }
+            Err(source) => errors.push(AgentError::Projection {
+                what: "depth",
+                step,
+                source,
+            }),
+        }
+        if let (Some(params), Some(nav_map)) = (&self.cfg.navigation, st.nav_map.as_mut()) {
+            match occupancy_crop(&obs.depth, &self.camera, params, &self.cfg.occupancy_grid) {
+                Ok(crop) => {
+                    if let Err(source) =
+                        nav_map.register_occupancy(&pose, &crop.data, &self.cfg.occupancy_grid)
+                    {
+                        errors.push(AgentError::Map {
+                            what: "navigation occupancy",
+                            step,
+                            source,
+                        });
+                    }
+                }
+                Err(source) => errors.push(AgentError::Projection {
+                    what: "depth (navigation band)",
+                    step,
+                    source,
+                }),
+            }
+        }
+        let occupancy_input = self
+            .source
+            .wants_occupancy_input()
+            .then(|| st.map.occupancy_input(&pose));
+        let t2 = Instant::now();
+        self.stats.timings.register_s += (t2 - t1).as_secs_f64();
+
+        let input = SemanticInput {
+            obs,
+            camera: &self.camera,
+            occupancy_input: occupancy_input.as_deref(),
+            step,
+        };
+        let frame = self
+            .source
+            .frame(&input)
+            .and_then(|f| f.validate(self.source.name(), step).map(|()| f));
+        let t3 = Instant::now();
+        self.stats.timings.project_s += (t3 - t2).as_secs_f64();
+        match frame {
+            Ok(frame) => {
+                if let Some(var) = &frame.variance {
+                    st.has_variance = true;
+                    if let Err(source) = st.map.register_uncertainty(&pose, var, &frame.grid) {
+                        errors.push(AgentError::Map {
+                            what: "uncertainty",
+                            step,
+                            source,
+                        });
+                    }
+                }
+                let res = match &mut st.single {
+                    Some(sv) => sv.replace(st.map.frame(), &pose, &frame.mean, &frame.grid),
+                    None => st
+                        .map
+                        .register_semantic(&pose, &frame.mean, &frame.grid)
+                        .map(|_| ()),
+                };
+                if let Err(source) = res {
+                    errors.push(AgentError::Map {
+                        what: "semantic",
+                        step,
+                        source,
+                    });
+                }
+            }
+            Err(e) => errors.push(e),
+        }
+        self.stats.timings.register_s += t3.elapsed().as_secs_f64();
+        for e in errors {
+            self.record(e);
+        }
+    }
+}
+
+/// Refreshes the explored mask the goal policy sees (see [`ExploredMask`]).
+fn update_known(st: &mut EpisodeState, cfg: &MapAgentConfig, agent: (usize, usize)) {
+    let EpisodeState {
+        map,
+        nav_map,
+        known,
+        swept,
+        ..
+    } = st;
+    let nav = nav_map.as_ref().unwrap_or(map);
+    let explored = nav.explored();
+    match cfg.explored {
+        ExploredMask::Reference => known.copy_from_slice(explored),
+        ExploredMask::ObservedOrSwept => {
+            let n = nav.size();
+            let plane = n * n;
+            let r = (cfg.swept_radius_m / nav.config().cell).round() as i64;
+            let (ar, ac) = (agent.0 as i64, agent.1 as i64);
+            for dr in -r..=r {
+                for dc in -r..=r {
+                    let (rr, cc) = (ar + dr, ac + dc);
+                    if dr * dr + dc * dc <= r * r
+                        && rr >= 0
+                        && cc >= 0
+                        && (rr as usize) < n
+                        && (cc as usize) < n
+                    {
+                        swept[rr as usize * n + cc as usize] = true;
+                    }
+                }
+            }
+            let occ = nav.occupancy();
+            let (void, occupied, free) = (&occ[..plane], &occ[plane..2 * plane], &occ[2 * plane..]);
+            for i in 0..plane {
+                known[i] = explored[i] || swept[i] || void[i] < occupied[i].max(free[i]);
+            }
+        }
+    }
+}
+
+impl Agent for SensorMapAgent<'_> {
+    fn reset(&mut self, obs: &Observation, target: GoalCategory, seed: u64) {
+        self.stats = AgentStats::default();
+        let start = obs.pose;
+        let map = GlobalMap::new(self.cfg.map, start)
+            .expect("the map configuration was validated when the agent was built");
+        let frame = *map.frame();
+        self.source.reset(Rng::derive(seed, 6).next_u64());
+        let mut navigator = self.build_navigator(frame, seed);
+        navigator.reset(&start, seed);
+        let single = (self.cfg.semantic_mode == SemanticMode::SingleView)
+            .then(|| SingleView::new(self.cfg.map.size));
+        let plane = map.plane();
+        let nav_map = self.cfg.navigation.map(|_| {
+            let cfg = MapConfig {
+                semantic_classes: 1,
+                ..self.cfg.map
+            };
+            GlobalMap::new(cfg, start)
+                .expect("a valid map configuration stays valid with one semantic class")
+        });
+        self.state = Some(EpisodeState {
+            map,
+            nav_map,
+            known: vec![false; plane],
+            swept: vec![false; plane],
+            navigator,
+            single,
+            target: target.semantic(),
+            start,
+            step: 0,
+            has_variance: false,
+            rng: Rng::derive(seed, 7),
+            last: None,
+        });
+    }
+
+    fn act(&mut self, obs: &Observation) -> Action {
+        assert!(
+            self.state.is_some(),
+            "SensorMapAgent::act called before reset"
+        );
+        self.integrate(obs);
+        let t0 = Instant::now();
+        let st = self.state.as_mut().expect("checked above");
+        let step = st.step;
+        st.step += 1;
+        self.stats.steps += 1;
+        let pose = obs.pose;
+        let Some(agent_cell) = st.map.agent_cell(&pose) else {
+            let size = st.map.size();
+            let a = [Action::MoveForward, Action::TurnLeft, Action::TurnRight][st.rng.below(3)];
+            self.record(AgentError::OutsideMap {
+                x: pose.x,
+                y: pose.y,
+                size,
+                step,
+            });
+            return a;
+        };
+        update_known(st, &self.cfg, agent_cell);
+        let yaw_in_map = wrap_angle(pose.yaw - st.start.yaw);
+        st.last = Some((agent_cell, yaw_in_map));
+        let (target, navigator) = (st.target, &mut st.navigator);
+        let view = {
+            let semantic = match &st.single {
+                Some(sv) => sv.layer.as_slice(),
+                None => st.map.semantic(),
+            };
+            MapView {
+                rows: st.map.size(),
+                cols: st.map.size(),
+                cell_size: st.map.config().cell,
+                occupancy: st.nav_map.as_ref().unwrap_or(&st.map).occupancy(),
+                semantic: Some(semantic),
+                uncertainty: st.has_variance.then(|| st.map.uncertainty()),
+                explored: &st.known,
+                agent_cell,
+                agent_yaw_in_map: yaw_in_map,
+            }
+        };
+        let action = navigator.step(&view, target, step);
+        if action == Action::Stop {
+            self.stats.stopped_by_rule = true;
+        }
+        self.stats.timings.plan_s += t0.elapsed().as_secs_f64();
+        action
+    }
+
+    fn notify(&mut self, outcome: &StepOutcome) {
+        if let Some(st) = self.state.as_mut() {
+            st.navigator.notify(outcome);
+        }
+    }
+}

@@ -1,0 +1,434 @@
+//! `l2m eval`: run the classical ObjectNav baselines (random walk, frontier
+//! exploration) with the semantic-sensor map over validation episodes.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use l2m_agent::{ArcOracle, MapAgentConfig, SemanticMode, SensorMapAgent, SharedOracle};
+use l2m_core::CameraIntrinsics;
+use l2m_runner::{
+    EpisodeParts, EpisodeRecord, EpisodeSpec, RunConfig, RunError, run_episodes, summarize,
+    summary_markdown, write_jsonl,
+};
+use l2m_world::Scene;
+use l2m_world::agent::AgentConfig;
+use l2m_world::env::SimEnv;
+use l2m_world::episodes::{EpisodeSet, EpisodeTask};
+use l2m_world::nav::{NAV_CELL, NavGrid, SceneOracle};
+use l2m_world::sets::{Split, generate_scene, parse_scene_name};
+
+use crate::data;
+
+/// The goal policy of the baseline.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Policy {
+    /// The random walk: uniformly random FORWARD / LEFT / RIGHT.
+    Random,
+    /// Frontier exploration with the grid planner.
+    Frontier,
+}
+
+/// The semantic map the agent decides on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum MapKind {
+    /// Multi-view Sem. Sensor Proj.: the projected semantic sensor, Bayes-accumulated.
+    Sensor,
+    /// Sem. Sensor Proj.: the current frame's projection only.
+    SensorSingle,
+}
+
+/// Run a classical baseline over ObjectNav episodes and write
+/// `episodes.jsonl` and `summary.md`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Goal policy: random (random actions) or frontier (frontier
+    /// exploration + grid planner).
+    #[arg(long, value_enum)]
+    policy: Policy,
+    /// Semantic map: sensor (multi-view) or sensor-single (single view).
+    #[arg(long, value_enum, default_value = "sensor")]
+    map: MapKind,
+    /// Episode file (habitat ObjectNav JSON, .json or .json.gz); default:
+    /// the default validation episodes (datasets/episodes/val.json.gz, or
+    /// generated from their seed).
+    #[arg(long)]
+    episodes: Option<PathBuf>,
+    /// Folder with the scene files the episodes name (default:
+    /// datasets/scenes/<split>, or the seeded default houses).
+    #[arg(long)]
+    scenes: Option<PathBuf>,
+    /// Run only N episodes, evenly spaced over the file (keeps the category
+    /// and difficulty mix).
+    #[arg(long)]
+    limit: Option<usize>,
+    /// Stop the agent as soon as it is within the success distance (oracle);
+    /// replaces the agent's own stop rule.
+    #[arg(long)]
+    oracle_stop: bool,
+    /// Follow the true shortest path to each chosen goal (oracle).
+    #[arg(long)]
+    gt_path: bool,
+    /// Episodes run in parallel (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Output folder (default: out/eval-<policy>[-sensor-single][-gt-path][-oracle-stop]).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Base seed of the episodes' randomness.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Actions per episode, STOP included.
+    #[arg(long, default_value_t = 500)]
+    max_steps: usize,
+}
+
+/// A scene with its navigable grid (built once, cloned per episode).
+pub struct SceneData {
+    /// The scene.
+    pub scene: Scene,
+    /// Its navigable grid at the navigation cell size.
+    pub nav: NavGrid,
+}
+
+/// `n` items of `len` evenly spaced (all when `n >= len`).
+pub fn spaced_indices(len: usize, n: Option<usize>) -> Vec<usize> {
+    match n {
+        Some(n) if n < len => (0..n).map(|i| i * len / n).collect(),
+        _ => (0..len).collect(),
+    }
+}
+
+/// Loads or generates every scene the tasks name: from `dir` when given,
+/// else from the default scene folder of the scene's split, else generated
+/// from the default set's seed.
+pub fn resolve_scenes(
+    tasks: &[EpisodeTask],
+    dir: Option<&Path>,
+) -> Result<BTreeMap<String, Scene>> {
+    let mut out = BTreeMap::new();
+    for t in tasks {
+        if out.contains_key(&t.scene_id) {
+            continue;
+        }
+        let id = &t.scene_id;
+        let parsed = parse_scene_name(id);
+        let file = dir.and_then(|d| data::scene_file(d, id)).or_else(|| {
+            parsed.and_then(|(s, _)| data::scene_file(&data::default_scenes_dir(s), id))
+        });
+        let scene = match (file, parsed) {
+            (Some(f), _) => {
+                Scene::load(&f).with_context(|| format!("loading scene {}", f.display()))?
+            }
+            (None, Some((split, index))) => generate_scene(split, index),
+            (None, None) => bail!(
+                "episode {} names scene `{id}`, which is neither a default scene name nor a file in {}",
+                t.episode_id,
+                dir.map(|d| d.display().to_string())
+                    .unwrap_or_else(|| "the default scene folders (pass --scenes DIR)".into())
+            ),
+        };
+        out.insert(id.clone(), scene);
+    }
+    Ok(out)
+}
+
+/// Builds the navigable grids of all scenes, in parallel.
+pub fn scene_data(
+    scenes: BTreeMap<String, Scene>,
+    body: &AgentConfig,
+    threads: usize,
+) -> BTreeMap<String, SceneData> {
+    let items: Vec<(String, Scene)> = scenes.into_iter().collect();
+    let next = AtomicUsize::new(0);
+    let slots: std::sync::Mutex<Vec<Option<NavGrid>>> =
+        std::sync::Mutex::new((0..items.len()).map(|_| None).collect());
+    std::thread::scope(|s| {
+        for _ in 0..threads.clamp(1, items.len().max(1)) {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= items.len() {
+                        break;
+                    }
+                    let nav = NavGrid::build(&items[i].1, body, NAV_CELL);
+                    slots.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(nav);
+                }
+            });
+        }
+    });
+    let navs = slots.into_inner().unwrap_or_else(|e| e.into_inner());
+    items
+        .into_iter()
+        .zip(navs)
+        .map(|((id, scene), nav)| {
+            (
+                id,
+                SceneData {
+                    scene,
+                    nav: nav.expect("every grid built"),
+                },
+            )
+        })
+        .collect()
+}
+
+/// Everything an evaluation run needs, shared by `eval` and the tests of the
+/// command.
+pub struct EvalPlan {
+    /// The agent.
+    pub agent: MapAgentConfig,
+    /// The runner.
+    pub run: RunConfig,
+    /// GtPath on.
+    pub gt_path: bool,
+    /// Worker threads.
+    pub threads: usize,
+}
+
+/// The method label of a run, in the paper's naming.
+pub fn method_name(policy: Policy, map: MapKind, gt_path: bool, oracle_stop: bool) -> String {
+    let mut s = match policy {
+        Policy::Random => "Random Walk".to_string(),
+        Policy::Frontier => "Frontier".to_string(),
+    };
+    s.push_str(match map {
+        MapKind::Sensor => " + Multi-view Sem. Sensor Proj.",
+        MapKind::SensorSingle => " + Sem. Sensor Proj.",
+    });
+    if gt_path {
+        s.push_str(" + GtPath");
+    }
+    if oracle_stop {
+        s.push_str(" + OracleStop");
+    }
+    s
+}
+
+/// Runs `tasks` and returns the records in task order (failed episodes as errors).
+pub fn run_tasks(
+    tasks: &[EpisodeTask],
+    scenes: &BTreeMap<String, SceneData>,
+    plan: &EvalPlan,
+    progress: impl Fn(usize, usize, &Result<EpisodeRecord, RunError>) + Sync,
+) -> Vec<Result<EpisodeRecord, RunError>> {
+    let body = AgentConfig::default();
+    let camera: CameraIntrinsics = body.camera();
+    let specs: Vec<EpisodeSpec> = tasks
+        .iter()
+        .map(|t| EpisodeSpec {
+            id: t.episode_id.clone(),
+            scene: t.scene_id.clone(),
+            category: t.category,
+            difficulty: t.difficulty.name().to_string(),
+            start: t.start,
+            geodesic_distance: t.geodesic_distance,
+        })
+        .collect();
+    let by_id: HashMap<&str, &EpisodeTask> =
+        tasks.iter().map(|t| (t.episode_id.as_str(), t)).collect();
+    let render_threads = if plan.threads > 1 { 1 } else { 0 };
+    let build = |spec: &EpisodeSpec| -> Result<EpisodeParts<'static>, RunError> {
+        let setup = |message: String| RunError::Setup {
+            id: spec.id.clone(),
+            message,
+        };
+        let task = by_id
+            .get(spec.id.as_str())
+            .ok_or_else(|| setup("no such task".into()))?;
+        let sd = scenes
+            .get(&task.scene_id)
+            .ok_or_else(|| setup(format!("scene `{}` was not loaded", task.scene_id)))?;
+        let oracle = Arc::new(SceneOracle::new(
+            sd.nav.clone(),
+            task.view_points.clone(),
+            &body,
+        ));
+        let mut env = SimEnv::new(sd.scene.clone(), camera, body).with_semantic(true);
+        env.set_render_threads(render_threads);
+        let agent_oracle: Option<ArcOracle> = plan.gt_path.then(|| oracle.clone() as ArcOracle);
+        let agent = SensorMapAgent::new(plan.agent.clone(), camera, agent_oracle)
+            .map_err(|e| setup(e.to_string()))?;
+        Ok(EpisodeParts {
+            env: Box::new(env),
+            oracle: Box::new(SharedOracle(oracle)),
+            agent: Box::new(agent),
+        })
+    };
+    run_episodes(&specs, &plan.run, plan.threads, build, progress)
+}
+
+fn fmt_duration(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    if s >= 3600 {
+        format!("{}h{:02}m", s / 3600, (s % 3600) / 60)
+    } else {
+        format!("{}m{:02}s", s / 60, s % 60)
+    }
+}
+
+impl Args {
+    pub fn run(self) -> Result<()> {
+        let t0 = Instant::now();
+        let threads = if self.threads == 0 {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        } else {
+            self.threads
+        };
+        let set: EpisodeSet = data::load_episodes(Split::Val, self.episodes.as_deref())?;
+        if set.episodes.is_empty() {
+            bail!("the episode set is empty");
+        }
+        let tasks: Vec<EpisodeTask> = spaced_indices(set.episodes.len(), self.limit)
+            .into_iter()
+            .map(|i| {
+                set.task(&set.episodes[i])
+                    .with_context(|| format!("episode {}", set.episodes[i].episode_id))
+            })
+            .collect::<Result<_>>()?;
+        let body = AgentConfig::default();
+        let scenes = scene_data(
+            resolve_scenes(&tasks, self.scenes.as_deref())?,
+            &body,
+            threads,
+        );
+        eprintln!(
+            "[eval] {} of {} episodes over {} scenes ready in {:.1} s; running on {threads} threads",
+            tasks.len(),
+            set.episodes.len(),
+            scenes.len(),
+            t0.elapsed().as_secs_f32()
+        );
+
+        let mut agent = match self.policy {
+            Policy::Random => MapAgentConfig::random_walk(),
+            Policy::Frontier => MapAgentConfig::frontier(),
+        };
+        agent.semantic_mode = match self.map {
+            MapKind::Sensor => SemanticMode::MultiView,
+            MapKind::SensorSingle => SemanticMode::SingleView,
+        };
+        if self.gt_path {
+            agent.local = l2m_agent::LocalKind::GtPath;
+        }
+        if self.oracle_stop {
+            // OracleStop replaces the agent's own stop decision (the error
+            // analysis of the paper): only the oracle ends an episode early.
+            agent.stop = None;
+        }
+        let plan = EvalPlan {
+            agent,
+            run: RunConfig {
+                max_steps: self.max_steps,
+                oracle_stop: self.oracle_stop,
+                seed: self.seed,
+                ..RunConfig::default()
+            },
+            gt_path: self.gt_path,
+            threads,
+        };
+        plan.run.validate()?;
+        let method = method_name(self.policy, self.map, self.gt_path, self.oracle_stop);
+        let out = self.out.clone().unwrap_or_else(|| {
+            let mut name = format!(
+                "out/eval-{}",
+                match self.policy {
+                    Policy::Random => "random",
+                    Policy::Frontier => "frontier",
+                }
+            );
+            if self.map == MapKind::SensorSingle {
+                name.push_str("-sensor-single");
+            }
+            if self.gt_path {
+                name.push_str("-gt-path");
+            }
+            if self.oracle_stop {
+                name.push_str("-oracle-stop");
+            }
+            PathBuf::from(name)
+        });
+        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+
+        let t_run = Instant::now();
+        let successes = AtomicUsize::new(0);
+        let results = run_tasks(&tasks, &scenes, &plan, |done, total, r| {
+            if matches!(r, Ok(rec) if rec.success) {
+                successes.fetch_add(1, Ordering::Relaxed);
+            }
+            let el = t_run.elapsed().as_secs_f64();
+            let rate = done as f64 / el.max(1e-9);
+            eprintln!(
+                "[eval] {done}/{total} episodes, {rate:.2} episodes/s, ETA {}, successes {}",
+                fmt_duration((total - done) as f64 / rate.max(1e-9)),
+                successes.load(Ordering::Relaxed)
+            );
+        });
+        let mut records = Vec::with_capacity(results.len());
+        let mut failures = Vec::new();
+        for r in results {
+            match r {
+                Ok(rec) => records.push(rec),
+                Err(e) => failures.push(e.to_string()),
+            }
+        }
+        let steps: usize = records.iter().map(|r| r.steps).sum();
+        let jsonl = out.join("episodes.jsonl");
+        write_jsonl(&jsonl, &records)?;
+        let summary = summarize(&records);
+        let mut md = summary_markdown(&method, &summary);
+        md.push_str(&format!(
+            "\nRun: `{}`; {} episodes, {} agent steps in {:.1} s ({:.1} steps/s on {threads} threads).\n",
+            std::env::args().collect::<Vec<_>>().join(" "),
+            records.len(),
+            steps,
+            t_run.elapsed().as_secs_f64(),
+            steps as f64 / t_run.elapsed().as_secs_f64().max(1e-9)
+        ));
+        let md_path = out.join("summary.md");
+        std::fs::write(&md_path, &md).with_context(|| format!("writing {}", md_path.display()))?;
+        println!("{md}");
+        eprintln!("[eval] wrote {} and {}", jsonl.display(), md_path.display());
+        if !failures.is_empty() {
+            for f in &failures {
+                eprintln!("[eval] failed: {f}");
+            }
+            bail!(
+                "{} of {} episodes failed (see above)",
+                failures.len(),
+                tasks.len()
+            );
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spaced_indices_keep_the_mix() {
+        assert_eq!(spaced_indices(10, Some(5)), vec![0, 2, 4, 6, 8]);
+        assert_eq!(spaced_indices(3, Some(5)), vec![0, 1, 2]);
+        assert_eq!(spaced_indices(4, None), vec![0, 1, 2, 3]);
+        assert_eq!(spaced_indices(220, Some(11)).len(), 11);
+    }
+
+    #[test]
+    fn method_names_follow_the_paper() {
+        assert_eq!(
+            method_name(Policy::Frontier, MapKind::Sensor, false, true),
+            "Frontier + Multi-view Sem. Sensor Proj. + OracleStop"
+        );
+        assert_eq!(
+            method_name(Policy::Random, MapKind::SensorSingle, false, false),
+            "Random Walk + Sem. Sensor Proj."
+        );
+    }
+}

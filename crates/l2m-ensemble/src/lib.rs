@@ -1,0 +1,28 @@
+//! `l2m-ensemble`: the learned half of L2M. The image segmenter and the
+//! two-stage map predictor built on `l2m-nn` with `paper` and `small`
+//! presets ([`preset`]); the ensemble of N members and its per-cell
+//! statistics (mean, unbiased variance, entropy, BALD, variance objective;
+//! [`stats`]) behind the [`MapPredictor`] and [`Segmenter`] traits
+//! ([`models`]); and the training machinery ([`train`]): streaming,
+//! seeded-shuffle training on MCAP datasets, validation loss, progress
+//! lines, atomic checkpoints and bit-exact resume.
+//!
+//! Depends on l2m-core, l2m-nn, l2m-record, l2m-projection (plus serde,
+//! safetensors and thiserror); never on the CLI, world or runner crates.
+
+pub mod error;
+pub mod models;
+pub mod preset;
+pub mod stats;
+pub mod train;
+
+pub use error::{EnsembleError, Result};
+pub use models::{
+    Ensemble, EnsemblePrediction, ImageSegmenter, Manifest, MapPredictor, MemberProbs, Segmenter,
+    TrainingInfo,
+};
+pub use preset::{Preset, PresetConfig};
+pub use stats::EnsembleStats;
+pub use train::{
+    ModelKind, TrainOptions, TrainOutcome, project_dataset, train_model, write_ensemble_manifest,
+};

@@ -1,0 +1,407 @@
+//! The two networks, the [`Segmenter`] and [`MapPredictor`] traits, and
+//! loading trained models from a directory (safetensors + JSON manifest).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use l2m_core::image::{LabelImage, RgbImage};
+use l2m_nn::model::{Architecture, Model, ModelConfig};
+use l2m_nn::{Backend, Tensor};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{EnsembleError, Result};
+use crate::preset::Preset;
+use crate::stats::EnsembleStats;
+
+/// Occupancy classes (free, occupied, unknown... §2.1).
+pub const OCC_CLASSES: usize = 3;
+/// Semantic classes (§2.2).
+pub const SEM_CLASSES: usize = 27;
+/// The manifest format tag.
+pub const MANIFEST_FORMAT: &str = "l2m-ensemble/1";
+/// File name of the segmenter weights in its directory.
+pub const SEGMENTER_FILE: &str = "segmenter.safetensors";
+/// File name of the segmenter manifest.
+pub const SEGMENTER_MANIFEST: &str = "segmenter.json";
+/// File name of the ensemble manifest.
+pub const ENSEMBLE_MANIFEST: &str = "ensemble.json";
+
+/// The image segmenter (§4.2): RGB/255, 3 × H × W -> 27 × H × W logits.
+pub fn segmenter_config(width: f64) -> ModelConfig {
+    ModelConfig {
+        arch: Architecture::ResnetUnet {
+            n_in: 3,
+            n_out: SEM_CLASSES,
+        },
+        width,
+    }
+}
+
+/// The two-stage map predictor (§4.4): occupancy 3 × G × G and projected
+/// segmentation 27 × G × G -> occupancy logits and 27-class logits.
+pub fn predictor_config(width: f64) -> ModelConfig {
+    ModelConfig {
+        arch: Architecture::Hierarchical {
+            n_occ: OCC_CLASSES,
+            n_sem: SEM_CLASSES,
+        },
+        width,
+    }
+}
+
+/// File name of member `k`'s weights.
+pub fn member_file(k: usize) -> String {
+    format!("member_{k}.safetensors")
+}
+
+/// File name of member `k`'s training record.
+pub fn member_info_file(k: usize) -> String {
+    format!("member_{k}.json")
+}
+
+/// What one training run did (stored in the manifests).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainingInfo {
+    /// The model's seed (initialisation and data order).
+    pub seed: u64,
+    /// Epochs trained.
+    pub epochs: usize,
+    /// Optimiser steps.
+    pub steps: u64,
+    /// Frames seen.
+    pub samples: u64,
+    /// Mean training loss of the last epoch.
+    pub train_loss: f64,
+    /// Validation loss after the last epoch, if a validation set was given.
+    pub val_loss: Option<f64>,
+    /// The training dataset file.
+    pub dataset: String,
+    /// Wall-clock seconds of training (summed over resumed runs).
+    pub seconds: f64,
+}
+
+/// The JSON manifest of a trained segmenter or ensemble directory.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// [`MANIFEST_FORMAT`].
+    pub format: String,
+    /// `segmenter` or `ensemble`.
+    pub kind: String,
+    /// The preset trained with.
+    pub preset: Preset,
+    /// The width factor.
+    pub width: f64,
+    /// Number of models (1 for the segmenter, N for the ensemble).
+    pub members: usize,
+    /// The weight files, relative to the directory, one per model.
+    pub files: Vec<String>,
+    /// The training record of each model.
+    pub training: Vec<TrainingInfo>,
+}
+
+impl Manifest {
+    /// Reads and checks a manifest (`kind` must match).
+    pub fn read(path: &Path, kind: &str) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| EnsembleError::io(path, "reading manifest", e))?;
+        let m: Manifest = serde_json::from_str(&text)
+            .map_err(|e| EnsembleError::bad(path, format!("invalid manifest JSON: {e}")))?;
+        if m.format != MANIFEST_FORMAT {
+            return Err(EnsembleError::bad(
+                path,
+                format!("format `{}`, expected `{MANIFEST_FORMAT}`", m.format),
+            ));
+        }
+        if m.kind != kind {
+            return Err(EnsembleError::bad(
+                path,
+                format!("kind `{}`, expected `{kind}`", m.kind),
+            ));
+        }
+        if m.files.len() != m.members || m.members == 0 {
+            return Err(EnsembleError::bad(
+                path,
+                format!(
+                    "`members` is {} but {} weight files are listed (expected equal and at least 1)",
+                    m.members,
+                    m.files.len()
+                ),
+            ));
+        }
+        Ok(m)
+    }
+    /// Writes the manifest atomically (temporary file, then rename).
+    pub fn write(&self, path: &Path) -> Result<()> {
+        let text = serde_json::to_string_pretty(self).expect("manifest serialises");
+        write_atomic(path, text.as_bytes())
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same directory
+/// and a rename, so readers never see a partial file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = temp_sibling(path);
+    std::fs::write(&tmp, bytes).map_err(|e| EnsembleError::io(&tmp, "writing", e))?;
+    std::fs::rename(&tmp, path).map_err(|e| EnsembleError::io(path, "renaming into place", e))
+}
+
+pub(crate) fn temp_sibling(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+}
+
+/// Saves a model's weights atomically.
+pub fn save_model_atomic(model: &Model, path: &Path) -> Result<()> {
+    let tmp = temp_sibling(path);
+    model.save(&tmp)?;
+    std::fs::rename(&tmp, path).map_err(|e| EnsembleError::io(path, "renaming into place", e))
+}
+
+/// Converts an interleaved RGB image into a `[1, 3, H, W]` tensor / 255.
+pub fn rgb_tensor(rgb: &RgbImage) -> Result<Tensor> {
+    if rgb.channels != 3 {
+        return Err(EnsembleError::Shape {
+            what: "segmenter input image (H x W x C)".into(),
+            expected: vec![rgb.height, rgb.width, 3],
+            got: vec![rgb.height, rgb.width, rgb.channels],
+        });
+    }
+    let (h, w) = (rgb.height, rgb.width);
+    let mut data = vec![0.0f32; 3 * h * w];
+    for (i, px) in rgb.data.chunks_exact(3).enumerate() {
+        for c in 0..3 {
+            data[c * h * w + i] = px[c] as f32 / 255.0;
+        }
+    }
+    Ok(Tensor::new(&[1, 3, h, w], data)?)
+}
+
+/// Per-pixel argmax of channel-major probabilities `[C * H * W]`.
+pub fn argmax_labels(probs: &[f32], classes: usize, width: usize, height: usize) -> LabelImage {
+    let n = width * height;
+    let data = (0..n)
+        .map(|i| {
+            let mut best = 0;
+            for c in 1..classes {
+                if probs[c * n + i] > probs[best * n + i] {
+                    best = c;
+                }
+            }
+            best as u8
+        })
+        .collect();
+    LabelImage::from_vec(width, height, 1, data)
+}
+
+/// RGB -> per-pixel class probabilities.
+pub trait Segmenter {
+    /// Number of classes (27).
+    fn classes(&self) -> usize;
+    /// Class probabilities of every pixel, channel-major `[C * H * W]`.
+    fn segment(&mut self, rgb: &RgbImage) -> Result<Vec<f32>>;
+    /// The argmax labels of [`Segmenter::segment`].
+    fn segment_labels(&mut self, rgb: &RgbImage) -> Result<LabelImage> {
+        let p = self.segment(rgb)?;
+        Ok(argmax_labels(&p, self.classes(), rgb.width, rgb.height))
+    }
+}
+
+/// Per-member class probabilities of one crop.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MemberProbs {
+    /// Crop side G.
+    pub size: usize,
+    /// Occupancy probabilities per member, `[N][3 * G * G]`.
+    pub occ: Vec<Vec<f32>>,
+    /// Semantic probabilities per member, `[N][27 * G * G]`.
+    pub sem: Vec<Vec<f32>>,
+}
+
+/// A map predictor: per-member class probabilities for an egocentric crop.
+pub trait MapPredictor {
+    /// Number of members N.
+    fn n_members(&self) -> usize;
+    /// Runs every member on one crop: `occ` is the accumulated occupancy
+    /// `3 * G * G`, `segm` the projected segmentation `27 * G * G`, both
+    /// channel-major.
+    fn predict_members(&mut self, occ: &[f32], segm: &[f32], size: usize) -> Result<MemberProbs>;
+    /// Member probabilities plus the ensemble statistics of both heads.
+    fn predict(&mut self, occ: &[f32], segm: &[f32], size: usize) -> Result<EnsemblePrediction> {
+        let p = self.predict_members(occ, segm, size)?;
+        let cells = size * size;
+        Ok(EnsemblePrediction {
+            size,
+            occupancy: EnsembleStats::from_members(p.occ, OCC_CLASSES, cells)?,
+            semantic: EnsembleStats::from_members(p.sem, SEM_CLASSES, cells)?,
+        })
+    }
+}
+
+/// The ensemble's output for one crop.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EnsemblePrediction {
+    /// Crop side G.
+    pub size: usize,
+    /// Occupancy head statistics (3 classes).
+    pub occupancy: EnsembleStats,
+    /// Semantic head statistics (27 classes); its `variance_objective` is the
+    /// uncertainty u of §8.3.
+    pub semantic: EnsembleStats,
+}
+
+/// A trained image segmenter.
+#[derive(Debug)]
+pub struct ImageSegmenter {
+    model: Model,
+    manifest: Option<Manifest>,
+}
+
+impl ImageSegmenter {
+    /// Wraps a segmenter model (architecture checked).
+    pub fn new(model: Model) -> Result<Self> {
+        match model.config().arch {
+            Architecture::ResnetUnet { n_in: 3, n_out } if n_out == SEM_CLASSES => Ok(Self {
+                model,
+                manifest: None,
+            }),
+            other => Err(EnsembleError::Invalid(format!(
+                "segmenter must be ResnetUnet 3 -> {SEM_CLASSES}, got {other:?}"
+            ))),
+        }
+    }
+    /// Loads `segmenter.json` and `segmenter.safetensors` from `dir`.
+    pub fn load(dir: &Path, backend: Arc<dyn Backend>) -> Result<Self> {
+        let mpath = dir.join(SEGMENTER_MANIFEST);
+        let manifest = Manifest::read(&mpath, "segmenter")?;
+        let wpath = dir.join(&manifest.files[0]);
+        let model = Model::from_checkpoint(segmenter_config(manifest.width), &wpath, backend)?;
+        let mut s = Self::new(model)?;
+        s.manifest = Some(manifest);
+        Ok(s)
+    }
+    /// The manifest, if loaded from a directory.
+    pub fn manifest(&self) -> Option<&Manifest> {
+        self.manifest.as_ref()
+    }
+    /// The model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+}
+
+impl Segmenter for ImageSegmenter {
+    fn classes(&self) -> usize {
+        SEM_CLASSES
+    }
+    fn segment(&mut self, rgb: &RgbImage) -> Result<Vec<f32>> {
+        let x = rgb_tensor(rgb)?;
+        let out = self.model.predict_probs(&[x])?;
+        Ok(out[0].data().to_vec())
+    }
+}
+
+/// The ensemble of N two-stage map predictors.
+#[derive(Debug)]
+pub struct Ensemble {
+    members: Vec<Model>,
+    manifest: Option<Manifest>,
+}
+
+impl Ensemble {
+    /// Wraps trained members (each must be the hierarchical predictor).
+    pub fn new(members: Vec<Model>) -> Result<Self> {
+        if members.is_empty() {
+            return Err(EnsembleError::Invalid(
+                "an ensemble needs at least one member".into(),
+            ));
+        }
+        for (k, m) in members.iter().enumerate() {
+            if !matches!(
+                m.config().arch,
+                Architecture::Hierarchical {
+                    n_occ: 3,
+                    n_sem: 27
+                }
+            ) {
+                return Err(EnsembleError::Invalid(format!(
+                    "member {k}: expected the hierarchical 3/27 predictor, got {:?}",
+                    m.config().arch
+                )));
+            }
+        }
+        Ok(Self {
+            members,
+            manifest: None,
+        })
+    }
+    /// Loads `ensemble.json` and every listed member file from `dir`.
+    pub fn load(dir: &Path, backend: Arc<dyn Backend>) -> Result<Self> {
+        let mpath = dir.join(ENSEMBLE_MANIFEST);
+        let manifest = Manifest::read(&mpath, "ensemble")?;
+        let mut members = Vec::with_capacity(manifest.members);
+        for f in &manifest.files {
+            let wpath = dir.join(f);
+            if !wpath.is_file() {
+                return Err(EnsembleError::bad(
+                    &wpath,
+                    format!("member weights listed in {} are missing", mpath.display()),
+                ));
+            }
+            members.push(Model::from_checkpoint(
+                predictor_config(manifest.width),
+                &wpath,
+                backend.clone(),
+            )?);
+        }
+        let mut e = Self::new(members)?;
+        e.manifest = Some(manifest);
+        Ok(e)
+    }
+    /// The manifest, if loaded from a directory.
+    pub fn manifest(&self) -> Option<&Manifest> {
+        self.manifest.as_ref()
+    }
+    /// The member models.
+    pub fn members(&self) -> &[Model] {
+        &self.members
+    }
+}
+
+impl MapPredictor for Ensemble {
+    fn n_members(&self) -> usize {
+        self.members.len()
+    }
+    fn predict_members(&mut self, occ: &[f32], segm: &[f32], size: usize) -> Result<MemberProbs> {
+        let cells = size * size;
+        if occ.len() != OCC_CLASSES * cells {
+            return Err(EnsembleError::Shape {
+                what: "occupancy crop".into(),
+                expected: vec![OCC_CLASSES, size, size],
+                got: vec![occ.len()],
+            });
+        }
+        if segm.len() != SEM_CLASSES * cells {
+            return Err(EnsembleError::Shape {
+                what: "projected segmentation crop".into(),
+                expected: vec![SEM_CLASSES, size, size],
+                got: vec![segm.len()],
+            });
+        }
+        let o = Tensor::new(&[1, OCC_CLASSES, size, size], occ.to_vec())?;
+        let s = Tensor::new(&[1, SEM_CLASSES, size, size], segm.to_vec())?;
+        let mut out = MemberProbs {
+            size,
+            occ: Vec::new(),
+            sem: Vec::new(),
+        };
+        for m in &mut self.members {
+            let p = m.predict_probs(&[o.clone(), s.clone()])?;
+            out.occ.push(p[0].data().to_vec());
+            out.sem.push(p[1].data().to_vec());
+        }
+        Ok(out)
+    }
+}

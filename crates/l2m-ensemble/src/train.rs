@@ -1,0 +1,830 @@
+//! Training: the segmenter and the ensemble members on MCAP datasets.
+//!
+//! Each epoch visits the training sequences in an order shuffled by
+//! `Rng::derive(seed, epoch)`; a batch is `batch_sequences` whole sequences
+//! (all their frames). The loss is the sum of the mean cross-entropies of
+//! the outputs (segmenter: 27-class pixels; predictor: λ·CE(occupancy) +
+//! λ·CE(semantics), λ = 1, §4.4). Adam, lr × decay after each epoch.
+//!
+//! Checkpoints are one safetensors file per model (`checkpoint_<name>.safetensors`):
+//! weights under `model/<param>`, Adam moments under `adam_m/<param>` and
+//! `adam_v/<param>`, and the loop state (epoch, batch, step, lr, Adam step
+//! counts, seed, samples, timing) as JSON in the metadata key `state`. They are
+//! written through a temporary file and a rename, every `checkpoint_every`
+//! steps and at the end. Because the data order of an epoch depends only on
+//! (seed, epoch), resuming from a checkpoint reproduces the uninterrupted
+//! run bit for bit (on the same backend).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use l2m_core::Rng;
+use l2m_core::camera::CameraIntrinsics;
+use l2m_core::grid::EgoGrid;
+use l2m_nn::backend::{AdamStep, CeOptions};
+use l2m_nn::model::{Model, ModelConfig};
+use l2m_nn::optim::AdamConfig;
+use l2m_nn::params::{ParamKind, write_safetensors};
+use l2m_nn::{Backend, Labels, Tensor};
+use l2m_projection::{ProjectionParams, semantic_histogram};
+use l2m_record::{DatasetReader, DatasetWriter, FrameSample};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{EnsembleError, Result};
+use crate::models::{
+    ENSEMBLE_MANIFEST, MANIFEST_FORMAT, Manifest, OCC_CLASSES, SEGMENTER_FILE, SEGMENTER_MANIFEST,
+    SEM_CLASSES, Segmenter, TrainingInfo, member_file, member_info_file, predictor_config,
+    save_model_atomic, segmenter_config, write_atomic,
+};
+use crate::preset::{Preset, PresetConfig};
+
+/// Which model a training run produces.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ModelKind {
+    /// The image segmenter.
+    Segmenter,
+    /// Ensemble member `k` of the map predictor.
+    Member(usize),
+}
+
+impl ModelKind {
+    /// `segmenter` or `member_k` (file stems, progress lines).
+    pub fn name(self) -> String {
+        match self {
+            ModelKind::Segmenter => "segmenter".into(),
+            ModelKind::Member(k) => format!("member_{k}"),
+        }
+    }
+    /// The model's seed derived from the run seed: members differ in
+    /// initialisation and data order.
+    pub fn model_seed(self, seed: u64) -> u64 {
+        let stream = match self {
+            ModelKind::Segmenter => 0,
+            ModelKind::Member(k) => 1 + k as u64,
+        };
+        Rng::derive(seed, stream).next_u64()
+    }
+    fn config(self, width: f64) -> ModelConfig {
+        match self {
+            ModelKind::Segmenter => segmenter_config(width),
+            ModelKind::Member(_) => predictor_config(width),
+        }
+    }
+}
+
+/// Settings of one training run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainOptions {
+    /// The preset (width, optimiser, batch sizes).
+    pub preset: PresetConfig,
+    /// Epochs to train.
+    pub epochs: usize,
+    /// The run seed (each model derives its own, [`ModelKind::model_seed`]).
+    pub seed: u64,
+    /// Batch size in sequences.
+    pub batch_sequences: usize,
+    /// Use at most this many training sequences (file order); `None`: all.
+    pub max_sequences: Option<usize>,
+    /// Checkpoint interval in steps (also one at the end).
+    pub checkpoint_every: u64,
+    /// Stop (with a checkpoint) once this many steps are done in total;
+    /// for interrupting on purpose. `None`: run to the end.
+    pub stop_after_steps: Option<u64>,
+    /// Continue from the checkpoint in the output directory if there is one.
+    pub resume: bool,
+    /// Print progress lines on stderr.
+    pub progress: bool,
+}
+
+impl TrainOptions {
+    /// The preset's settings for `kind`.
+    pub fn from_preset(preset: Preset, kind: ModelKind, seed: u64) -> Self {
+        let p = preset.config();
+        Self {
+            preset: p,
+            epochs: p.epochs,
+            seed,
+            batch_sequences: match kind {
+                ModelKind::Segmenter => p.segmenter_batch_sequences,
+                ModelKind::Member(_) => p.predictor_batch_sequences,
+            },
+            max_sequences: p.max_sequences,
+            checkpoint_every: p.checkpoint_every,
+            stop_after_steps: None,
+            resume: false,
+            progress: true,
+        }
+    }
+}
+
+/// How a run ended.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainOutcome {
+    /// True if all epochs were done (false: stopped by `stop_after_steps`).
+    pub finished: bool,
+    /// Total optimiser steps.
+    pub steps: u64,
+    /// Mean training loss per completed epoch (of this process's epochs;
+    /// an epoch resumed midway counts only the batches run here).
+    pub epoch_losses: Vec<f64>,
+    /// Validation loss after each epoch completed here.
+    pub val_losses: Vec<f64>,
+    /// Frames per second of this process's training steps.
+    pub samples_per_second: f64,
+    /// The final weights (when finished).
+    pub weights: Option<PathBuf>,
+}
+
+/// The loop state stored in a checkpoint.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointState {
+    /// The model (`segmenter`, `member_k`).
+    pub model: String,
+    /// The model seed.
+    pub seed: u64,
+    /// Width factor.
+    pub width: f64,
+    /// Batch size in sequences.
+    pub batch_sequences: usize,
+    /// Training sequences used.
+    pub sequences: usize,
+    /// Current epoch (0-based).
+    pub epoch: usize,
+    /// Batches of `epoch` already done.
+    pub batch: usize,
+    /// Optimiser steps done.
+    pub step: u64,
+    /// Frames seen.
+    pub samples: u64,
+    /// The current learning rate.
+    pub lr: f32,
+    /// Adam step count per parameter.
+    pub adam_t: BTreeMap<String, u64>,
+    /// Sum of losses in the current epoch so far, and the batch count.
+    pub epoch_loss_sum: f64,
+    /// Batches in `epoch_loss_sum`.
+    pub epoch_loss_n: u64,
+    /// Mean loss of the last completed epoch.
+    pub last_epoch_loss: Option<f64>,
+    /// Validation loss after the last completed epoch.
+    pub last_val_loss: Option<f64>,
+    /// Training seconds so far.
+    pub seconds: f64,
+}
+
+/// Adam with its state exposed so that it can be checkpointed; the update
+/// is the backend's `adam_update`, the same as `l2m_nn::optim::Adam`.
+#[derive(Clone, Debug)]
+pub struct Optimizer {
+    cfg: AdamConfig,
+    lr: f32,
+    moments: BTreeMap<String, (Tensor, Tensor, u64)>,
+}
+
+impl Optimizer {
+    /// A fresh optimiser.
+    pub fn new(cfg: AdamConfig) -> Self {
+        Self {
+            cfg,
+            lr: cfg.lr,
+            moments: BTreeMap::new(),
+        }
+    }
+    /// The current learning rate.
+    pub fn lr(&self) -> f32 {
+        self.lr
+    }
+    /// lr ← lr · decay (once per epoch).
+    pub fn decay_lr(&mut self) {
+        self.lr *= self.cfg.lr_decay;
+    }
+    /// One update of every parameter that has a gradient.
+    pub fn step(
+        &mut self,
+        backend: &dyn Backend,
+        model: &mut Model,
+        grads: &BTreeMap<String, Tensor>,
+    ) -> Result<()> {
+        for (name, g) in grads {
+            if model.params().kind(name) != Some(ParamKind::Trainable) {
+                return Err(EnsembleError::Invalid(format!(
+                    "optimizer: `{name}` is not a trainable parameter"
+                )));
+            }
+            let p = model.params_mut().get_mut(name)?;
+            let g = if self.cfg.weight_decay != 0.0 {
+                let mut d = g.clone();
+                for (dv, &pv) in d.data_mut().iter_mut().zip(p.data()) {
+                    *dv += self.cfg.weight_decay * pv;
+                }
+                d
+            } else {
+                g.clone()
+            };
+            let st = self
+                .moments
+                .entry(name.clone())
+                .or_insert_with(|| (Tensor::zeros(p.shape()), Tensor::zeros(p.shape()), 0));
+            st.2 += 1;
+            let h = AdamStep {
+                lr: self.lr,
+                beta1: self.cfg.beta1,
+                beta2: self.cfg.beta2,
+                eps: self.cfg.eps,
+                t: st.2,
+            };
+            backend.adam_update(p, &g, &mut st.0, &mut st.1, h)?;
+        }
+        Ok(())
+    }
+}
+
+/// The checkpoint path of `kind` in `out`.
+pub fn checkpoint_path(out: &Path, kind: ModelKind) -> PathBuf {
+    out.join(format!("checkpoint_{}.safetensors", kind.name()))
+}
+
+fn save_checkpoint(
+    path: &Path,
+    model: &Model,
+    opt: &Optimizer,
+    state: &CheckpointState,
+) -> Result<()> {
+    let mut map = BTreeMap::new();
+    for (name, t, _) in model.params().iter() {
+        map.insert(format!("model/{name}"), t.clone());
+    }
+    for (name, (m, v, _)) in &opt.moments {
+        map.insert(format!("adam_m/{name}"), m.clone());
+        map.insert(format!("adam_v/{name}"), v.clone());
+    }
+    let mut meta = BTreeMap::new();
+    meta.insert("format".into(), "l2m-ensemble checkpoint/1".into());
+    meta.insert(
+        "state".into(),
+        serde_json::to_string(state).expect("state serialises"),
+    );
+    let tmp = crate::models::temp_sibling(path);
+    write_safetensors(&tmp, &map, Some(meta))?;
+    std::fs::rename(&tmp, path)
+        .map_err(|e| EnsembleError::io(path, "renaming checkpoint into place", e))
+}
+
+fn tensor_from_view(
+    path: &Path,
+    name: &str,
+    v: &safetensors::tensor::TensorView<'_>,
+) -> Result<Tensor> {
+    if v.dtype() != safetensors::Dtype::F32 {
+        return Err(EnsembleError::bad(
+            path,
+            format!("tensor `{name}` has dtype {:?}, expected F32", v.dtype()),
+        ));
+    }
+    let data = v
+        .data()
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    Ok(Tensor::new(v.shape(), data)?)
+}
+
+/// Loads a checkpoint into `model` and returns the optimiser and loop state.
+/// Every model tensor and every moment is checked by name and shape.
+pub fn load_checkpoint(
+    path: &Path,
+    model: &mut Model,
+    cfg: AdamConfig,
+) -> Result<(Optimizer, CheckpointState)> {
+    let bytes =
+        std::fs::read(path).map_err(|e| EnsembleError::io(path, "reading checkpoint", e))?;
+    let st = safetensors::SafeTensors::deserialize(&bytes)
+        .map_err(|e| EnsembleError::bad(path, format!("not a safetensors checkpoint: {e}")))?;
+    let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes)
+        .map_err(|e| EnsembleError::bad(path, format!("unreadable header: {e}")))?;
+    let state_json = meta
+        .metadata()
+        .as_ref()
+        .and_then(|m| m.get("state"))
+        .ok_or_else(|| {
+            EnsembleError::bad(
+                path,
+                "metadata key `state` missing: not an l2m-ensemble checkpoint",
+            )
+        })?;
+    let state: CheckpointState = serde_json::from_str(state_json)
+        .map_err(|e| EnsembleError::bad(path, format!("metadata `state` is invalid: {e}")))?;
+    let mut tensors = BTreeMap::new();
+    for name in st.names() {
+        let v = st
+            .tensor(name)
+            .map_err(|e| EnsembleError::bad(path, format!("tensor `{name}`: {e}")))?;
+        tensors.insert(name.clone(), tensor_from_view(path, name, &v)?);
+    }
+    let file = path.display().to_string();
+    let extra: Vec<String> = tensors
+        .keys()
+        .filter_map(|k| k.strip_prefix("model/").map(str::to_string))
+        .collect();
+    model.params_mut().assign_from(
+        &file,
+        |n| tensors.get(&format!("model/{n}")).cloned(),
+        &extra,
+        true,
+    )?;
+    let mut opt = Optimizer::new(cfg);
+    opt.lr = state.lr;
+    for (name, &t) in &state.adam_t {
+        let shape = model
+            .params()
+            .get(name)
+            .map_err(|_| {
+                EnsembleError::bad(path, format!("Adam state for unknown parameter `{name}`"))
+            })?
+            .shape()
+            .to_vec();
+        let mut get = |prefix: &str| -> Result<Tensor> {
+            let key = format!("{prefix}/{name}");
+            let v = tensors.remove(&key).ok_or_else(|| {
+                EnsembleError::bad(path, format!("missing tensor `{key}` (shape {shape:?})"))
+            })?;
+            if v.shape() != shape.as_slice() {
+                return Err(EnsembleError::bad(
+                    path,
+                    format!(
+                        "tensor `{key}` has shape {:?}, expected {shape:?}",
+                        v.shape()
+                    ),
+                ));
+            }
+            Ok(v)
+        };
+        let m = get("adam_m")?;
+        let v = get("adam_v")?;
+        opt.moments.insert(name.clone(), (m, v, t));
+    }
+    Ok((opt, state))
+}
+
+/// Builds the network inputs and targets of a batch of frames.
+pub fn make_batch(kind: ModelKind, frames: &[FrameSample]) -> Result<(Vec<Tensor>, Vec<Labels>)> {
+    let b = frames.len();
+    if b == 0 {
+        return Err(EnsembleError::Invalid("empty batch".into()));
+    }
+    match kind {
+        ModelKind::Segmenter => {
+            let (h, w) = (frames[0].rgb.height, frames[0].rgb.width);
+            let mut x = Vec::with_capacity(b * 3 * h * w);
+            let mut y = Vec::with_capacity(b * h * w);
+            for f in frames {
+                let t = crate::models::rgb_tensor(&f.rgb)?;
+                if t.shape() != [1, 3, h, w] || f.labels.width != w || f.labels.height != h {
+                    return Err(EnsembleError::Shape {
+                        what: format!("frame {}/{} rgb and labels", f.sequence_id, f.step),
+                        expected: vec![h, w],
+                        got: vec![f.labels.height, f.labels.width],
+                    });
+                }
+                x.extend_from_slice(t.data());
+                y.extend(f.labels.data.iter().map(|&l| l as i64));
+            }
+            Ok((
+                vec![Tensor::new(&[b, 3, h, w], x)?],
+                vec![Labels::new(&[b, h, w], y)?],
+            ))
+        }
+        ModelKind::Member(_) => {
+            let g = frames[0].occ_accum.shape().get(1).copied().unwrap_or(0);
+            let cells = g * g;
+            let mut occ = Vec::with_capacity(b * 3 * cells);
+            let mut segm = Vec::with_capacity(b * SEM_CLASSES * cells);
+            let mut yo = Vec::with_capacity(b * cells);
+            let mut ys = Vec::with_capacity(b * cells);
+            for f in frames {
+                let what = format!("frame {}/{}", f.sequence_id, f.step);
+                let check = |name: &str, got: &[usize], c: usize| -> Result<()> {
+                    if got != [c, g, g] {
+                        return Err(EnsembleError::Shape {
+                            what: format!("{what} {name}"),
+                            expected: vec![c, g, g],
+                            got: got.to_vec(),
+                        });
+                    }
+                    Ok(())
+                };
+                check("occ_accum", f.occ_accum.shape(), OCC_CLASSES)?;
+                check("gt_occ", f.gt_occ.shape(), 1)?;
+                check("gt_sem", f.gt_sem.shape(), 1)?;
+                let Some(sp) = &f.segm_proj else {
+                    return Err(EnsembleError::Invalid(format!(
+                        "{what}: no projected segmentation (segm_proj); run the segmenter over the dataset first (project_dataset)"
+                    )));
+                };
+                check("segm_proj", sp.shape(), SEM_CLASSES)?;
+                occ.extend_from_slice(f.occ_accum.data());
+                segm.extend_from_slice(sp.data());
+                yo.extend(f.gt_occ.data().iter().map(|&l| l as i64));
+                ys.extend(f.gt_sem.data().iter().map(|&l| l as i64));
+            }
+            Ok((
+                vec![
+                    Tensor::new(&[b, OCC_CLASSES, g, g], occ)?,
+                    Tensor::new(&[b, SEM_CLASSES, g, g], segm)?,
+                ],
+                vec![Labels::new(&[b, g, g], yo)?, Labels::new(&[b, g, g], ys)?],
+            ))
+        }
+    }
+}
+
+/// Eval-mode loss (the training loss with running BN statistics).
+pub fn eval_loss(model: &mut Model, inputs: &[Tensor], targets: &[Labels]) -> Result<f64> {
+    let outs = model.predict(inputs)?;
+    let backend = model.backend().clone();
+    let mut total = 0.0;
+    for (o, t) in outs.iter().zip(targets) {
+        total += backend.cross_entropy(o, t, &CeOptions::default())?.0;
+    }
+    Ok(total)
+}
+
+/// Mean eval-mode loss over the first `max_sequences` sequences of `path`,
+/// batched like training.
+pub fn validation_loss(
+    model: &mut Model,
+    kind: ModelKind,
+    path: &Path,
+    batch_sequences: usize,
+    max_sequences: Option<usize>,
+) -> Result<f64> {
+    let mut reader = DatasetReader::open(path)?;
+    let n = max_sequences.map_or(reader.len(), |m| m.min(reader.len()));
+    let mut sum = 0.0;
+    let mut batches = 0usize;
+    let mut frames = Vec::new();
+    let mut in_batch = 0;
+    for (i, seq) in reader.sequences()?.enumerate() {
+        if i >= n {
+            break;
+        }
+        frames.extend(seq?);
+        in_batch += 1;
+        if in_batch == batch_sequences.max(1) {
+            let (x, y) = make_batch(kind, &frames)?;
+            sum += eval_loss(model, &x, &y)?;
+            batches += 1;
+            frames.clear();
+            in_batch = 0;
+        }
+    }
+    if !frames.is_empty() {
+        let (x, y) = make_batch(kind, &frames)?;
+        sum += eval_loss(model, &x, &y)?;
+        batches += 1;
+    }
+    if batches == 0 {
+        return Err(EnsembleError::Invalid(format!(
+            "validation set {} holds no sequence",
+            path.display()
+        )));
+    }
+    Ok(sum / batches as f64)
+}
+
+fn fmt_secs(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    if s >= 3600 {
+        format!("{}h{:02}m", s / 3600, (s % 3600) / 60)
+    } else {
+        format!("{}m{:02}s", s / 60, s % 60)
+    }
+}
+
+/// Trains one model (`kind`) on `data` into `out`: checkpoints
+/// `checkpoint_<name>.safetensors`, final weights (`segmenter.safetensors`
+/// or `member_k.safetensors`) and a training record (`segmenter.json`
+/// manifest or `member_k.json`). For members, every frame must carry
+/// `segm_proj` (see [`project_dataset`]).
+pub fn train_model(
+    kind: ModelKind,
+    data: &Path,
+    val: Option<&Path>,
+    out: &Path,
+    opts: &TrainOptions,
+    backend: Arc<dyn Backend>,
+) -> Result<TrainOutcome> {
+    std::fs::create_dir_all(out)
+        .map_err(|e| EnsembleError::io(out, "creating output directory", e))?;
+    let bs = opts.batch_sequences.max(1);
+    let width = opts.preset.width;
+    let seed = kind.model_seed(opts.seed);
+    let mut reader = DatasetReader::open(data)?;
+    let n_seq = opts
+        .max_sequences
+        .map_or(reader.len(), |m| m.min(reader.len()));
+    if n_seq == 0 {
+        return Err(EnsembleError::Invalid(format!(
+            "training set {} holds no sequence",
+            data.display()
+        )));
+    }
+    let n_batches = n_seq.div_ceil(bs);
+    let mut model = Model::new(kind.config(width), seed, backend.clone())?;
+    let ckpt = checkpoint_path(out, kind);
+    let fresh_state = CheckpointState {
+        model: kind.name(),
+        seed,
+        width,
+        batch_sequences: bs,
+        sequences: n_seq,
+        epoch: 0,
+        batch: 0,
+        step: 0,
+        samples: 0,
+        lr: opts.preset.adam.lr,
+        adam_t: BTreeMap::new(),
+        epoch_loss_sum: 0.0,
+        epoch_loss_n: 0,
+        last_epoch_loss: None,
+        last_val_loss: None,
+        seconds: 0.0,
+    };
+    let (mut opt, mut state) = if opts.resume && ckpt.is_file() {
+        let (o, s) = load_checkpoint(&ckpt, &mut model, opts.preset.adam)?;
+        let mismatch = |what: &str, a: String, b: String| {
+            EnsembleError::bad(
+                &ckpt,
+                format!(
+                    "checkpoint {what} is {a} but this run has {b}; resume with the same settings"
+                ),
+            )
+        };
+        if s.model != fresh_state.model {
+            return Err(mismatch("model", s.model, fresh_state.model));
+        }
+        if s.seed != seed {
+            return Err(mismatch("seed", s.seed.to_string(), seed.to_string()));
+        }
+        if s.width != width {
+            return Err(mismatch("width", s.width.to_string(), width.to_string()));
+        }
+        if s.batch_sequences != bs {
+            return Err(mismatch(
+                "batch",
+                s.batch_sequences.to_string(),
+                bs.to_string(),
+            ));
+        }
+        if s.sequences != n_seq {
+            return Err(mismatch(
+                "sequence count",
+                s.sequences.to_string(),
+                n_seq.to_string(),
+            ));
+        }
+        if opts.progress {
+            eprintln!(
+                "[{}] resuming from {} at epoch {} batch {} step {}",
+                kind.name(),
+                ckpt.display(),
+                s.epoch + 1,
+                s.batch,
+                s.step
+            );
+        }
+        (o, s)
+    } else {
+        (Optimizer::new(opts.preset.adam), fresh_state)
+    };
+    let ce = CeOptions::default();
+    let t0 = Instant::now();
+    let seconds_before = state.seconds;
+    let mut run_samples = 0u64;
+    let mut run_compute = 0.0f64;
+    let mut epoch_losses = Vec::new();
+    let mut val_losses = Vec::new();
+    let total_steps = (opts.epochs * n_batches) as u64;
+    let mut last_print = Instant::now();
+    let save = |model: &Model, opt: &Optimizer, state: &mut CheckpointState| -> Result<()> {
+        state.seconds = seconds_before + t0.elapsed().as_secs_f64();
+        state.lr = opt.lr;
+        state.adam_t = opt.moments.iter().map(|(k, v)| (k.clone(), v.2)).collect();
+        save_checkpoint(&ckpt, model, opt, state)
+    };
+    while state.epoch < opts.epochs {
+        let mut order: Vec<usize> = (0..n_seq).collect();
+        Rng::derive(seed, 1_000 + state.epoch as u64).shuffle(&mut order);
+        while state.batch < n_batches {
+            if opts.stop_after_steps.is_some_and(|s| state.step >= s) {
+                save(&model, &opt, &mut state)?;
+                return Ok(TrainOutcome {
+                    finished: false,
+                    steps: state.step,
+                    epoch_losses,
+                    val_losses,
+                    samples_per_second: run_samples as f64 / run_compute.max(1e-9),
+                    weights: None,
+                });
+            }
+            let ts = Instant::now();
+            let chunk = &order[state.batch * bs..((state.batch + 1) * bs).min(n_seq)];
+            let mut frames = Vec::new();
+            for &pos in chunk {
+                frames.extend(reader.read_sequence(pos)?);
+            }
+            let (x, y) = make_batch(kind, &frames)?;
+            let (loss, _, grads) = model.forward_backward(&x, &y, &ce)?;
+            if !loss.is_finite() {
+                return Err(EnsembleError::Invalid(format!(
+                    "[{}] loss became {loss} at step {}",
+                    kind.name(),
+                    state.step
+                )));
+            }
+            opt.step(backend.as_ref(), &mut model, &grads)?;
+            state.step += 1;
+            state.batch += 1;
+            state.samples += frames.len() as u64;
+            state.epoch_loss_sum += loss;
+            state.epoch_loss_n += 1;
+            run_samples += frames.len() as u64;
+            run_compute += ts.elapsed().as_secs_f64();
+            if opts.progress && (last_print.elapsed().as_secs_f64() >= 2.0 || state.step == 1) {
+                last_print = Instant::now();
+                let sps = run_samples as f64 / run_compute.max(1e-9);
+                let step_s = run_compute / run_samples.max(1) as f64 * (frames.len() as f64);
+                let eta = (total_steps.saturating_sub(state.step)) as f64 * step_s;
+                eprintln!(
+                    "[{}] epoch {}/{} step {}/{} loss {:.4} {:.1} samples/s ETA {}",
+                    kind.name(),
+                    state.epoch + 1,
+                    opts.epochs,
+                    state.step,
+                    total_steps,
+                    loss,
+                    sps,
+                    fmt_secs(eta)
+                );
+            }
+            if opts.checkpoint_every > 0 && state.step % opts.checkpoint_every == 0 {
+                save(&model, &opt, &mut state)?;
+            }
+        }
+        let mean = state.epoch_loss_sum / state.epoch_loss_n.max(1) as f64;
+        state.last_epoch_loss = Some(mean);
+        epoch_losses.push(mean);
+        if let Some(v) = val {
+            let vl = validation_loss(&mut model, kind, v, bs, None)?;
+            state.last_val_loss = Some(vl);
+            val_losses.push(vl);
+        }
+        if opts.progress {
+            eprintln!(
+                "[{}] epoch {}/{} done: train loss {:.4}{}",
+                kind.name(),
+                state.epoch + 1,
+                opts.epochs,
+                mean,
+                state
+                    .last_val_loss
+                    .map_or(String::new(), |v| format!(", val loss {v:.4}"))
+            );
+        }
+        opt.decay_lr();
+        state.epoch += 1;
+        state.batch = 0;
+        state.epoch_loss_sum = 0.0;
+        state.epoch_loss_n = 0;
+    }
+    save(&model, &opt, &mut state)?;
+    let info = TrainingInfo {
+        seed,
+        epochs: opts.epochs,
+        steps: state.step,
+        samples: state.samples,
+        train_loss: state.last_epoch_loss.unwrap_or(f64::NAN),
+        val_loss: state.last_val_loss,
+        dataset: data.display().to_string(),
+        seconds: state.seconds,
+    };
+    let info_json = serde_json::to_string_pretty(&info).expect("info serialises");
+    let weights = match kind {
+        ModelKind::Segmenter => {
+            let w = out.join(SEGMENTER_FILE);
+            save_model_atomic(&model, &w)?;
+            Manifest {
+                format: MANIFEST_FORMAT.into(),
+                kind: "segmenter".into(),
+                preset: opts.preset.preset,
+                width,
+                members: 1,
+                files: vec![SEGMENTER_FILE.into()],
+                training: vec![info],
+            }
+            .write(&out.join(SEGMENTER_MANIFEST))?;
+            w
+        }
+        ModelKind::Member(k) => {
+            let w = out.join(member_file(k));
+            save_model_atomic(&model, &w)?;
+            write_atomic(&out.join(member_info_file(k)), info_json.as_bytes())?;
+            w
+        }
+    };
+    Ok(TrainOutcome {
+        finished: true,
+        steps: state.step,
+        epoch_losses,
+        val_losses,
+        samples_per_second: run_samples as f64 / run_compute.max(1e-9),
+        weights: Some(weights),
+    })
+}
+
+/// Writes `ensemble.json` for members `0..n` of `dir` (each needs its
+/// `member_k.safetensors` and `member_k.json`); an error names the first
+/// missing file.
+pub fn write_ensemble_manifest(
+    dir: &Path,
+    preset: Preset,
+    width: f64,
+    n: usize,
+) -> Result<Manifest> {
+    let mut training = Vec::with_capacity(n);
+    let mut files = Vec::with_capacity(n);
+    for k in 0..n {
+        let w = dir.join(member_file(k));
+        if !w.is_file() {
+            return Err(EnsembleError::bad(
+                &w,
+                format!("member {k} of {n} has not been trained yet"),
+            ));
+        }
+        let ip = dir.join(member_info_file(k));
+        let text =
+            std::fs::read_to_string(&ip).map_err(|e| EnsembleError::io(&ip, "reading", e))?;
+        let info: TrainingInfo = serde_json::from_str(&text)
+            .map_err(|e| EnsembleError::bad(&ip, format!("invalid training record: {e}")))?;
+        training.push(info);
+        files.push(member_file(k));
+    }
+    let m = Manifest {
+        format: MANIFEST_FORMAT.into(),
+        kind: "ensemble".into(),
+        preset,
+        width,
+        members: n,
+        files,
+        training,
+    };
+    m.write(&dir.join(ENSEMBLE_MANIFEST))?;
+    Ok(m)
+}
+
+/// Copies the first `max_sequences` sequences of `input` to `output`, adding
+/// the projected segmentation of every frame: the segmenter's argmax labels
+/// and the frame's depth through `l2m_projection::semantic_histogram`
+/// (default camera of §3.1 at the image size, default projection
+/// parameters, a G × G grid of 0.1 m cells with G the crop size). Frames
+/// that already carry `segm_proj` are replaced. Returns the frames written.
+pub fn project_dataset(
+    input: &Path,
+    output: &Path,
+    segmenter: &mut dyn Segmenter,
+    max_sequences: Option<usize>,
+) -> Result<u64> {
+    let mut reader = DatasetReader::open(input)?;
+    let n = max_sequences.map_or(reader.len(), |m| m.min(reader.len()));
+    let mut writer = DatasetWriter::create(output, reader.info().meta.clone())?;
+    let params = ProjectionParams::default();
+    let mut frames_written = 0u64;
+    for (i, seq) in reader.sequences()?.enumerate() {
+        if i >= n {
+            break;
+        }
+        let mut seq = seq?;
+        for f in &mut seq {
+            let g = f.occ_accum.shape().get(1).copied().unwrap_or(0);
+            let grid = EgoGrid::new(g, l2m_core::grid::CELL_SIZE);
+            let camera = CameraIntrinsics::default().with_size(f.depth.width, f.depth.height);
+            let labels = segmenter.segment_labels(&f.rgb)?;
+            let crop = semantic_histogram(&labels, &f.depth, &camera, &params, &grid, SEM_CLASSES)
+                .map_err(|e| EnsembleError::Projection {
+                    what: format!("{}/{} of {}", f.sequence_id, f.step, input.display()),
+                    message: e.to_string(),
+                })?;
+            f.segm_proj = Some(
+                l2m_record::tensor::Array::new(vec![SEM_CLASSES, g, g], crop.data).ok_or_else(
+                    || EnsembleError::Invalid("projected crop has the wrong size".into()),
+                )?,
+            );
+            frames_written += 1;
+        }
+        writer.write_sequence(&seq)?;
+    }
+    writer.finish()?;
+    Ok(frames_written)
+}

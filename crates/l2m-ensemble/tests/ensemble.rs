@@ -1,0 +1,382 @@
+//! Ensemble statistics against hand-computed values, training on a tiny
+//! synthetic MCAP dataset (loss decreases), resume equals an uninterrupted
+//! run bit for bit, save/load gives identical predictions, bad files are
+//! rejected with errors naming them.
+
+use std::path::{Path, PathBuf};
+
+use l2m_core::Rng;
+use l2m_core::geometry::Pose2;
+use l2m_core::image::Image;
+use l2m_ensemble::models::{member_file, predictor_config};
+use l2m_ensemble::train::{checkpoint_path, load_checkpoint};
+use l2m_ensemble::{
+    Ensemble, EnsembleStats, ImageSegmenter, MapPredictor, ModelKind, Preset, Segmenter,
+    TrainOptions, project_dataset, train_model, write_ensemble_manifest,
+};
+use l2m_nn::model::Model;
+use l2m_nn::{Device, backend_for};
+use l2m_record::shard::Shard;
+use l2m_record::tensor::Array;
+use l2m_record::{DatasetMeta, DatasetWriter, FrameSample};
+
+const IMG: usize = 32;
+const G: usize = 16;
+const T: u32 = 2;
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("l2m-ensemble-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A learnable synthetic dataset: image labels are the colour of a few
+/// blocks, the occupancy target is the argmax of the occupancy input, the
+/// semantic target the argmax of the projected segmentation.
+fn write_dataset(path: &Path, sequences: u64, seed: u64, with_segm: bool) {
+    let meta = DatasetMeta {
+        preset: "test".into(),
+        seed,
+        shard: Shard::new(0, 1).unwrap(),
+        steps_per_sequence: T,
+        params: serde_json::json!({}),
+    };
+    let mut w = DatasetWriter::create(path, meta).unwrap();
+    let mut rng = Rng::new(seed);
+    for s in 0..sequences {
+        let frames: Vec<FrameSample> = (0..T)
+            .map(|step| {
+                let mut labels = vec![0u8; IMG * IMG];
+                let mut rgb = vec![0u8; IMG * IMG * 3];
+                for _ in 0..3 {
+                    let cls = 1 + rng.below(2) as u8;
+                    let (r0, c0) = (rng.below(IMG - 8), rng.below(IMG - 8));
+                    for r in r0..r0 + 8 {
+                        for c in c0..c0 + 8 {
+                            labels[r * IMG + c] = cls;
+                        }
+                    }
+                }
+                for i in 0..IMG * IMG {
+                    let l = labels[i] as usize;
+                    for c in 0..3 {
+                        let base = (rng.f32() * 100.0) as u8;
+                        rgb[i * 3 + c] = if l > 0 && c == l - 1 {
+                            base + 150
+                        } else {
+                            base
+                        };
+                    }
+                }
+                let cells = G * G;
+                let mut occ = vec![0.0f32; 3 * cells];
+                let mut gt_occ = vec![0u8; cells];
+                let mut segm = vec![0.0f32; 27 * cells];
+                let mut gt_sem = vec![0u8; cells];
+                for i in 0..cells {
+                    let o = rng.below(3);
+                    for c in 0..3 {
+                        occ[c * cells + i] = if c == o { 0.7 } else { 0.15 };
+                    }
+                    gt_occ[i] = o as u8;
+                    let k = [0usize, 3, 7][rng.below(3)];
+                    for c in 0..27 {
+                        segm[c * cells + i] = if c == k { 0.6 } else { 0.4 / 26.0 };
+                    }
+                    gt_sem[i] = k as u8;
+                }
+                FrameSample {
+                    sequence_id: s,
+                    step,
+                    scene_id: "synthetic".into(),
+                    pose: Pose2 {
+                        x: 0.0,
+                        y: 0.0,
+                        yaw: 0.0,
+                    },
+                    rgb: Image::from_vec(IMG, IMG, 3, rgb),
+                    depth: Image::from_vec(IMG, IMG, 1, vec![2.0; IMG * IMG]),
+                    labels: Image::from_vec(IMG, IMG, 1, labels),
+                    occ_single: Array::new(vec![3, G, G], occ.clone()).unwrap(),
+                    occ_accum: Array::new(vec![3, G, G], occ).unwrap(),
+                    gt_occ: Array::new(vec![1, G, G], gt_occ).unwrap(),
+                    gt_sem: Array::new(vec![1, G, G], gt_sem).unwrap(),
+                    segm_proj: with_segm.then(|| Array::new(vec![27, G, G], segm).unwrap()),
+                }
+            })
+            .collect();
+        w.write_sequence(&frames).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+fn tiny_opts(kind: ModelKind, epochs: usize) -> TrainOptions {
+    let mut o = TrainOptions::from_preset(Preset::Small, kind, 7);
+    o.preset.width = 0.0625;
+    o.preset.adam.lr = 2e-3;
+    o.epochs = epochs;
+    o.batch_sequences = 2;
+    o.max_sequences = None;
+    o.checkpoint_every = 2;
+    o.progress = false;
+    o
+}
+
+#[test]
+fn statistics_match_hand_computed_values() {
+    // 3 members, 2 classes, 2 cells; layout class-major [c * cells + i].
+    // Cell 0: (0.5, 0.5), (1, 0), (0, 1). Cell 1: (0.2, 0.8) three times.
+    let m = vec![
+        vec![0.5, 0.2, 0.5, 0.8],
+        vec![1.0, 0.2, 0.0, 0.8],
+        vec![0.0, 0.2, 1.0, 0.8],
+    ];
+    let s = EnsembleStats::from_members(m, 2, 2).unwrap();
+    let ln2 = std::f32::consts::LN_2;
+    let close = |a: f32, b: f32| assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+    close(s.mean[0], 0.5);
+    close(s.mean[2], 0.5);
+    close(s.mean[1], 0.2);
+    // Deviations 0, 0.5, -0.5: sum of squares 0.5, / (N - 1) = 0.25.
+    close(s.variance[0], 0.25);
+    close(s.variance[2], 0.25);
+    close(s.variance[1], 0.0);
+    close(s.variance_objective[0], 0.25);
+    close(s.variance_objective[1], 0.0);
+    close(s.entropy[0], ln2);
+    // H(0.2, 0.8) = -(0.2 ln 0.2 + 0.8 ln 0.8) = 0.500402.
+    close(s.entropy[1], 0.500_402_4);
+    // BALD = ln 2 - (ln 2 + 0 + 0) / 3.
+    close(s.bald[0], 2.0 * ln2 / 3.0);
+    close(s.bald[1], 0.0);
+    assert_eq!(s.argmax(), vec![0, 1]);
+
+    // 2 members on one cell: (0.9, 0.1), (0.5, 0.5): mean (0.7, 0.3),
+    // variance 2 * 0.2^2 / 1 = 0.08 per class, u = 0.08.
+    let s = EnsembleStats::from_members(vec![vec![0.9, 0.1], vec![0.5, 0.5]], 2, 1).unwrap();
+    close(s.mean[0], 0.7);
+    close(s.variance[0], 0.08);
+    close(s.variance[1], 0.08);
+    close(s.variance_objective[0], 0.08);
+    let h = |p: f32| -(p * p.ln() + (1.0 - p) * (1.0 - p).ln());
+    close(s.entropy[0], h(0.7));
+    close(s.bald[0], h(0.7) - 0.5 * (h(0.9) + ln2));
+
+    let err = EnsembleStats::from_members(vec![vec![0.5; 3]], 2, 2).unwrap_err();
+    assert!(err.to_string().contains("member 0"), "{err}");
+}
+
+#[test]
+fn segmenter_and_member_training_reduce_the_loss_and_reload() {
+    let dir = tmpdir("e2e");
+    let data = dir.join("train.mcap");
+    let val = dir.join("val.mcap");
+    write_dataset(&data, 6, 1, false);
+    write_dataset(&val, 2, 2, false);
+    let cpu = backend_for(Device::Cpu).unwrap();
+
+    // Segmenter.
+    let seg_dir = dir.join("seg");
+    let so = tiny_opts(ModelKind::Segmenter, 4);
+    let out = train_model(
+        ModelKind::Segmenter,
+        &data,
+        Some(&val),
+        &seg_dir,
+        &so,
+        cpu.clone(),
+    )
+    .unwrap();
+    assert!(out.finished);
+    assert_eq!(out.steps, 12);
+    assert!(
+        out.epoch_losses[3] < 0.95 * out.epoch_losses[0]
+            && out.epoch_losses.windows(2).all(|w| w[1] < w[0]),
+        "segmenter loss did not go down: {:?}",
+        out.epoch_losses
+    );
+    assert_eq!(out.val_losses.len(), 4);
+    let mut seg = ImageSegmenter::load(&seg_dir, cpu.clone()).unwrap();
+    assert_eq!(seg.manifest().unwrap().training[0].steps, 12);
+
+    // Project with the trained segmenter, then train one member on it.
+    let proj = dir.join("train_proj.mcap");
+    let n = project_dataset(&data, &proj, &mut seg, None).unwrap();
+    assert_eq!(n, 12);
+    let ens_dir = dir.join("ens");
+    let mo = tiny_opts(ModelKind::Member(0), 4);
+    let out = train_model(
+        ModelKind::Member(0),
+        &proj,
+        None,
+        &ens_dir,
+        &mo,
+        cpu.clone(),
+    )
+    .unwrap();
+    assert!(
+        out.epoch_losses[3] < out.epoch_losses[0],
+        "predictor loss did not go down: {:?}",
+        out.epoch_losses
+    );
+    assert!(out.samples_per_second > 0.0);
+    write_ensemble_manifest(&ens_dir, Preset::Small, 0.0625, 1).unwrap();
+    assert!(
+        write_ensemble_manifest(&ens_dir, Preset::Small, 0.0625, 2)
+            .unwrap_err()
+            .to_string()
+            .contains("member_1.safetensors")
+    );
+
+    // Loaded ensemble == the checkpoint's weights, bit for bit.
+    let mut ens = Ensemble::load(&ens_dir, cpu.clone()).unwrap();
+    let mut reloaded = Model::new(predictor_config(0.0625), 99, cpu.clone()).unwrap();
+    load_checkpoint(
+        &checkpoint_path(&ens_dir, ModelKind::Member(0)),
+        &mut reloaded,
+        mo.preset.adam,
+    )
+    .unwrap();
+    let occ: Vec<f32> = (0..3 * G * G).map(|i| (i % 7) as f32 / 7.0).collect();
+    let segm: Vec<f32> = (0..27 * G * G).map(|i| (i % 5) as f32 / 20.0).collect();
+    let p = ens.predict(&occ, &segm, G).unwrap();
+    let o = l2m_nn::Tensor::new(&[1, 3, G, G], occ.clone()).unwrap();
+    let s = l2m_nn::Tensor::new(&[1, 27, G, G], segm.clone()).unwrap();
+    let q = reloaded.predict_probs(&[o, s]).unwrap();
+    assert_eq!(p.semantic.members[0], q[1].data());
+    assert_eq!(p.occupancy.members[0], q[0].data());
+    // A single member: mean = member, variance 0.
+    assert_eq!(p.semantic.mean, q[1].data());
+    assert!(p.semantic.variance.iter().all(|&v| v == 0.0));
+    // Segmenter probabilities sum to one per pixel.
+    let rgb = Image::from_vec(IMG, IMG, 3, vec![128u8; IMG * IMG * 3]);
+    let sp = seg.segment(&rgb).unwrap();
+    let sum: f32 = (0..27).map(|c| sp[c * IMG * IMG]).sum();
+    assert!((sum - 1.0).abs() < 1e-5);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+fn all_params(m: &Model) -> Vec<(String, Vec<u32>)> {
+    m.params()
+        .iter()
+        .map(|(n, t, _)| {
+            (
+                n.to_string(),
+                t.data().iter().map(|v| v.to_bits()).collect(),
+            )
+        })
+        .collect()
+}
+
+fn final_params(dir: &Path) -> Vec<(String, Vec<u32>)> {
+    let cpu = backend_for(Device::Cpu).unwrap();
+    let m =
+        Model::from_checkpoint(predictor_config(0.0625), &dir.join(member_file(1)), cpu).unwrap();
+    all_params(&m)
+}
+
+#[test]
+fn resume_equals_uninterrupted_run() {
+    let dir = tmpdir("resume");
+    let data = dir.join("train.mcap");
+    write_dataset(&data, 5, 3, true);
+    let cpu = backend_for(Device::Cpu).unwrap();
+    let kind = ModelKind::Member(1);
+    // 5 sequences, batches of 2: 3 batches per epoch, 2 epochs = 6 steps.
+    let opts = tiny_opts(kind, 2);
+    let a = dir.join("a");
+    let ra = train_model(kind, &data, None, &a, &opts, cpu.clone()).unwrap();
+    assert_eq!(ra.steps, 6);
+
+    let b = dir.join("b");
+    let mut stop = opts.clone();
+    stop.stop_after_steps = Some(4);
+    stop.checkpoint_every = 0;
+    let rb = train_model(kind, &data, None, &b, &stop, cpu.clone()).unwrap();
+    assert!(!rb.finished && rb.steps == 4);
+    assert!(!b.join(member_file(1)).exists());
+    let mut resume = opts.clone();
+    resume.resume = true;
+    let rb = train_model(kind, &data, None, &b, &resume, cpu.clone()).unwrap();
+    assert!(rb.finished);
+    assert_eq!(rb.steps, 6);
+    assert_eq!(final_params(&a), final_params(&b), "resumed weights differ");
+
+    // A different member seed gives different weights.
+    let c = dir.join("c");
+    let mut other = opts.clone();
+    other.seed = 8;
+    train_model(kind, &data, None, &c, &other, cpu.clone()).unwrap();
+    assert_ne!(final_params(&a), final_params(&c));
+
+    // Resuming with another width is refused, naming the checkpoint.
+    let mut wrong = resume.clone();
+    wrong.preset.width = 0.125;
+    let err = train_model(kind, &data, None, &b, &wrong, cpu.clone()).unwrap_err();
+    assert!(
+        err.to_string().contains("checkpoint_member_1.safetensors"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_files_are_rejected_with_their_names() {
+    let dir = tmpdir("bad");
+    let data = dir.join("train.mcap");
+    write_dataset(&data, 2, 4, true);
+    let cpu = backend_for(Device::Cpu).unwrap();
+    let kind = ModelKind::Member(0);
+    let opts = tiny_opts(kind, 1);
+    train_model(kind, &data, None, &dir, &opts, cpu.clone()).unwrap();
+
+    // Truncated checkpoint.
+    let ck = checkpoint_path(&dir, kind);
+    let bytes = std::fs::read(&ck).unwrap();
+    std::fs::write(&ck, &bytes[..bytes.len() / 2]).unwrap();
+    let mut m = Model::new(predictor_config(0.0625), 0, cpu.clone()).unwrap();
+    let err = load_checkpoint(&ck, &mut m, opts.preset.adam).unwrap_err();
+    assert!(
+        err.to_string().contains("checkpoint_member_0.safetensors"),
+        "{err}"
+    );
+
+    // A checkpoint of another width: the tensor is named.
+    std::fs::write(&ck, &bytes).unwrap();
+    let mut m = Model::new(predictor_config(0.125), 0, cpu.clone()).unwrap();
+    let err = load_checkpoint(&ck, &mut m, opts.preset.adam)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("checkpoint_member_0.safetensors") && err.contains('`'),
+        "{err}"
+    );
+
+    // Manifest listing a missing member file.
+    write_ensemble_manifest(&dir, Preset::Small, 0.0625, 1).unwrap();
+    std::fs::remove_file(dir.join(member_file(0))).unwrap();
+    let err = Ensemble::load(&dir, cpu.clone()).unwrap_err().to_string();
+    assert!(err.contains("member_0.safetensors"), "{err}");
+    // Missing manifest.
+    let err = Ensemble::load(&dir.join("nowhere"), cpu)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("ensemble.json"), "{err}");
+
+    // A member without segm_proj in its data is refused with a hint.
+    let raw = dir.join("raw.mcap");
+    write_dataset(&raw, 1, 5, false);
+    let err = train_model(
+        kind,
+        &raw,
+        None,
+        &dir.join("x"),
+        &opts,
+        backend_for(Device::Cpu).unwrap(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("segm_proj"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
