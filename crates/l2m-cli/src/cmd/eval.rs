@@ -94,6 +94,35 @@ pub struct SceneData {
     pub nav: NavGrid,
 }
 
+/// `n` worker threads, or every available core for 0.
+pub fn resolve_threads(n: usize) -> usize {
+    if n == 0 {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    } else {
+        n
+    }
+}
+
+/// The episodes of `file` (default: the validation set) as world-frame
+/// tasks, `limit` of them evenly spaced over the file when given, and the
+/// number of episodes in the file.
+pub fn load_tasks(file: Option<&Path>, limit: Option<usize>) -> Result<(Vec<EpisodeTask>, usize)> {
+    let set: EpisodeSet = data::load_episodes(Split::Val, file)?;
+    if set.episodes.is_empty() {
+        bail!("the episode set is empty");
+    }
+    let tasks = spaced_indices(set.episodes.len(), limit)
+        .into_iter()
+        .map(|i| {
+            set.task(&set.episodes[i])
+                .with_context(|| format!("episode {}", set.episodes[i].episode_id))
+        })
+        .collect::<Result<_>>()?;
+    Ok((tasks, set.episodes.len()))
+}
+
 /// `n` items of `len` evenly spaced (all when `n >= len`).
 pub fn spaced_indices(len: usize, n: Option<usize>) -> Vec<usize> {
     match n {
@@ -273,24 +302,8 @@ fn fmt_duration(s: f64) -> String {
 impl Args {
     pub fn run(self) -> Result<()> {
         let t0 = Instant::now();
-        let threads = if self.threads == 0 {
-            std::thread::available_parallelism()
-                .map(|n| n.get())
-                .unwrap_or(1)
-        } else {
-            self.threads
-        };
-        let set: EpisodeSet = data::load_episodes(Split::Val, self.episodes.as_deref())?;
-        if set.episodes.is_empty() {
-            bail!("the episode set is empty");
-        }
-        let tasks: Vec<EpisodeTask> = spaced_indices(set.episodes.len(), self.limit)
-            .into_iter()
-            .map(|i| {
-                set.task(&set.episodes[i])
-                    .with_context(|| format!("episode {}", set.episodes[i].episode_id))
-            })
-            .collect::<Result<_>>()?;
+        let threads = resolve_threads(self.threads);
+        let (tasks, total) = load_tasks(self.episodes.as_deref(), self.limit)?;
         let body = AgentConfig::default();
         let scenes = scene_data(
             resolve_scenes(&tasks, self.scenes.as_deref())?,
@@ -300,7 +313,7 @@ impl Args {
         eprintln!(
             "[eval] {} of {} episodes over {} scenes ready in {:.1} s; running on {threads} threads",
             tasks.len(),
-            set.episodes.len(),
+            total,
             scenes.len(),
             t0.elapsed().as_secs_f32()
         );

@@ -23,7 +23,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use l2m_agent::{SemanticInput, SemanticSource, SensorProjection};
 use l2m_core::classes::{NUM_OCCUPANCY, NUM_SEMANTIC};
 use l2m_core::{Action, EgoGrid, Environment};
@@ -32,14 +32,12 @@ use l2m_projection::{GtCropOptions, ProjectionParams, gt_crop, occupancy_crop};
 use l2m_runner::{ConfusionMatrix, MapScores, argmax_labels};
 use l2m_world::agent::AgentConfig;
 use l2m_world::env::SimEnv;
-use l2m_world::episodes::{EpisodeSet, EpisodeTask};
+use l2m_world::episodes::EpisodeTask;
 use l2m_world::nav::{FollowerParams, SUCCESS_DISTANCE, SceneOracle};
-use l2m_world::sets::Split;
 use l2m_world::topdown::{TopDownConfig, TopDownMaps, topdown_maps};
 use serde::Serialize;
 
-use crate::cmd::eval::{SceneData, resolve_scenes, scene_data, spaced_indices};
-use crate::data;
+use crate::cmd::eval::{SceneData, load_tasks, resolve_scenes, resolve_threads, scene_data};
 
 /// Evaluate the projection baselines' map quality and write
 /// `map_metrics.json` and `summary.md`.
@@ -256,24 +254,8 @@ pub fn summary_markdown(all: &Matrices, episodes: usize) -> String {
 impl Args {
     pub fn run(self) -> Result<()> {
         let t0 = Instant::now();
-        let threads = if self.threads == 0 {
-            std::thread::available_parallelism()
-                .map(|n| n.get())
-                .unwrap_or(1)
-        } else {
-            self.threads
-        };
-        let set: EpisodeSet = data::load_episodes(Split::Val, self.episodes.as_deref())?;
-        if set.episodes.is_empty() {
-            bail!("the episode set is empty");
-        }
-        let tasks: Vec<EpisodeTask> = spaced_indices(set.episodes.len(), self.limit)
-            .into_iter()
-            .map(|i| {
-                set.task(&set.episodes[i])
-                    .with_context(|| format!("episode {}", set.episodes[i].episode_id))
-            })
-            .collect::<Result<_>>()?;
+        let threads = resolve_threads(self.threads);
+        let (tasks, _) = load_tasks(self.episodes.as_deref(), self.limit)?;
         let body = AgentConfig::default();
         let scenes = scene_data(
             resolve_scenes(&tasks, self.scenes.as_deref())?,
