@@ -198,6 +198,15 @@ fn test(rest: &[String]) -> Result<(), String> {
         // A driver is installed, so the wgpu tests must find an adapter.
         c.env("L2M_REQUIRE_GPU_ADAPTER", "1");
     }
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        // Mesa's Vulkan loader complains on every adapter probe without it.
+        let dir = std::env::temp_dir().join("l2m-xdg-runtime");
+        if std::fs::create_dir_all(&dir).is_ok() {
+            use std::os::unix::fs::PermissionsExt;
+            let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+            c.env("XDG_RUNTIME_DIR", &dir);
+        }
+    }
     if python_mcap_present() {
         // The reader is installed, so the cross-reader tests must run.
         c.env("L2M_REQUIRE_PYTHON_MCAP", "1");
