@@ -6,41 +6,11 @@
 //! Without an adapter the tests print `SKIPPED: no GPU adapter` and pass,
 //! and FAIL when `L2M_REQUIRE_GPU_ADAPTER=1` (as the kernel tests do).
 
-use std::path::PathBuf;
+mod common;
+use common::{adapter, fixtures_dir};
 
 use l2m_nn::Device;
 use l2m_nn::conformance::run_fixture;
-use l2m_nn::gpu_backend::GpuBackend;
-
-fn fixtures_dir() -> PathBuf {
-    let dir = std::env::var_os("L2M_FIXTURES_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/../../../shared/fixtures"
-            ))
-        });
-    assert!(
-        dir.is_dir(),
-        "fixture folder {} not found (set L2M_FIXTURES_DIR)",
-        dir.display()
-    );
-    dir
-}
-
-fn adapter() -> bool {
-    match GpuBackend::new() {
-        Ok(_) => true,
-        Err(e) => {
-            if std::env::var("L2M_REQUIRE_GPU_ADAPTER").as_deref() == Ok("1") {
-                panic!("L2M_REQUIRE_GPU_ADAPTER=1 but no GPU adapter: {e}");
-            }
-            eprintln!("no GPU adapter ({e})\nSKIPPED: no GPU adapter");
-            false
-        }
-    }
-}
 
 fn run(names: &[String]) {
     let tmp = std::env::temp_dir().join(format!(

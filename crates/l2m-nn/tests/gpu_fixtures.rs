@@ -9,29 +9,16 @@
 //! Without a GPU adapter the tests print why and `SKIPPED: no GPU adapter`, and FAIL
 //! when `L2M_REQUIRE_GPU_ADAPTER=1`. A missing fixture folder fails the test.
 
+mod common;
+use common::ctx;
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::PathBuf;
-use std::sync::OnceLock;
 
 use l2m_nn::gpu::ops::{
     self, AdamConfig, Conv2dOpts, CrossEntropyOpts, MaxPool2dOpts, RunningStats,
 };
 use l2m_nn::gpu::{DType, GpuContext, GpuTensor};
 use safetensors::SafeTensors;
-
-fn ctx() -> Option<&'static GpuContext> {
-    static CTX: OnceLock<Result<GpuContext, String>> = OnceLock::new();
-    match CTX.get_or_init(|| GpuContext::new().map_err(|e| e.to_string())) {
-        Ok(c) => Some(c),
-        Err(e) => {
-            if std::env::var("L2M_REQUIRE_GPU_ADAPTER").as_deref() == Ok("1") {
-                panic!("L2M_REQUIRE_GPU_ADAPTER=1 but no GPU adapter: {e}");
-            }
-            eprintln!("no GPU adapter ({e})\nSKIPPED: no GPU adapter");
-            None
-        }
-    }
-}
 
 fn fixture_dir() -> PathBuf {
     // crates/l2m-nn -> workspace root -> ../shared/fixtures

@@ -9,53 +9,13 @@
 //! Without a GPU adapter these tests print why and `SKIPPED: no GPU adapter`, and
 //! FAIL when `L2M_REQUIRE_GPU_ADAPTER=1` (CI sets it; lavapipe provides the adapter).
 
-use std::sync::OnceLock;
+mod common;
+use common::{Rng, ctx};
 
 use l2m_nn::gpu::ops::{
     self, Conv2dOpts, CrossEntropyOpts, MaxPool2dOpts, RunningStats, Transpose,
 };
 use l2m_nn::gpu::{DType, GpuContext, GpuTensor};
-
-fn ctx() -> Option<&'static GpuContext> {
-    static CTX: OnceLock<Result<GpuContext, String>> = OnceLock::new();
-    match CTX.get_or_init(|| GpuContext::new().map_err(|e| e.to_string())) {
-        Ok(c) => Some(c),
-        Err(e) => {
-            if std::env::var("L2M_REQUIRE_GPU_ADAPTER").as_deref() == Ok("1") {
-                panic!("L2M_REQUIRE_GPU_ADAPTER=1 but no GPU adapter: {e}");
-            }
-            eprintln!("no GPU adapter ({e})\nSKIPPED: no GPU adapter");
-            None
-        }
-    }
-}
-
-/// SplitMix64 with Box–Muller normals; deterministic per seed.
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f32 {
-        let u1 = self.uniform().max(1e-300);
-        let u2 = self.uniform();
-        ((-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()) as f32
-    }
-    fn normals(&mut self, n: usize) -> Vec<f32> {
-        (0..n).map(|_| self.normal()).collect()
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n as u64) as usize
-    }
-}
 
 #[track_caller]
 fn assert_close(what: &str, got: &[f32], want: &[f64], rtol: f64, atol: f64) {
