@@ -1,10 +1,15 @@
 //! The modular agent: one step of reference section 5.6 with a classical
 //! goal policy and the grid planner.
 
+use std::cell::RefCell;
+use std::rc::Rc;
 use std::time::Instant;
+
+use l2m_active::{AccumulationMode, Objective, UncertaintyAccumulator};
 
 use l2m_core::classes::NUM_SEMANTIC;
 use l2m_core::grid::GLOBAL_SIZE;
+use l2m_core::image::LabelImage;
 use l2m_core::{
     Action, CameraIntrinsics, EgoGrid, GoalCategory, Observation, Pose2, Rng, SemanticClass,
     StepOutcome, wrap_angle,
@@ -12,7 +17,8 @@ use l2m_core::{
 use l2m_map::{GlobalMap, MapConfig, MapFrame, Window, ego_to_global};
 use l2m_policy::{
     Frontier, FrontierConfig, GoalPolicy, GoalScheduler, GridPlanner, LocalPolicy, MapView,
-    NavStats, Navigator, PlannerConfig, RandomActions, RandomWalk, StopRule,
+    NavStats, Navigator, PlannerConfig, RandomActions, RandomWalk, StopRule, UncertaintyGoal,
+    UncertaintyGoalConfig,
 };
 use l2m_projection::{ProjectionParams, occupancy_crop};
 use l2m_runner::Agent;
@@ -22,13 +28,78 @@ use crate::oracle::{ArcOracle, SharedGtPath};
 use crate::source::{SemanticInput, SemanticSource, SensorProjection};
 
 /// Which goal policy picks the long-term goal.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub enum GoalKind {
     /// Uniformly random reachable-looking cells near the agent ([`RandomWalk`]).
     RandomWalk,
     /// The nearest reachable frontier, or the nearest detected target ([`Frontier`]).
     #[default]
     Frontier,
+    /// L2M's uncertainty-aware selection on the target class
+    /// ([`UncertaintyGoal`]: UpperBound, LowerBound, Mixed, Mean).
+    Uncertainty(UncertaintyGoalConfig),
+    /// Active-training destinations: the argmax over unexplored cells of the
+    /// accumulated, blurred ensemble disagreement ([`ActiveGoal`]).
+    Active(ActiveGoalConfig),
+}
+
+/// Settings of the active-training destination choice (reference 8.2).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ActiveGoalConfig {
+    /// The disagreement objective.
+    pub objective: Objective,
+    /// How the blurred crops accumulate into the scalar uncertainty `U`.
+    pub accumulation: AccumulationMode,
+    /// Radius excluded around a goal the planner could not reach, metres.
+    pub reject_radius_m: f32,
+}
+
+impl Default for ActiveGoalConfig {
+    fn default() -> Self {
+        Self {
+            objective: Objective::Variance,
+            accumulation: AccumulationMode::published(),
+            reject_radius_m: 0.3,
+        }
+    }
+}
+
+/// The scalar uncertainty `U` of one episode, shared between the agent
+/// (which registers each step's blurred crop) and [`ActiveGoal`].
+pub type SharedUncertainty = Rc<RefCell<UncertaintyAccumulator>>;
+
+/// The active-training goal policy: [`l2m_active::destination`] over the
+/// episode's accumulated scalar uncertainty `U`.
+pub struct ActiveGoal {
+    u: SharedUncertainty,
+    reject_radius_m: f32,
+    rejected: Vec<(usize, usize)>,
+}
+
+impl GoalPolicy for ActiveGoal {
+    fn reset(&mut self, _seed: u64) {
+        self.rejected.clear();
+    }
+
+    fn select(
+        &mut self,
+        map: &MapView,
+        _target: SemanticClass,
+        _step: usize,
+    ) -> Option<(usize, usize)> {
+        let u = self.u.borrow();
+        if u.size() != map.rows || map.rows != map.cols {
+            return None;
+        }
+        let radius = (self.reject_radius_m / map.cell_size).max(1.0);
+        l2m_active::destination(u.values(), map.explored, map.rows, &self.rejected, radius)
+            .ok()
+            .flatten()
+    }
+
+    fn reject(&mut self, goal: (usize, usize)) {
+        self.rejected.push(goal);
+    }
 }
 
 /// Which local policy turns the goal into actions.
@@ -327,6 +398,68 @@ struct EpisodeState {
     rng: Rng,
     /// Agent cell and heading (map frame) of the last step.
     last: Option<((usize, usize), f32)>,
+    /// The scalar uncertainty `U` (active goals only).
+    active_u: Option<SharedUncertainty>,
+    /// What the semantic source produced at the last step.
+    outputs: Option<FrameOutputs>,
+    /// True once the stop rule fired.
+    stopped: bool,
+    /// The pose of the last observation.
+    last_pose: Pose2,
+}
+
+/// The semantic source's outputs of the last step, kept for inspection and
+/// visualisation ([`SensorMapAgent::snapshot`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameOutputs {
+    /// The crop geometry.
+    pub grid: EgoGrid,
+    /// The accumulated occupancy crop `p_t` the source got (`3 x G x G`),
+    /// if it asked for it.
+    pub occupancy_input: Option<Vec<f32>>,
+    /// Predicted occupancy probabilities (`3 x G x G`), learned sources only.
+    pub predicted_occupancy: Option<Vec<f32>>,
+    /// The semantic distribution (`27 x G x G`): the ensemble mean or the
+    /// projected sensor histogram.
+    pub semantic_mean: Vec<f32>,
+    /// Per-class ensemble variance (`27 x G x G`), if any.
+    pub semantic_variance: Option<Vec<f32>>,
+    /// The image segmentation the frame came from (learned segmenter), if any.
+    pub segmentation: Option<LabelImage>,
+    /// The blurred active-training uncertainty crop `u_t` (`G x G`), active goals only.
+    pub active_uncertainty: Option<Vec<f32>>,
+}
+
+/// A borrowed view of the agent after its last step: everything the
+/// visualiser and the episode recorder show.
+#[derive(Clone, Debug)]
+pub struct StepSnapshot<'a> {
+    /// The step just taken (0 for the first observation).
+    pub step: usize,
+    /// The pose of the observation.
+    pub pose: Pose2,
+    /// The episode's start pose (the map frame's origin).
+    pub start: Pose2,
+    /// The target class.
+    pub target: SemanticClass,
+    /// The global map (occupancy `P`, semantic `M`, uncertainty `V`).
+    pub map: &'a GlobalMap,
+    /// The semantic layer the agent decides on (`27 x N x N`).
+    pub semantic_layer: &'a [f32],
+    /// The explored mask handed to the goal policy (`N x N`).
+    pub explored: &'a [bool],
+    /// A copy of the scalar uncertainty `U` (`N x N`), active goals only.
+    pub active_uncertainty: Option<Vec<f32>>,
+    /// The agent's map cell `(row, col)`.
+    pub agent_cell: Option<(usize, usize)>,
+    /// The current long-term goal cell.
+    pub goal: Option<(usize, usize)>,
+    /// The local policy's planned path from the agent cell (may be empty).
+    pub path: Vec<(usize, usize)>,
+    /// True if the stop rule ended the episode at this step.
+    pub stopped: bool,
+    /// The semantic source's outputs of this step.
+    pub outputs: Option<&'a FrameOutputs>,
 }
 
 impl EpisodeState {
@@ -466,6 +599,33 @@ impl<'s> SensorMapAgent<'s> {
         self.state.as_ref().and_then(|s| s.navigator.goal())
     }
 
+    /// Everything about the last step a visualiser or recorder shows;
+    /// `None` before the first step. Costs a copy of the planned path (and
+    /// of `U` for active goals), so call it only when something listens.
+    pub fn snapshot(&self) -> Option<StepSnapshot<'_>> {
+        let st = self.state.as_ref()?;
+        let (cell, _) = st.last?;
+        let semantic_layer = match &st.single {
+            Some(sv) => sv.layer.as_slice(),
+            None => st.map.semantic(),
+        };
+        Some(StepSnapshot {
+            step: st.step.saturating_sub(1),
+            pose: st.last_pose,
+            start: st.start,
+            target: st.target,
+            map: &st.map,
+            semantic_layer,
+            explored: &st.known,
+            active_uncertainty: st.active_u.as_ref().map(|u| u.borrow().values().to_vec()),
+            agent_cell: Some(cell),
+            goal: st.navigator.goal(),
+            path: st.navigator.local.planned_path(cell),
+            stopped: st.stopped,
+            outputs: st.outputs.as_ref(),
+        })
+    }
+
     fn record(&mut self, e: AgentError) {
         self.stats.errors += 1;
         if self.stats.first_error.is_none() {
@@ -473,13 +633,27 @@ impl<'s> SensorMapAgent<'s> {
         }
     }
 
-    fn build_navigator(&self, frame: MapFrame, seed: u64) -> Navigator<'static> {
-        let goal: Box<dyn GoalPolicy> = match self.cfg.goal {
-            GoalKind::RandomWalk => Box::new(RandomWalk::new(
+    fn build_navigator(
+        &self,
+        frame: MapFrame,
+        seed: u64,
+        active_u: Option<&SharedUncertainty>,
+    ) -> Navigator<'static> {
+        let goal: Box<dyn GoalPolicy> = match (self.cfg.goal, active_u) {
+            (GoalKind::RandomWalk, _) => Box::new(RandomWalk::new(
                 self.cfg.random_walk_radius_m,
                 Rng::derive(seed, 3).next_u64(),
             )),
-            GoalKind::Frontier => Box::new(Frontier::new(self.cfg.frontier.clone())),
+            (GoalKind::Frontier, _) => Box::new(Frontier::new(self.cfg.frontier.clone())),
+            (GoalKind::Uncertainty(cfg), _) => Box::new(UncertaintyGoal::new(cfg)),
+            (GoalKind::Active(cfg), Some(u)) => Box::new(ActiveGoal {
+                u: u.clone(),
+                reject_radius_m: cfg.reject_radius_m,
+                rejected: Vec::new(),
+            }),
+            (GoalKind::Active(_), None) => {
+                unreachable!("reset creates U for active goals before building the navigator")
+            }
         };
         let local: Box<dyn LocalPolicy> = match self.cfg.local {
             LocalKind::Planner => {
@@ -579,8 +753,16 @@ impl<'s> SensorMapAgent<'s> {
             .and_then(|f| f.validate(self.source.name(), step).map(|()| f));
         let t3 = Instant::now();
         self.stats.timings.project_s += (t3 - t2).as_secs_f64();
+        st.outputs = None;
         match frame {
             Ok(frame) => {
+                let mut active_crop = None;
+                if let (GoalKind::Active(cfg), Some(u)) = (self.cfg.goal, &st.active_u) {
+                    match register_active(cfg, u, st.map.frame(), &pose, &frame) {
+                        Ok(crop) => active_crop = Some(crop),
+                        Err(e) => errors.push(e),
+                    }
+                }
                 if let Some(var) = &frame.variance {
                     st.has_variance = true;
                     if let Err(source) = st.map.register_uncertainty(&pose, var, &frame.grid) {
@@ -605,6 +787,15 @@ impl<'s> SensorMapAgent<'s> {
                         source,
                     });
                 }
+                st.outputs = Some(FrameOutputs {
+                    grid: frame.grid,
+                    occupancy_input,
+                    predicted_occupancy: frame.occupancy,
+                    semantic_mean: frame.mean,
+                    semantic_variance: frame.variance,
+                    segmentation: frame.segmentation,
+                    active_uncertainty: active_crop,
+                });
             }
             Err(e) => errors.push(e),
         }
@@ -663,7 +854,14 @@ impl Agent for SensorMapAgent<'_> {
             .expect("the map configuration was validated when the agent was built");
         let frame = *map.frame();
         self.source.reset(Rng::derive(seed, 6).next_u64());
-        let mut navigator = self.build_navigator(frame, seed);
+        let active_u = match self.cfg.goal {
+            GoalKind::Active(cfg) => Some(Rc::new(RefCell::new(
+                UncertaintyAccumulator::new(self.cfg.map.size, cfg.accumulation)
+                    .expect("the map size was validated when the agent was built"),
+            ))),
+            _ => None,
+        };
+        let mut navigator = self.build_navigator(frame, seed, active_u.as_ref());
         navigator.reset(&start, seed);
         let single = (self.cfg.semantic_mode == SemanticMode::SingleView)
             .then(|| SingleView::new(self.cfg.map.size));
@@ -689,6 +887,10 @@ impl Agent for SensorMapAgent<'_> {
             has_variance: false,
             rng: Rng::derive(seed, 7),
             last: None,
+            active_u,
+            outputs: None,
+            stopped: false,
+            last_pose: start,
         });
     }
 
@@ -718,6 +920,7 @@ impl Agent for SensorMapAgent<'_> {
         update_known(st, &self.cfg, agent_cell);
         let yaw_in_map = wrap_angle(pose.yaw - st.start.yaw);
         st.last = Some((agent_cell, yaw_in_map));
+        st.last_pose = pose;
         let (target, navigator) = (st.target, &mut st.navigator);
         let view = {
             let semantic = match &st.single {
@@ -739,6 +942,7 @@ impl Agent for SensorMapAgent<'_> {
         let action = navigator.step(&view, target, step);
         if action == Action::Stop {
             self.stats.stopped_by_rule = true;
+            st.stopped = true;
         }
         self.stats.timings.plan_s += t0.elapsed().as_secs_f64();
         action
@@ -749,4 +953,49 @@ impl Agent for SensorMapAgent<'_> {
             st.navigator.notify(outcome);
         }
     }
+}
+
+/// Scores the frame's members with the active objective, blurs the crop
+/// (reference 8.4), warps it into the global frame and registers it into
+/// `U`. Returns the blurred crop.
+fn register_active(
+    cfg: ActiveGoalConfig,
+    u: &SharedUncertainty,
+    frame_geo: &MapFrame,
+    pose: &Pose2,
+    frame: &crate::source::SemanticFrame,
+) -> Result<Vec<f32>, AgentError> {
+    let active_err = |message: String| AgentError::Config {
+        field: "goal (active)",
+        message,
+    };
+    if frame.members.is_empty() {
+        return Err(active_err(
+            "active destinations need a semantic source with ensemble members (a learned predictor)"
+                .into(),
+        ));
+    }
+    let members: Vec<&[f32]> = frame.members.iter().map(Vec::as_slice).collect();
+    let g = frame.grid.size;
+    let crop = l2m_active::blurred_score(&cfg.objective, &members, NUM_SEMANTIC, g)
+        .map_err(|e| active_err(e.to_string()))?;
+    let patch = ego_to_global(frame_geo, pose, &crop, 1, &frame.grid).map_err(|source| {
+        AgentError::Map {
+            what: "active uncertainty",
+            step: 0,
+            source,
+        }
+    })?;
+    let w = patch.window;
+    u.borrow_mut()
+        .register_patch(
+            w.row0,
+            w.col0,
+            w.rows,
+            w.cols,
+            &patch.data,
+            Some(&patch.covered),
+        )
+        .map_err(|e| active_err(e.to_string()))?;
+    Ok(crop)
 }

@@ -76,4 +76,12 @@ pub enum AgentError {
         /// What was expected.
         message: String,
     },
+    /// Loading or running a learned model failed.
+    #[error("{what}: {message}")]
+    Model {
+        /// Which model and where (`segmenter in DIR`, `map predictor at step 3`).
+        what: String,
+        /// What went wrong.
+        message: String,
+    },
 }

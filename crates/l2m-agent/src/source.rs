@@ -41,6 +41,17 @@ pub struct SemanticFrame {
     pub mean: Vec<f32>,
     /// Per-class variance, `27 x G x G`, if the source has one (an ensemble).
     pub variance: Option<Vec<f32>>,
+    /// The predicted occupancy probabilities `3 x G x G` (a learned
+    /// predictor's first stage), if any.
+    pub occupancy: Option<Vec<f32>>,
+    /// The image segmentation the frame was projected from (learned
+    /// segmenter labels), if any.
+    pub segmentation: Option<LabelImage>,
+    /// The projected segmentation `s_t` (`27 x G x G`) the predictor got, if any.
+    pub projected_segmentation: Option<Vec<f32>>,
+    /// Every ensemble member's semantic probabilities (`[N][27 x G x G]`),
+    /// empty for sources without members.
+    pub members: Vec<Vec<f32>>,
 }
 
 impl SemanticFrame {
@@ -171,6 +182,10 @@ impl SemanticSource for SensorProjection {
             grid: self.grid,
             mean: crop.data,
             variance: None,
+            occupancy: None,
+            segmentation: None,
+            projected_segmentation: None,
+            members: Vec::new(),
         })
     }
 }
@@ -194,6 +209,10 @@ mod tests {
             grid: EgoGrid::new(4, 0.1),
             mean: vec![0.0; NUM_SEMANTIC * 16],
             variance: Some(vec![0.0; 5]),
+            occupancy: None,
+            segmentation: None,
+            projected_segmentation: None,
+            members: Vec::new(),
         };
         let e = f.validate("ens", 3).unwrap_err().to_string();
         assert!(e.contains("`ens` returned variance with 5 values"), "{e}");

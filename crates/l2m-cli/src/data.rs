@@ -117,3 +117,33 @@ pub fn load_episodes(split: Split, file: Option<&Path>) -> Result<EpisodeSet> {
     let scenes = load_scenes(split, None)?;
     generate_default_episodes(split, &scenes, false, EPISODE_SEED)
 }
+
+/// `datasets/models/small`: the bundled small-preset models.
+pub fn models_dir() -> PathBuf {
+    datasets_dir().join("models").join("small")
+}
+
+/// The bundled segmenter, `datasets/models/small/segmenter`.
+pub fn default_segmenter_dir() -> PathBuf {
+    models_dir().join("segmenter")
+}
+
+/// A bundled ensemble by name (`offline`, `active`, `entropy`, `bald`):
+/// `datasets/models/small/<name>`.
+pub fn bundled_ensemble_dir(name: &str) -> PathBuf {
+    models_dir().join(name)
+}
+
+/// Checks that `dir` holds a model manifest `file`, with an error that says
+/// how the bundled models are made.
+pub fn require_model_dir(dir: &Path, file: &str, what: &str) -> Result<()> {
+    let m = dir.join(file);
+    if !m.is_file() {
+        bail!(
+            "{what}: {} not found; the bundled small models are made by `cargo xtask pipeline` \
+             (see datasets/README.md), or pass a trained directory",
+            m.display()
+        );
+    }
+    Ok(())
+}

@@ -43,6 +43,14 @@ enum Command {
     TrainSegmenter(cmd::train::SegmenterArgs),
     /// Train ensemble members of the map predictor (`--member k` or all).
     Train(cmd::train::Args),
+    /// Fine-tune the members of an offline ensemble on active data.
+    Finetune(cmd::train::FinetuneArgs),
+    /// Collect active-training data with the offline ensemble (variance, entropy, BALD).
+    CollectActive(cmd::collect_active::Args),
+    /// The small preset's whole learning pipeline (reproduces datasets/models/small).
+    Pipeline(cmd::pipeline::Args),
+    /// Regenerate the paper's result tables on our benchmark (docs/results.md).
+    Tables(cmd::tables::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -58,5 +66,9 @@ fn main() -> anyhow::Result<()> {
         Command::Collect(a) => a.run(),
         Command::TrainSegmenter(a) => a.run(),
         Command::Train(a) => a.run(),
+        Command::Finetune(a) => a.run(),
+        Command::CollectActive(a) => a.run(),
+        Command::Pipeline(a) => a.run(),
+        Command::Tables(a) => a.run(),
     }
 }

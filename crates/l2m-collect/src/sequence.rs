@@ -5,7 +5,7 @@
 use std::sync::OnceLock;
 
 use l2m_core::classes::NUM_SEMANTIC;
-use l2m_core::image::{Image, RgbImage};
+use l2m_core::image::Image;
 use l2m_core::{Action, Environment, Observation, Pose2, Rng, wrap_angle};
 use l2m_map::{GlobalMap, Layer};
 use l2m_projection::{gt_crop, occupancy_crop, resize_nearest};
@@ -185,35 +185,7 @@ pub struct CollectedSequence {
     pub collisions: usize,
 }
 
-/// Box-filter downsampling of an RGB image by an integer factor (rounded
-/// to the nearest integer).
-pub fn downsample_area(img: &RgbImage, width: usize, height: usize) -> RgbImage {
-    let (fx, fy) = (img.width / width.max(1), img.height / height.max(1));
-    assert!(
-        fx * width == img.width && fy * height == img.height && fx > 0 && fy > 0,
-        "{}x{} is not an integer multiple of {width}x{height}",
-        img.width,
-        img.height
-    );
-    let c = img.channels;
-    let n = (fx * fy) as u32;
-    let mut out = Image::new(width, height, c, 0u8);
-    for v in 0..height {
-        for u in 0..width {
-            for k in 0..c {
-                let mut sum = 0u32;
-                for dy in 0..fy {
-                    let row = (v * fy + dy) * img.width;
-                    for dx in 0..fx {
-                        sum += u32::from(img.data[(row + u * fx + dx) * c + k]);
-                    }
-                }
-                out.data[(v * width + u) * c + k] = ((sum + n / 2) / n) as u8;
-            }
-        }
-    }
-    out
-}
+pub use l2m_projection::downsample_area;
 
 /// Nearest-neighbour resize of any image with PyTorch's `nearest` rule
 /// (the rule of [`l2m_projection::resize_nearest`]): output pixel `(u, v)`
@@ -330,7 +302,7 @@ pub fn collect_sequence_in(
             })?;
         if i >= s {
             let accum = map.ego_crop(Layer::Occupancy, &obs.pose, &grid);
-            frames.push(frame(
+            frames.push(frame_sample(
                 env,
                 &obs,
                 scene,
@@ -350,8 +322,12 @@ pub fn collect_sequence_in(
     }))
 }
 
-/// Builds the stored frame from a `render_size` observation.
-fn frame(
+/// Builds the stored frame from a `render_size` observation: the images at
+/// the segmenter size (by `cfg.image_mode`), the given single-view and
+/// accumulated occupancy crops, and the ground-truth crops cut at the
+/// observation's pose. Active collection stores its frames with this too,
+/// so both datasets have one format.
+pub fn frame_sample(
     env: &SimEnv,
     obs: &Observation,
     scene: &SceneData,

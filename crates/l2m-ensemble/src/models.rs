@@ -70,14 +70,43 @@ pub struct TrainingInfo {
     pub steps: u64,
     /// Frames seen.
     pub samples: u64,
-    /// Mean training loss of the last epoch.
+    /// Mean training loss of the last epoch: the sum of the cross-entropy
+    /// terms, without a fine-tuning loss scale (so that offline and
+    /// fine-tuned records compare).
     pub train_loss: f64,
-    /// Validation loss after the last epoch, if a validation set was given.
+    /// Validation loss after the last epoch, if a validation set was given
+    /// (unscaled, like `train_loss`).
     pub val_loss: Option<f64>,
     /// The training dataset file.
     pub dataset: String,
     /// Wall-clock seconds of training (summed over resumed runs).
     pub seconds: f64,
+    /// Set when this run fine-tuned earlier weights (absent in offline
+    /// records and in manifests written before fine-tuning existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub finetune: Option<FinetuneInfo>,
+}
+
+/// How a fine-tuning run started and what it used (§8.5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FinetuneInfo {
+    /// The weights file the run started from (an offline member).
+    pub from: String,
+    /// A digest of that file's bytes (FNV-1a 64, hex).
+    pub from_digest: String,
+    /// The training record of the starting weights, if known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base: Option<Box<TrainingInfo>>,
+    /// The collection objective of the active dataset (`objective` in its
+    /// collection parameters), if it records one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub objective: Option<String>,
+    /// Initial learning rate.
+    pub lr: f32,
+    /// The loss scale λ multiplying both cross-entropy terms.
+    pub loss_scale: f64,
+    /// Batch size in sequences.
+    pub batch_sequences: usize,
 }
 
 /// The JSON manifest of a trained segmenter or ensemble directory.
@@ -196,6 +225,58 @@ pub fn argmax_labels(probs: &[f32], classes: usize, width: usize, height: usize)
     LabelImage::from_vec(width, height, 1, data)
 }
 
+/// Softmax over the classes of one channel-major `classes x cells` logit
+/// map, max-subtracted, walking each class plane contiguously, with
+/// [`exp_nonpositive`] instead of libm's `expf` (which is slow enough on
+/// some machines to dominate an agent step).
+pub fn softmax_planes(logits: &[f32], classes: usize, cells: usize) -> Vec<f32> {
+    debug_assert_eq!(logits.len(), classes * cells);
+    let mut out = vec![0.0f32; classes * cells];
+    let mut mx = vec![f32::NEG_INFINITY; cells];
+    for plane in logits.chunks_exact(cells) {
+        for (m, &x) in mx.iter_mut().zip(plane) {
+            *m = m.max(x);
+        }
+    }
+    let mut sum = vec![0.0f32; cells];
+    for (o, plane) in out.chunks_exact_mut(cells).zip(logits.chunks_exact(cells)) {
+        for (((o, &x), &m), acc) in o.iter_mut().zip(plane).zip(&mx).zip(sum.iter_mut()) {
+            let e = exp_nonpositive(x - m);
+            *o = e;
+            *acc += e;
+        }
+    }
+    for s in &mut sum {
+        *s = 1.0 / *s;
+    }
+    for o in out.chunks_exact_mut(cells) {
+        for (o, &inv) in o.iter_mut().zip(&sum) {
+            *o *= inv;
+        }
+    }
+    out
+}
+
+/// `exp(x)` for `x <= 0` as `2^i * 2^f` with a degree-6 polynomial for
+/// `2^f` on `[0, 1)`: relative error about 2e-7; branch-free so loops
+/// vectorise. Arguments below -87 give 0 (the probability underflows in
+/// f32 anyway); NaN stays NaN.
+#[inline]
+pub fn exp_nonpositive(x: f32) -> f32 {
+    let xc = x.clamp(-87.0, 0.0);
+    let t = xc * std::f32::consts::LOG2_E;
+    let fi = t.floor();
+    let f = t - fi;
+    let p = 1.0
+        + f * (std::f32::consts::LN_2
+            + f * (0.240_226_5
+                + f * (0.055_504_11
+                    + f * (0.009_618_129 + f * (0.001_333_355_8 + f * 0.000_154_035_3)))));
+    let scale = f32::from_bits(((fi as i32 + 127).max(0) as u32) << 23);
+    let v = if xc <= -87.0 { 0.0 } else { scale * p };
+    if x.is_nan() { f32::NAN } else { v }
+}
+
 /// RGB -> per-pixel class probabilities.
 pub trait Segmenter {
     /// Number of classes (27).
@@ -228,7 +309,8 @@ pub trait MapPredictor {
     /// `3 * G * G`, `segm` the projected segmentation `27 * G * G`, both
     /// channel-major.
     fn predict_members(&mut self, occ: &[f32], segm: &[f32], size: usize) -> Result<MemberProbs>;
-    /// Member probabilities plus the ensemble statistics of both heads.
+    /// Member probabilities plus the ensemble statistics of both heads
+    /// (all of them: mean, variance, entropy, BALD, variance objective).
     fn predict(&mut self, occ: &[f32], segm: &[f32], size: usize) -> Result<EnsemblePrediction> {
         let p = self.predict_members(occ, segm, size)?;
         let cells = size * size;
@@ -236,6 +318,22 @@ pub trait MapPredictor {
             size,
             occupancy: EnsembleStats::from_members(p.occ, OCC_CLASSES, cells)?,
             semantic: EnsembleStats::from_members(p.sem, SEM_CLASSES, cells)?,
+        })
+    }
+    /// Member probabilities with only the mean and variance of both heads
+    /// ([`EnsembleStats::mean_variance`]): what the agent registers each step.
+    fn predict_mean_variance(
+        &mut self,
+        occ: &[f32],
+        segm: &[f32],
+        size: usize,
+    ) -> Result<EnsemblePrediction> {
+        let p = self.predict_members(occ, segm, size)?;
+        let cells = size * size;
+        Ok(EnsemblePrediction {
+            size,
+            occupancy: EnsembleStats::mean_variance(p.occ, OCC_CLASSES, cells)?,
+            semantic: EnsembleStats::mean_variance(p.sem, SEM_CLASSES, cells)?,
         })
     }
 }
@@ -300,6 +398,18 @@ impl Segmenter for ImageSegmenter {
         let x = rgb_tensor(rgb)?;
         let out = self.model.predict_probs(&[x])?;
         Ok(out[0].data().to_vec())
+    }
+    /// The argmax of the logits (the same labels as the argmax of the
+    /// softmax, without computing it).
+    fn segment_labels(&mut self, rgb: &RgbImage) -> Result<LabelImage> {
+        let x = rgb_tensor(rgb)?;
+        let out = self.model.predict(&[x])?;
+        Ok(argmax_labels(
+            out[0].data(),
+            SEM_CLASSES,
+            rgb.width,
+            rgb.height,
+        ))
     }
 }
 
@@ -398,10 +508,48 @@ impl MapPredictor for Ensemble {
             sem: Vec::new(),
         };
         for m in &mut self.members {
-            let p = m.predict_probs(&[o.clone(), s.clone()])?;
-            out.occ.push(p[0].data().to_vec());
-            out.sem.push(p[1].data().to_vec());
+            let logits = m.predict(&[o.clone(), s.clone()])?;
+            out.occ
+                .push(softmax_planes(logits[0].data(), OCC_CLASSES, cells));
+            out.sem
+                .push(softmax_planes(logits[1].data(), SEM_CLASSES, cells));
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_exp_matches_libm() {
+        let mut worst = 0.0f64;
+        for i in 0..=87_000 {
+            let x = -(i as f32) * 1e-3;
+            let want = (x as f64).exp();
+            let got = exp_nonpositive(x) as f64;
+            worst = worst.max(((got - want) / want).abs());
+        }
+        assert!(worst < 5e-7, "worst relative error {worst}");
+        assert_eq!(exp_nonpositive(-100.0), 0.0);
+        assert_eq!(exp_nonpositive(0.0), 1.0);
+        assert!(exp_nonpositive(f32::NAN).is_nan());
+    }
+
+    #[test]
+    fn softmax_planes_matches_the_definition() {
+        // 3 classes x 2 cells, channel-major.
+        let logits = [1.0f32, -2.0, 2.0, 0.0, 3.0, 50.0];
+        let p = softmax_planes(&logits, 3, 2);
+        for cell in 0..2 {
+            let z: Vec<f64> = (0..3).map(|c| logits[c * 2 + cell] as f64).collect();
+            let m = z.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            let den: f64 = z.iter().map(|v| (v - m).exp()).sum();
+            for c in 0..3 {
+                let want = (z[c] - m).exp() / den;
+                assert!((p[c * 2 + cell] as f64 - want).abs() < 1e-6, "{c},{cell}");
+            }
+        }
     }
 }

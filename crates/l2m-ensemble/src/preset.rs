@@ -13,15 +13,29 @@ pub enum Preset {
     /// The reference: width 1, Adam lr 2e-4, betas (0.5, 0.999), lr × 0.99
     /// per epoch, N = 4 members, batches of 5 sequences (segmenter) and
     /// 12 sequences × T = 10 (predictor), checkpoints every 30 000 steps.
+    /// Fine-tuning on active data (§4.5, §8.5): lr 1e-4, loss scale 0.2,
+    /// batches of 6 sequences, a checkpoint every 4 000 steps, 10 epochs
+    /// (the paper bounds it by 24 h per member instead).
     Paper,
     /// A CPU budget: width 1/8 (channel counts divided by 8: 8 instead of
     /// 64 in the first layers), Adam lr 1e-3 instead of 2e-4 (so that
     /// the few steps make progress; betas and decay as the paper), N = 4, batches of
-    /// 1 sequence (segmenter) and 2 sequences (predictor), at most 120
-    /// training sequences, 2 epochs per model. It gives up capacity
+    /// 1 sequence (segmenter) and 2 sequences (predictor), every collected
+    /// sequence (the pipeline collects 12 per training house, 672 in all),
+    /// 2 epochs per model. It gives up capacity
     /// (about 1/64 of the parameters), data (a few thousand frames instead
     /// of ~900K) and training length (minutes instead of 24-72 h per model),
     /// so its maps are much blurrier than the paper's.
+    ///
+    /// Fine-tuning: loss scale 0.2 and betas/decay as the paper, the
+    /// offline predictor batch (2 sequences), 2 epochs, a checkpoint every
+    /// 50 steps, and lr 2e-4. The paper fine-tunes at half its offline lr
+    /// (1e-4 against 2e-4). Our offline lr is already 5× the paper's so that
+    /// a few thousand steps make progress; fine-tuning starts from trained
+    /// weights and must refine them, not undo them, so we do not carry that
+    /// 5× over in full: 2e-4 is offline / 5 and twice the paper's fine-tune
+    /// lr. Two epochs keep fine-tuning 4 members on ~300 active sequences
+    /// (~3 000 frames) within about 10 minutes at ~50 samples/s on 2 cores.
     Small,
 }
 
@@ -54,6 +68,11 @@ impl Preset {
                 epochs: 10,
                 checkpoint_every: 30_000,
                 max_sequences: None,
+                finetune_lr: 1e-4,
+                finetune_loss_scale: 0.2,
+                finetune_batch_sequences: 6,
+                finetune_epochs: 10,
+                finetune_checkpoint_every: 4_000,
             },
             Preset::Small => PresetConfig {
                 preset: self,
@@ -64,7 +83,12 @@ impl Preset {
                 predictor_batch_sequences: 2,
                 epochs: 2,
                 checkpoint_every: 50,
-                max_sequences: Some(120),
+                max_sequences: None,
+                finetune_lr: 2e-4,
+                finetune_loss_scale: 0.2,
+                finetune_batch_sequences: 2,
+                finetune_epochs: 2,
+                finetune_checkpoint_every: 50,
             },
         }
     }
@@ -104,4 +128,15 @@ pub struct PresetConfig {
     pub checkpoint_every: u64,
     /// At most this many training sequences (the first ones in file order).
     pub max_sequences: Option<usize>,
+    /// Fine-tuning learning rate (Adam betas and decay as `adam`).
+    pub finetune_lr: f32,
+    /// Fine-tuning loss scale λ: both cross-entropy terms are multiplied by
+    /// it (§4.4; 1.0 offline).
+    pub finetune_loss_scale: f64,
+    /// Fine-tuning batch, in sequences.
+    pub finetune_batch_sequences: usize,
+    /// Fine-tuning epochs per member.
+    pub finetune_epochs: usize,
+    /// Fine-tuning checkpoint interval in optimiser steps (plus one at the end).
+    pub finetune_checkpoint_every: u64,
 }

@@ -35,6 +35,19 @@ impl EnsembleStats {
     /// Computes the statistics from per-member probabilities, each of
     /// length `classes * cells`. Accumulates in f64.
     pub fn from_members(members: Vec<Vec<f32>>, classes: usize, cells: usize) -> Result<Self> {
+        Self::build(members, classes, cells, true)
+    }
+
+    /// Only the member mean and the per-class variance (what the agent's
+    /// map registers, reference 5.6 step 5); `entropy`, `bald` and
+    /// `variance_objective` are left empty. Skipping the per-member
+    /// logarithms makes this several times cheaper than
+    /// [`EnsembleStats::from_members`].
+    pub fn mean_variance(members: Vec<Vec<f32>>, classes: usize, cells: usize) -> Result<Self> {
+        Self::build(members, classes, cells, false)
+    }
+
+    fn build(members: Vec<Vec<f32>>, classes: usize, cells: usize, all: bool) -> Result<Self> {
         if members.is_empty() || classes == 0 {
             return Err(EnsembleError::Invalid(format!(
                 "ensemble statistics need at least one member and one class (got {} members, {classes} classes)",
@@ -61,6 +74,18 @@ impl EnsembleStats {
                 let ss: f64 = members.iter().map(|m| (m[j] as f64 - mu).powi(2)).sum();
                 variance[j] = (ss / (n - 1) as f64) as f32;
             }
+        }
+        if !all {
+            return Ok(Self {
+                classes,
+                cells,
+                members,
+                mean,
+                variance,
+                entropy: Vec::new(),
+                bald: Vec::new(),
+                variance_objective: Vec::new(),
+            });
         }
         let mut entropy = vec![0.0f32; cells];
         let mut bald = vec![0.0f32; cells];

@@ -4,7 +4,17 @@
 //! `Rng::derive(seed, epoch)`; a batch is `batch_sequences` whole sequences
 //! (all their frames). The loss is the sum of the mean cross-entropies of
 //! the outputs (segmenter: 27-class pixels; predictor: λ·CE(occupancy) +
-//! λ·CE(semantics), λ = 1, §4.4). Adam, lr × decay after each epoch.
+//! λ·CE(semantics), §4.4) times the loss scale λ of
+//! [`TrainOptions::loss_scale`] (1 offline, 0.2 when fine-tuning). Adam,
+//! lr × decay after each epoch. The losses reported (progress lines,
+//! [`TrainOutcome`], the training record) are the unscaled sums, so that
+//! offline and fine-tuning runs compare; λ only scales what is
+//! back-propagated.
+//!
+//! A run starts from a fresh initialisation drawn from the model seed, or
+//! from given weights ([`TrainOptions::init`]: fine-tuning, see
+//! [`crate::finetune`]); the data order depends only on the model seed
+//! either way.
 //!
 //! Checkpoints are one safetensors file per model (`checkpoint_<name>.safetensors`):
 //! weights under `model/<param>`, Adam moments under `adam_m/<param>` and
@@ -23,6 +33,7 @@ use std::time::Instant;
 use l2m_core::Rng;
 use l2m_core::camera::CameraIntrinsics;
 use l2m_core::grid::EgoGrid;
+use l2m_nn::autograd::Graph;
 use l2m_nn::backend::{AdamStep, CeOptions};
 use l2m_nn::model::{Model, ModelConfig};
 use l2m_nn::optim::AdamConfig;
@@ -34,9 +45,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{EnsembleError, Result};
 use crate::models::{
-    ENSEMBLE_MANIFEST, MANIFEST_FORMAT, Manifest, OCC_CLASSES, SEGMENTER_FILE, SEGMENTER_MANIFEST,
-    SEM_CLASSES, Segmenter, TrainingInfo, member_file, member_info_file, predictor_config,
-    save_model_atomic, segmenter_config, write_atomic,
+    ENSEMBLE_MANIFEST, FinetuneInfo, MANIFEST_FORMAT, Manifest, OCC_CLASSES, SEGMENTER_FILE,
+    SEGMENTER_MANIFEST, SEM_CLASSES, Segmenter, TrainingInfo, member_file, member_info_file,
+    predictor_config, save_model_atomic, segmenter_config, write_atomic,
 };
 use crate::preset::{Preset, PresetConfig};
 
@@ -96,6 +107,23 @@ pub struct TrainOptions {
     pub resume: bool,
     /// Print progress lines on stderr.
     pub progress: bool,
+    /// The loss scale λ: both cross-entropy terms (all outputs) are
+    /// multiplied by it before back-propagation. 1.0 for offline training,
+    /// the preset's `finetune_loss_scale` (0.2) for fine-tuning.
+    pub loss_scale: f64,
+    /// Start from these weights instead of a fresh initialisation
+    /// (fine-tuning). `None`: initialise from the model seed.
+    pub init: Option<InitWeights>,
+}
+
+/// The starting weights of a fine-tuning run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InitWeights {
+    /// A weights file of the same architecture and width (every parameter
+    /// and BN statistic is loaded, names and shapes checked).
+    pub path: PathBuf,
+    /// The training record of those weights, kept in the new record.
+    pub base: Option<TrainingInfo>,
 }
 
 impl TrainOptions {
@@ -115,7 +143,26 @@ impl TrainOptions {
             stop_after_steps: None,
             resume: false,
             progress: true,
+            loss_scale: 1.0,
+            init: None,
         }
+    }
+    /// The preset's fine-tuning settings for member `k` (§4.5, §8.5): lr
+    /// `finetune_lr` (betas and decay as offline), loss scale, batch, epochs
+    /// and checkpoint interval from the preset's `finetune_*` fields, every
+    /// sequence of the active data. `init` is left `None`: set it, or use
+    /// [`crate::finetune::finetune_member`], which sets it from the offline
+    /// ensemble.
+    pub fn finetune_from_preset(preset: Preset, k: usize, seed: u64) -> Self {
+        let mut o = Self::from_preset(preset, ModelKind::Member(k), seed);
+        let p = o.preset;
+        o.preset.adam.lr = p.finetune_lr;
+        o.epochs = p.finetune_epochs;
+        o.batch_sequences = p.finetune_batch_sequences;
+        o.checkpoint_every = p.finetune_checkpoint_every;
+        o.loss_scale = p.finetune_loss_scale;
+        o.max_sequences = None;
+        o
     }
 }
 
@@ -172,6 +219,61 @@ pub struct CheckpointState {
     pub last_val_loss: Option<f64>,
     /// Training seconds so far.
     pub seconds: f64,
+    /// The loss scale of the run (absent in older checkpoints: 1).
+    #[serde(default = "unit_scale")]
+    pub loss_scale: f64,
+    /// Digest of the starting weights of a fine-tuning run (`None`: fresh
+    /// initialisation).
+    #[serde(default)]
+    pub init_digest: Option<String>,
+}
+
+fn unit_scale() -> f64 {
+    1.0
+}
+
+/// FNV-1a 64 digest of a file's bytes, as 16 hex digits.
+pub fn file_digest(path: &Path) -> Result<String> {
+    let bytes = std::fs::read(path).map_err(|e| EnsembleError::io(path, "reading", e))?;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in &bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    Ok(format!("{h:016x}"))
+}
+
+/// Train-mode forward pass, loss and backward pass with the loss scaled by
+/// `scale`: returns (`scale` × Σ CE, Σ CE, the gradient of the scaled loss
+/// for every trainable parameter). With `scale` = 1 this is exactly
+/// [`Model::forward_backward`]; otherwise the backward pass is seeded with
+/// `scale` (as PyTorch's `(scale * loss).backward()`), so every gradient is
+/// `scale` times the unscaled one up to f32 rounding.
+pub fn forward_backward_scaled(
+    model: &mut Model,
+    inputs: &[Tensor],
+    targets: &[Labels],
+    ce: &CeOptions,
+    scale: f64,
+) -> Result<(f64, f64, BTreeMap<String, Tensor>)> {
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(EnsembleError::Invalid(format!(
+            "loss scale {scale}: expected a positive finite number"
+        )));
+    }
+    if scale == 1.0 {
+        let (loss, _, grads) = model.forward_backward(inputs, targets, ce)?;
+        return Ok((loss, loss, grads));
+    }
+    let mut g = Graph::new(model.backend().clone());
+    let vars: Vec<_> = inputs.iter().map(|t| g.input(t.clone())).collect();
+    let outs = model.forward(&mut g, &vars, true)?;
+    let loss = model.loss(&mut g, &outs, targets, ce)?;
+    let value = g.value(loss);
+    let ce_sum = value.data()[0] as f64;
+    let seed = Tensor::full(value.shape(), scale as f32);
+    let grads = g.backward_with(loss, seed)?.named(&g);
+    Ok((scale * ce_sum, ce_sum, grads))
 }
 
 /// Adam with its state exposed so that it can be checkpointed; the update
@@ -503,11 +605,61 @@ fn fmt_secs(s: f64) -> String {
     }
 }
 
+/// Class weights for the small preset's segmenter loss: `w_c =
+/// sqrt(f_median / f_c)`, clipped to `[0.25, 4]`, from the label
+/// frequencies `f_c` of the first `n_seq` training sequences (classes
+/// absent from the data get 1). With 1/64 of the paper's capacity and a few
+/// thousand frames, the unweighted loss is minimised by never predicting
+/// the small object classes (walls and floor cover most pixels), and the
+/// projected segmentation then carries no object at all; the paper's
+/// unweighted loss is kept for the `paper` preset.
+pub fn balanced_class_weights(reader: &mut DatasetReader, n_seq: usize) -> Result<Vec<f32>> {
+    let mut counts = vec![0u64; SEM_CLASSES];
+    for pos in 0..n_seq {
+        for f in reader.read_sequence(pos)? {
+            for &l in &f.labels.data {
+                if let Some(c) = counts.get_mut(l as usize) {
+                    *c += 1;
+                }
+            }
+        }
+    }
+    Ok(weights_from_counts(&counts))
+}
+
+/// The weights of [`balanced_class_weights`] from per-class pixel counts.
+pub fn weights_from_counts(counts: &[u64]) -> Vec<f32> {
+    let total: u64 = counts.iter().sum();
+    let mut present: Vec<f64> = counts
+        .iter()
+        .filter(|&&c| c > 0)
+        .map(|&c| c as f64 / total as f64)
+        .collect();
+    if present.is_empty() {
+        return vec![1.0; counts.len()];
+    }
+    present.sort_by(f64::total_cmp);
+    let median = present[present.len() / 2];
+    counts
+        .iter()
+        .map(|&c| {
+            if c == 0 {
+                1.0
+            } else {
+                ((median / (c as f64 / total as f64)).sqrt()).clamp(0.25, 4.0) as f32
+            }
+        })
+        .collect()
+}
+
 /// Trains one model (`kind`) on `data` into `out`: checkpoints
 /// `checkpoint_<name>.safetensors`, final weights (`segmenter.safetensors`
 /// or `member_k.safetensors`) and a training record (`segmenter.json`
 /// manifest or `member_k.json`). For members, every frame must carry
-/// `segm_proj` (see [`project_dataset`]).
+/// `segm_proj` (see [`project_dataset`]). With [`TrainOptions::init`] the
+/// model starts from those weights and the record gets a
+/// [`FinetuneInfo`]; resuming checks that the starting weights, loss scale
+/// and the other settings are those of the checkpoint.
 pub fn train_model(
     kind: ModelKind,
     data: &Path,
@@ -532,7 +684,34 @@ pub fn train_model(
         )));
     }
     let n_batches = n_seq.div_ceil(bs);
+    if !(opts.loss_scale.is_finite() && opts.loss_scale > 0.0) {
+        return Err(EnsembleError::Invalid(format!(
+            "loss scale {}: expected a positive finite number",
+            opts.loss_scale
+        )));
+    }
     let mut model = Model::new(kind.config(width), seed, backend.clone())?;
+    let init_digest = match &opts.init {
+        Some(init) => {
+            if !init.path.is_file() {
+                return Err(EnsembleError::bad(
+                    &init.path,
+                    format!("starting weights for {} not found", kind.name()),
+                ));
+            }
+            let d = file_digest(&init.path)?;
+            model.load(&init.path, true)?;
+            Some(d)
+        }
+        None => None,
+    };
+    let objective = reader
+        .info()
+        .meta
+        .params
+        .get("objective")
+        .and_then(|v| v.as_str())
+        .map(str::to_string);
     let ckpt = checkpoint_path(out, kind);
     let fresh_state = CheckpointState {
         model: kind.name(),
@@ -551,6 +730,8 @@ pub fn train_model(
         last_epoch_loss: None,
         last_val_loss: None,
         seconds: 0.0,
+        loss_scale: opts.loss_scale,
+        init_digest: init_digest.clone(),
     };
     let (mut opt, mut state) = if opts.resume && ckpt.is_file() {
         let (o, s) = load_checkpoint(&ckpt, &mut model, opts.preset.adam)?;
@@ -585,6 +766,26 @@ pub fn train_model(
                 n_seq.to_string(),
             ));
         }
+        if s.loss_scale != opts.loss_scale {
+            return Err(mismatch(
+                "loss scale",
+                s.loss_scale.to_string(),
+                opts.loss_scale.to_string(),
+            ));
+        }
+        if s.init_digest != fresh_state.init_digest {
+            let show = |d: &Option<String>| {
+                d.as_ref()
+                    .map_or("a fresh initialisation".to_string(), |d| {
+                        format!("starting weights with digest {d}")
+                    })
+            };
+            return Err(mismatch(
+                "start",
+                show(&s.init_digest),
+                show(&fresh_state.init_digest),
+            ));
+        }
         if opts.progress {
             eprintln!(
                 "[{}] resuming from {} at epoch {} batch {} step {}",
@@ -597,9 +798,28 @@ pub fn train_model(
         }
         (o, s)
     } else {
+        if opts.progress
+            && let Some(init) = &opts.init
+        {
+            eprintln!(
+                "[{}] fine-tuning from {} (lr {}, loss scale {}, batch {} sequences)",
+                kind.name(),
+                init.path.display(),
+                opts.preset.adam.lr,
+                opts.loss_scale,
+                bs
+            );
+        }
         (Optimizer::new(opts.preset.adam), fresh_state)
     };
-    let ce = CeOptions::default();
+    let ce = CeOptions {
+        class_weights: if kind == ModelKind::Segmenter && opts.preset.preset == Preset::Small {
+            Some(balanced_class_weights(&mut reader, n_seq)?)
+        } else {
+            None
+        },
+        ..CeOptions::default()
+    };
     let t0 = Instant::now();
     let seconds_before = state.seconds;
     let mut run_samples = 0u64;
@@ -636,7 +856,8 @@ pub fn train_model(
                 frames.extend(reader.read_sequence(pos)?);
             }
             let (x, y) = make_batch(kind, &frames)?;
-            let (loss, _, grads) = model.forward_backward(&x, &y, &ce)?;
+            let (_, loss, grads) =
+                forward_backward_scaled(&mut model, &x, &y, &ce, opts.loss_scale)?;
             if !loss.is_finite() {
                 return Err(EnsembleError::Invalid(format!(
                     "[{}] loss became {loss} at step {}",
@@ -709,6 +930,18 @@ pub fn train_model(
         val_loss: state.last_val_loss,
         dataset: data.display().to_string(),
         seconds: state.seconds,
+        finetune: match (&opts.init, init_digest) {
+            (Some(init), Some(digest)) => Some(FinetuneInfo {
+                from: init.path.display().to_string(),
+                from_digest: digest,
+                base: init.base.clone().map(Box::new),
+                objective,
+                lr: opts.preset.adam.lr,
+                loss_scale: opts.loss_scale,
+                batch_sequences: bs,
+            }),
+            _ => None,
+        },
     };
     let info_json = serde_json::to_string_pretty(&info).expect("info serialises");
     let weights = match kind {

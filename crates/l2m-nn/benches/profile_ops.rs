@@ -18,6 +18,8 @@ use l2m_nn::{Labels, Result, Tensor};
 struct Timed {
     inner: CpuBackend,
     times: Mutex<BTreeMap<&'static str, (f64, usize)>>,
+    /// Convolution time by direction and geometry.
+    convs: Mutex<BTreeMap<String, (f64, usize)>>,
 }
 
 impl Timed {
@@ -30,6 +32,28 @@ impl Timed {
         e.1 += 1;
         r
     }
+    fn conv_t<R>(
+        &self,
+        dir: &str,
+        x: &Tensor,
+        w: &Tensor,
+        p: ConvParams,
+        f: impl FnOnce() -> R,
+    ) -> R {
+        let t0 = Instant::now();
+        let r = f();
+        let dt = t0.elapsed().as_secs_f64();
+        let (xs, ws) = (x.shape(), w.shape());
+        let key = format!(
+            "{dir} ci{} co{} {}x{} k{} s{}",
+            ws[1], ws[0], xs[2], xs[3], ws[2], p.stride
+        );
+        let mut m = self.convs.lock().unwrap();
+        let e = m.entry(key).or_default();
+        e.0 += dt;
+        e.1 += 1;
+        r
+    }
 }
 
 impl Backend for Timed {
@@ -37,7 +61,9 @@ impl Backend for Timed {
         Device::Cpu
     }
     fn conv2d(&self, x: &Tensor, w: &Tensor, b: Option<&Tensor>, p: ConvParams) -> Result<Tensor> {
-        self.t("conv2d", || self.inner.conv2d(x, w, b, p))
+        self.t("conv2d", || {
+            self.conv_t("fwd", x, w, p, || self.inner.conv2d(x, w, b, p))
+        })
     }
     fn conv2d_backward(
         &self,
@@ -49,7 +75,9 @@ impl Backend for Timed {
         nd: bool,
     ) -> Result<ConvGrads> {
         self.t("conv2d_backward", || {
-            self.inner.conv2d_backward(x, w, dy, p, hb, nd)
+            self.conv_t("bwd", x, w, p, || {
+                self.inner.conv2d_backward(x, w, dy, p, hb, nd)
+            })
         })
     }
     fn batch_norm_train(
@@ -192,6 +220,7 @@ fn main() {
         .train_step(&inputs, &targets, &CeOptions::default(), &mut opt)
         .unwrap();
     timed.times.lock().unwrap().clear();
+    timed.convs.lock().unwrap().clear();
     let t0 = Instant::now();
     model
         .train_step(&inputs, &targets, &CeOptions::default(), &mut opt)
@@ -208,5 +237,12 @@ fn main() {
     v.sort_by(|a, b| b.1.0.total_cmp(&a.1.0));
     for (k, (t, n)) in v {
         println!("  {k:<20} {:>9.1} ms  {n:>4} calls", t * 1e3);
+    }
+    println!("convolutions by geometry (both stages):");
+    let c = timed.convs.lock().unwrap();
+    let mut v: Vec<_> = c.iter().collect();
+    v.sort_by(|a, b| b.1.0.total_cmp(&a.1.0));
+    for (k, (t, n)) in v {
+        println!("  {k:<32} {:>9.1} ms  {n:>4} calls", t * 1e3);
     }
 }

@@ -1,9 +1,17 @@
 //! Training-step throughput of the hierarchical map predictor on the CPU
-//! backend: 64 × 64 crops, batch 8, at w = 1 and w = 0.25 (forward in train
-//! mode, loss, backward, Adam step). Prints samples/s and the process's peak
-//! resident memory (VmHWM).
+//! backend: 64 × 64 crops, batch 8, at w = 0.25 and w = 1 (forward in train
+//! mode, loss, backward, Adam step). Prints ms/step, samples/s, CPU time
+//! per step (all threads) and the process's peak resident memory (VmHWM).
 //!
-//! Run: `cargo bench -p l2m-nn --bench train_step` (optional args: widths, e.g. `-- 0.25`).
+//! With `--torch`, each repetition also runs the PyTorch reference
+//! (`benches/torch/train_step.py`, same model, data sizes and optimiser) right
+//! after ours, in a child process with the same niceness and thread count,
+//! so both sides see the same machine load; the summary gives the median of
+//! each side over the repetitions and the ratio torch / ours (> 1: we are
+//! faster). The interpreter is `$L2M_TORCH_PYTHON` or `/usr/bin/python3`.
+//!
+//! Run: `cargo bench -p l2m-nn --bench train_step -- [widths…] [--reps N] [--torch] [--threaded-gemm]`
+//! (`--threaded-gemm` adds a run with batch splitting off).
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -31,16 +39,80 @@ fn peak_rss_mib() -> f64 {
         / 1024.0
 }
 
+/// Process CPU time (user + system) in seconds, from `/proc/self/stat`
+/// (10 ms clock ticks).
+fn cpu_seconds() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = s.rsplit_once(')').map_or("", |r| r.1);
+    let f: Vec<f64> = rest
+        .split_whitespace()
+        .skip(11)
+        .take(2)
+        .filter_map(|v| v.parse().ok())
+        .collect();
+    f.iter().sum::<f64>() / 100.0
+}
+
+/// Runs the PyTorch side for width `w`; returns (ms/step, peak RSS MiB).
+fn torch_step_ms(w: f64, threads: usize) -> Option<(f64, f64)> {
+    let py = std::env::var("L2M_TORCH_PYTHON").unwrap_or_else(|_| "/usr/bin/python3".into());
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/torch/train_step.py");
+    let out = std::process::Command::new(py)
+        .args([
+            script,
+            "--threads",
+            &threads.to_string(),
+            "--widths",
+            &w.to_string(),
+        ])
+        .output()
+        .ok()?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text.lines().find(|l| l.contains("ms/step"))?;
+    println!("  {line}");
+    let num_before = |tag: &str| -> Option<f64> {
+        let i = line.find(tag)?;
+        line[..i].split_whitespace().last()?.parse().ok()
+    };
+    Some((num_before(" ms/step")?, num_before(" MiB").unwrap_or(0.0)))
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        f64::NAN
+    } else if v.len() % 2 == 1 {
+        v[v.len() / 2]
+    } else {
+        0.5 * (v[v.len() / 2 - 1] + v[v.len() / 2])
+    }
+}
+
 fn main() {
-    let widths: Vec<f64> = std::env::args()
-        .skip(1)
-        .filter_map(|a| a.parse().ok())
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let with_torch = args.iter().any(|a| a == "--torch");
+    let threaded_too = args.iter().any(|a| a == "--threaded-gemm");
+    let reps: usize = args
+        .iter()
+        .position(|a| a == "--reps")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1)
+        .max(1);
+    let widths: Vec<f64> = args
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i == 0 || args[i - 1] != "--reps")
+        .filter_map(|(_, a)| a.parse().ok())
         .collect();
     let widths = if widths.is_empty() {
         vec![0.25, 1.0]
     } else {
         widths
     };
+    let threads = rayon::current_num_threads();
+    println!("threads: {threads}, repetitions: {reps}");
     let (b, s) = (8, 64);
     let mut rng = SplitMix64::new(3);
     let occ = Tensor::new(
@@ -63,42 +135,88 @@ fn main() {
         (0..b * s * s).map(|_| rng.below(27) as i64).collect(),
     )
     .unwrap();
-    for (w, sample_parallel) in widths.iter().flat_map(|&w| [(w, true), (w, false)]) {
-        let be: Arc<dyn Backend> =
-            Arc::new(CpuBackend::new().with_sample_parallel(sample_parallel));
-        let cfg = ModelConfig {
-            arch: Architecture::Hierarchical {
-                n_occ: 3,
-                n_sem: 27,
-            },
-            width: w,
-        };
-        let mut model = Model::new(cfg, 1, be).unwrap();
-        let mut opt = Adam::new(AdamConfig::default());
-        let inputs = [occ.clone(), segm.clone()];
-        let targets = [y_occ.clone(), y_sem.clone()];
-        let step = |model: &mut Model, opt: &mut Adam| {
-            model
-                .train_step(&inputs, &targets, &CeOptions::default(), opt)
-                .unwrap()
-        };
-        step(&mut model, &mut opt); // warm-up (scratch allocation)
-        let steps = if w >= 0.5 { 3 } else { 10 };
-        let t0 = Instant::now();
-        for _ in 0..steps {
-            step(&mut model, &mut opt);
+    let modes: &[bool] = if threaded_too {
+        &[true, false]
+    } else {
+        &[true]
+    };
+    // (width, mode) -> our ms/step per repetition; width -> torch ms/step.
+    let mut ours: Vec<((f64, bool), Vec<f64>)> = Vec::new();
+    let mut torch: Vec<(f64, Vec<f64>)> = widths.iter().map(|&w| (w, Vec::new())).collect();
+    for rep in 0..reps {
+        for (wi, &w) in widths.iter().enumerate() {
+            for &sample_parallel in modes {
+                let be: Arc<dyn Backend> =
+                    Arc::new(CpuBackend::new().with_sample_parallel(sample_parallel));
+                let cfg = ModelConfig {
+                    arch: Architecture::Hierarchical {
+                        n_occ: 3,
+                        n_sem: 27,
+                    },
+                    width: w,
+                };
+                let mut model = Model::new(cfg, 1, be).unwrap();
+                let mut opt = Adam::new(AdamConfig::default());
+                let inputs = [occ.clone(), segm.clone()];
+                let targets = [y_occ.clone(), y_sem.clone()];
+                let step = |model: &mut Model, opt: &mut Adam| {
+                    model
+                        .train_step(&inputs, &targets, &CeOptions::default(), opt)
+                        .unwrap()
+                };
+                step(&mut model, &mut opt); // warm-up (scratch allocation)
+                let steps = if w >= 0.5 { 3 } else { 10 };
+                let (t0, c0) = (Instant::now(), cpu_seconds());
+                for _ in 0..steps {
+                    step(&mut model, &mut opt);
+                }
+                let dt = t0.elapsed().as_secs_f64() / steps as f64;
+                let cpu = (cpu_seconds() - c0) / steps as f64;
+                println!(
+                    "rep {rep}: hierarchical w={w} ({}): {:.1} ms/step, {:.2} samples/s (batch {b}, {s}x{s}), CPU {:.0} ms/step, peak RSS {:.0} MiB",
+                    if sample_parallel {
+                        "default: batch split across threads"
+                    } else {
+                        "threaded GEMMs only"
+                    },
+                    dt * 1e3,
+                    b as f64 / dt,
+                    cpu * 1e3,
+                    peak_rss_mib()
+                );
+                match ours.iter_mut().find(|(k, _)| *k == (w, sample_parallel)) {
+                    Some((_, v)) => v.push(dt * 1e3),
+                    None => ours.push(((w, sample_parallel), vec![dt * 1e3])),
+                }
+            }
+            if with_torch {
+                match torch_step_ms(w, threads) {
+                    Some((ms, _)) => torch[wi].1.push(ms),
+                    None => println!("  (PyTorch reference did not run)"),
+                }
+            }
         }
-        let dt = t0.elapsed().as_secs_f64() / steps as f64;
-        println!(
-            "hierarchical w={w} ({}): {:.1} ms/step, {:.2} samples/s (batch {b}, {s}x{s}), peak RSS {:.0} MiB",
-            if sample_parallel {
-                "default: small convs split the batch"
-            } else {
-                "threaded GEMMs only"
-            },
-            dt * 1e3,
-            b as f64 / dt,
-            peak_rss_mib()
-        );
+    }
+    println!("summary (median over {reps} repetitions):");
+    for ((w, sp), v) in &mut ours {
+        let m = median(v);
+        let t = torch
+            .iter_mut()
+            .find(|(tw, _)| tw == w)
+            .map(|(_, tv)| median(tv))
+            .filter(|t| t.is_finite());
+        match t.filter(|_| *sp) {
+            Some(t) => println!(
+                "  w={w}: ours {m:.1} ms/step ({:.2} samples/s), torch {t:.1} ms/step ({:.2} samples/s), torch/ours {:.2}",
+                b as f64 * 1e3 / m,
+                b as f64 * 1e3 / t,
+                t / m
+            ),
+            None => println!(
+                "  w={w}{}: ours {m:.1} ms/step ({:.2} samples/s)",
+                if *sp { "" } else { " (threaded GEMMs only)" },
+                b as f64 * 1e3 / m
+            ),
+        }
     }
 }

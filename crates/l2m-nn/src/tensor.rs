@@ -105,14 +105,24 @@ impl Tensor {
     /// Element-wise `self += other`; fails on a shape mismatch.
     pub fn add_assign(&mut self, other: &Tensor) -> Result<()> {
         check_same(&self.shape, &other.shape, "add_assign")?;
-        for (a, b) in self.data.iter_mut().zip(&other.data) {
-            *a += *b;
+        // Element-wise, so the parallel split cannot change the result.
+        if self.data.len() >= 1 << 15 && rayon::current_num_threads() > 1 {
+            use rayon::prelude::*;
+            self.data
+                .par_iter_mut()
+                .zip(&other.data)
+                .with_min_len(1 << 14)
+                .for_each(|(a, b)| *a += *b);
+        } else {
+            for (a, b) in self.data.iter_mut().zip(&other.data) {
+                *a += *b;
+            }
         }
         Ok(())
     }
 
     /// Softmax over dimension 1 (classes) of a `[B, C, ...]` tensor, computed
-    /// stably (max subtracted) in f64 per position.
+    /// stably (max subtracted), with the per-position sum in f64.
     pub fn softmax_dim1(&self) -> Result<Tensor> {
         if self.shape.len() < 2 {
             return Err(NnError::Invalid(format!(
@@ -123,15 +133,37 @@ impl Tensor {
         let (b, c) = (self.shape[0], self.shape[1]);
         let s: usize = self.shape[2..].iter().product();
         let mut out = vec![0.0f32; self.data.len()];
+        // Channel-major planes are walked contiguously (a per-position loop
+        // over channels strides by a whole plane and thrashes the TLB).
+        let mut mx = vec![f32::NEG_INFINITY; s];
+        let mut se = vec![0.0f64; s];
         for bi in 0..b {
-            for si in 0..s {
-                let at = |ci: usize| (bi * c + ci) * s + si;
-                let mx = (0..c)
-                    .map(|ci| self.data[at(ci)] as f64)
-                    .fold(f64::NEG_INFINITY, f64::max);
-                let se: f64 = (0..c).map(|ci| (self.data[at(ci)] as f64 - mx).exp()).sum();
-                for ci in 0..c {
-                    out[at(ci)] = ((self.data[at(ci)] as f64 - mx).exp() / se) as f32;
+            mx.fill(f32::NEG_INFINITY);
+            se.fill(0.0);
+            let base = bi * c * s;
+            for ci in 0..c {
+                let plane = &self.data[base + ci * s..base + (ci + 1) * s];
+                for (m, &x) in mx.iter_mut().zip(plane) {
+                    *m = m.max(x);
+                }
+            }
+            for ci in 0..c {
+                let plane = &self.data[base + ci * s..base + (ci + 1) * s];
+                let o = &mut out[base + ci * s..base + (ci + 1) * s];
+                for (((o, &x), &m), acc) in o.iter_mut().zip(plane).zip(&mx).zip(se.iter_mut()) {
+                    // One f32 exp per element (within an ulp); sums in f64.
+                    // Below -87.3 expf's result is subnormal (libm takes a
+                    // slow path there): such terms are flushed to exactly 0.
+                    let d = x - m;
+                    let e = if d < -87.0 { 0.0 } else { d.exp() };
+                    *o = e;
+                    *acc += e as f64;
+                }
+            }
+            for ci in 0..c {
+                let o = &mut out[base + ci * s..base + (ci + 1) * s];
+                for (o, &acc) in o.iter_mut().zip(&se) {
+                    *o = (*o as f64 / acc) as f32;
                 }
             }
         }

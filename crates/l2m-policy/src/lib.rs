@@ -13,8 +13,10 @@
 //!   escape); [`RandomActions`] drives the random-walk baseline; [`GtPath`]
 //!   follows the true shortest path (oracle ablation).
 //! * [`GoalPolicy`]: which cell to head for. [`RandomWalk`] and
-//!   [`Frontier`] need no model; [`GoalScheduler`] applies the replanning
-//!   cadence (every 20 steps or within 0.2 m of the goal, D12).
+//!   [`Frontier`] need no model; [`UncertaintyGoal`] is L2M's score
+//!   `mu + sgn(a2 - mu) a1 sigma` over the predicted map ([`Strategy`]:
+//!   UpperBound, LowerBound, Mixed, Mean); [`GoalScheduler`] applies the
+//!   replanning cadence (every 20 steps or within 0.2 m of the goal, D12).
 //! * [`StopRule`]: the reference stop decision (target probability >= 0.75
 //!   within 0.5 m; the paper's on-path rule as an option) and
 //!   [`OracleStop`].
@@ -26,6 +28,7 @@ pub mod navigator;
 pub mod oracle;
 pub mod planner;
 pub mod stop;
+pub mod uncertainty;
 pub mod view;
 
 pub use goals::{Frontier, FrontierConfig, GoalScheduler, RandomActions, RandomWalk};
@@ -33,6 +36,9 @@ pub use navigator::{NavStats, Navigator};
 pub use oracle::{GtPath, OracleStop};
 pub use planner::{GridPlanner, PlanError, PlannerConfig};
 pub use stop::{StopMode, StopRule};
+pub use uncertainty::{
+    Candidates, ParseNameError, Strategy, UncertaintyGoal, UncertaintyGoalConfig,
+};
 pub use view::{Cell, MapError, MapView};
 
 use l2m_core::{Action, Pose2, SemanticClass, StepOutcome};

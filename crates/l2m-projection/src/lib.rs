@@ -31,6 +31,7 @@ pub mod crop;
 pub mod depth;
 pub mod error;
 pub mod gt;
+pub mod resize;
 pub mod semantic;
 
 pub use crop::EgoCrop;
@@ -40,4 +41,5 @@ pub use depth::{
 };
 pub use error::ProjectionError;
 pub use gt::{GtCropOptions, gt_crop, gt_crop_i64};
+pub use resize::downsample_area;
 pub use semantic::{ClassProbabilities, semantic_histogram, semantic_probabilities};

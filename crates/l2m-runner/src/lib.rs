@@ -28,5 +28,6 @@ pub use episode::{
 pub use mapeval::{ClassScores, ConfusionMatrix, MapEvalError, MapScores, argmax_labels};
 pub use metrics::{EpisodeRecord, SuccessRule, read_jsonl, soft_spl, spl, write_jsonl};
 pub use summary::{
-    GroupSummary, Stat, Summary, comparison_table, mean_se, summarize, summary_markdown,
+    GroupSummary, Stat, Summary, comparison_table, fmt_metres, fmt_percent, mean_se, summarize,
+    summary_markdown,
 };

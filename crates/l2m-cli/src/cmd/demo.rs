@@ -15,7 +15,9 @@ use crate::data;
 
 /// The main job on the embedded defaults: load (or reproduce from their
 /// seeds) the default scene sets and validation episodes, summarise them,
-/// and render the start view of one episode per goal category.
+/// render the start view of one episode per goal category, then run L2M
+/// (the bundled ensemble, UpperBound goals, the learned map) on a sample of
+/// validation episodes and print the navigation summary.
 #[derive(clap::Args)]
 pub struct Args {
     /// Output folder.
@@ -24,6 +26,12 @@ pub struct Args {
     /// Episodes to render (one per category, in category order).
     #[arg(long, default_value_t = 11)]
     samples: usize,
+    /// Validation episodes L2M runs (evenly spaced; 0 skips the run).
+    #[arg(long, default_value_t = 11)]
+    episodes: usize,
+    /// Worker threads of the L2M run (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
 }
 
 impl Args {
@@ -119,10 +127,86 @@ impl Args {
             "\nrendered {rendered} episode starts (RGB, depth, semantics, top-down) in {secs:.1} s into {}\n",
             self.out.display()
         ));
+        if self.episodes > 0 {
+            summary.push('\n');
+            summary.push_str(&self.run_l2m()?);
+        }
         let p = self.out.join("summary.md");
         std::fs::write(&p, &summary).with_context(|| format!("writing {}", p.display()))?;
         println!("{summary}");
         eprintln!("demo done in {:.1} s", t0.elapsed().as_secs_f32());
         Ok(())
+    }
+
+    /// L2M-<ensemble>-UpperBound on `self.episodes` validation episodes with
+    /// the bundled models (the Active ensemble when bundled, else Offline).
+    fn run_l2m(&self) -> Result<String> {
+        use crate::cmd::eval::{
+            EvalPlan, MapKind, ModelArgs, Policy, agent_config, load_source, load_tasks,
+            method_name, resolve_scenes, resolve_threads, run_tasks, scene_data,
+        };
+        let t0 = Instant::now();
+        let name = if data::bundled_ensemble_dir("active")
+            .join("ensemble.json")
+            .is_file()
+        {
+            "active"
+        } else {
+            "offline"
+        };
+        let models = ModelArgs {
+            predictor: Some(data::bundled_ensemble_dir(name)),
+            segmenter: None,
+            label: None,
+        }
+        .resolve()?;
+        load_source(&models)?;
+        let threads = resolve_threads(self.threads);
+        let (tasks, _) = load_tasks(None, Some(self.episodes))?;
+        let scenes = scene_data(
+            resolve_scenes(&tasks, None)?,
+            &AgentConfig::default(),
+            threads,
+        );
+        let method = method_name(
+            Policy::UpperBound,
+            MapKind::Learned,
+            Some(&models.label),
+            false,
+            false,
+        );
+        eprintln!(
+            "running {method} on {} validation episodes ({threads} threads) ...",
+            tasks.len()
+        );
+        let plan = EvalPlan {
+            agent: agent_config(Policy::UpperBound, MapKind::Learned),
+            run: l2m_runner::RunConfig::default(),
+            gt_path: false,
+            threads,
+            models: Some(models),
+        };
+        let results = run_tasks(&tasks, &scenes, &plan, |done, total, r| {
+            if let Ok(rec) = r {
+                eprintln!(
+                    "  [{done}/{total}] {} {}: {} in {} steps",
+                    rec.id,
+                    rec.category.name(),
+                    if rec.success { "success" } else { "failure" },
+                    rec.steps
+                );
+            }
+        });
+        let records = results.into_iter().collect::<Result<Vec<_>, _>>()?;
+        let jsonl = self.out.join("episodes.jsonl");
+        l2m_runner::write_jsonl(&jsonl, &records)?;
+        let mut md = l2m_runner::summary_markdown(&method, &l2m_runner::summarize(&records));
+        md.push_str(&format!(
+            "\n{} episodes in {:.1} s; records in {}\n",
+            records.len(),
+            t0.elapsed().as_secs_f64(),
+            jsonl.display()
+        ));
+        Ok(md)
     }
 }

@@ -1,5 +1,8 @@
-//! `l2m eval`: run the classical ObjectNav baselines (random walk, frontier
-//! exploration) with the semantic-sensor map over validation episodes.
+//! `l2m eval`: run ObjectNav agents over validation episodes: L2M's
+//! uncertainty-aware goal policies (UpperBound, LowerBound, Mixed, Mean) on
+//! the learned map (segmenter + ensemble, Bayes-fused), and the classical
+//! baselines (random walk, frontier exploration) on the learned map
+//! (L2M-Offline-FBE with the Offline ensemble) or the semantic-sensor map.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -8,8 +11,12 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use l2m_agent::{ArcOracle, MapAgentConfig, SemanticMode, SensorMapAgent, SharedOracle};
+use l2m_agent::{
+    ArcOracle, GoalKind, LearnedSource, MapAgentConfig, SemanticMode, SemanticSource,
+    SensorMapAgent, SensorProjection, SharedOracle,
+};
 use l2m_core::CameraIntrinsics;
+use l2m_policy::{Strategy, UncertaintyGoalConfig};
 use l2m_runner::{
     EpisodeParts, EpisodeRecord, EpisodeSpec, RunConfig, RunError, run_episodes, summarize,
     summary_markdown, write_jsonl,
@@ -23,35 +30,145 @@ use l2m_world::sets::{Split, generate_scene, parse_scene_name};
 
 use crate::data;
 
-/// The goal policy of the baseline.
+/// The goal policy.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Policy {
+    /// L2M: argmax of mu + a1 * sigma on the target class (a1 = 0.1).
+    UpperBound,
+    /// L2M: argmax of mu - a1 * sigma.
+    LowerBound,
+    /// L2M: argmax of mu + sgn(a2 - mu) * a1 * sigma (a2 = 0.75).
+    Mixed,
+    /// L2M: argmax of mu.
+    Mean,
     /// The random walk: uniformly random FORWARD / LEFT / RIGHT.
     Random,
-    /// Frontier exploration with the grid planner.
+    /// Frontier exploration with the grid planner (FBE).
     Frontier,
+}
+
+impl Policy {
+    /// The L2M strategy, for the four uncertainty-aware policies.
+    pub fn strategy(self) -> Option<Strategy> {
+        match self {
+            Policy::UpperBound => Some(Strategy::UpperBound),
+            Policy::LowerBound => Some(Strategy::LowerBound),
+            Policy::Mixed => Some(Strategy::Mixed),
+            Policy::Mean => Some(Strategy::Mean),
+            Policy::Random | Policy::Frontier => None,
+        }
+    }
+
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Policy::UpperBound => "upper-bound",
+            Policy::LowerBound => "lower-bound",
+            Policy::Mixed => "mixed",
+            Policy::Mean => "mean",
+            Policy::Random => "random",
+            Policy::Frontier => "frontier",
+        }
+    }
 }
 
 /// The semantic map the agent decides on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum MapKind {
+    /// L2M: the learned segmenter + ensemble predictions, Bayes-accumulated,
+    /// with the accumulated ensemble variance as uncertainty.
+    Learned,
     /// Multi-view Sem. Sensor Proj.: the projected semantic sensor, Bayes-accumulated.
     Sensor,
     /// Sem. Sensor Proj.: the current frame's projection only.
     SensorSingle,
 }
 
+/// Where the learned models come from.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ModelArgs {
+    /// Ensemble directory (`ensemble.json`); default: the bundled Active
+    /// ensemble (datasets/models/small/active).
+    #[arg(long)]
+    pub predictor: Option<PathBuf>,
+    /// Segmenter directory (`segmenter.json`); default: the bundled one
+    /// (datasets/models/small/segmenter).
+    #[arg(long)]
+    pub segmenter: Option<PathBuf>,
+    /// Name of the ensemble in method labels (`Active` gives
+    /// `L2M-Active-UpperBound`); default: from the ensemble's manifest or
+    /// folder name.
+    #[arg(long)]
+    pub label: Option<String>,
+}
+
+/// Resolved learned-model locations.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Models {
+    /// Ensemble directory.
+    pub predictor: PathBuf,
+    /// Segmenter directory.
+    pub segmenter: PathBuf,
+    /// Ensemble name for labels (`Offline`, `Active`, ...).
+    pub label: String,
+}
+
+impl ModelArgs {
+    /// The directories to load, checked to exist.
+    pub fn resolve(&self) -> Result<Models> {
+        let predictor = self
+            .predictor
+            .clone()
+            .unwrap_or_else(|| data::bundled_ensemble_dir("active"));
+        let segmenter = self
+            .segmenter
+            .clone()
+            .unwrap_or_else(data::default_segmenter_dir);
+        data::require_model_dir(&predictor, "ensemble.json", "--predictor")?;
+        data::require_model_dir(&segmenter, "segmenter.json", "--segmenter")?;
+        let label = match &self.label {
+            Some(l) => l.clone(),
+            None => ensemble_label(&predictor),
+        };
+        Ok(Models {
+            predictor,
+            segmenter,
+            label,
+        })
+    }
+}
+
+/// `Offline`, `Active`, ... from an ensemble folder's name (`offline` ->
+/// `Offline`; other names are kept as they are).
+pub fn ensemble_label(dir: &Path) -> String {
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_else(|| "Ensemble".into());
+    match name.as_str() {
+        "offline" => "Offline".into(),
+        "active" => "Active".into(),
+        "entropy" => "Entropy".into(),
+        "bald" => "BALD".into(),
+        _ => name,
+    }
+}
+
 /// Run a classical baseline over ObjectNav episodes and write
 /// `episodes.jsonl` and `summary.md`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Goal policy: random (random actions) or frontier (frontier
-    /// exploration + grid planner).
-    #[arg(long, value_enum)]
+    /// Goal policy: upper-bound, lower-bound, mixed, mean (L2M), random
+    /// (random actions) or frontier (frontier exploration + grid planner).
+    #[arg(long, value_enum, default_value = "upper-bound")]
     policy: Policy,
-    /// Semantic map: sensor (multi-view) or sensor-single (single view).
-    #[arg(long, value_enum, default_value = "sensor")]
-    map: MapKind,
+    /// Semantic map: learned (L2M; the default for the four L2M policies),
+    /// sensor (multi-view; the default for random and frontier) or
+    /// sensor-single (single view).
+    #[arg(long, value_enum)]
+    map: Option<MapKind>,
+    #[command(flatten)]
+    models: ModelArgs,
     /// Episode file (habitat ObjectNav JSON, .json or .json.gz); default:
     /// the default validation episodes (datasets/episodes/val.json.gz, or
     /// generated from their seed).
@@ -75,7 +192,7 @@ pub struct Args {
     /// Episodes run in parallel (0: one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
-    /// Output folder (default: out/eval-<policy>[-sensor-single][-gt-path][-oracle-stop]).
+    /// Output folder (default: out/eval-<policy>[-<map>][-gt-path][-oracle-stop]).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Base seed of the episodes' randomness.
@@ -216,15 +333,34 @@ pub struct EvalPlan {
     pub gt_path: bool,
     /// Worker threads.
     pub threads: usize,
+    /// The learned models, when the map is learned.
+    pub models: Option<Models>,
 }
 
-/// The method label of a run, in the paper's naming.
-pub fn method_name(policy: Policy, map: MapKind, gt_path: bool, oracle_stop: bool) -> String {
-    let mut s = match policy {
-        Policy::Random => "Random Walk".to_string(),
-        Policy::Frontier => "Frontier".to_string(),
+/// The method label of a run, in the paper's naming (`L2M-Active-UpperBound`,
+/// `L2M-Offline-FBE`, `Random Walk + Multi-view Sem. Sensor Proj.`, ...);
+/// `label` is the ensemble's name for learned maps.
+pub fn method_name(
+    policy: Policy,
+    map: MapKind,
+    label: Option<&str>,
+    gt_path: bool,
+    oracle_stop: bool,
+) -> String {
+    let l2m = |tail: &str| format!("L2M-{}-{tail}", label.unwrap_or("Ensemble"));
+    let mut s = match (policy, map) {
+        (Policy::UpperBound, MapKind::Learned) => l2m("UpperBound"),
+        (Policy::LowerBound, MapKind::Learned) => l2m("LowerBound"),
+        (Policy::Mixed, MapKind::Learned) => l2m("Mixed"),
+        (Policy::Mean, MapKind::Learned) => l2m("Mean"),
+        (Policy::Frontier, MapKind::Learned) => l2m("FBE"),
+        (Policy::Random, MapKind::Learned) => format!("Random Walk + {}", l2m("map")),
+        (Policy::Random, _) => "Random Walk".to_string(),
+        (Policy::Frontier, _) => "Frontier".to_string(),
+        (p, _) => format!("{} ", p.strategy().map_or("?", |st| st.name())),
     };
     s.push_str(match map {
+        MapKind::Learned => "",
         MapKind::Sensor => " + Multi-view Sem. Sensor Proj.",
         MapKind::SensorSingle => " + Sem. Sensor Proj.",
     });
@@ -276,10 +412,17 @@ pub fn run_tasks(
             task.view_points.clone(),
             &body,
         ));
-        let mut env = SimEnv::new(sd.scene.clone(), camera, body).with_semantic(true);
+        let mut env =
+            SimEnv::new(sd.scene.clone(), camera, body).with_semantic(plan.models.is_none());
         env.set_render_threads(render_threads);
         let agent_oracle: Option<ArcOracle> = plan.gt_path.then(|| oracle.clone() as ArcOracle);
-        let agent = SensorMapAgent::new(plan.agent.clone(), camera, agent_oracle)
+        let source: Box<dyn SemanticSource> = match &plan.models {
+            Some(m) => Box::new(
+                load_source(m).map_err(|e| setup(format!("loading the learned models: {e:#}")))?,
+            ),
+            None => Box::new(SensorProjection::default()),
+        };
+        let agent = SensorMapAgent::with_source(plan.agent.clone(), camera, agent_oracle, source)
             .map_err(|e| setup(e.to_string()))?;
         Ok(EpisodeParts {
             env: Box::new(env),
@@ -288,6 +431,36 @@ pub fn run_tasks(
         })
     };
     run_episodes(&specs, &plan.run, plan.threads, build, progress)
+}
+
+/// Loads the segmenter and ensemble of `m` on the CPU backend.
+pub fn load_source(m: &Models) -> Result<LearnedSource> {
+    let backend = l2m_nn::backend_for(l2m_nn::Device::Cpu)?;
+    Ok(LearnedSource::load(
+        &m.segmenter,
+        &m.predictor,
+        backend,
+        format!("l2m-{}", m.label.to_lowercase()),
+    )?)
+}
+
+/// The agent settings of a policy on a map kind (before the oracle options).
+pub fn agent_config(policy: Policy, map: MapKind) -> MapAgentConfig {
+    let mut agent = match policy {
+        Policy::Random => MapAgentConfig::random_walk(),
+        Policy::Frontier => MapAgentConfig::frontier(),
+        p => MapAgentConfig {
+            goal: GoalKind::Uncertainty(UncertaintyGoalConfig::for_strategy(
+                p.strategy().expect("the four L2M policies have a strategy"),
+            )),
+            ..MapAgentConfig::default()
+        },
+    };
+    agent.semantic_mode = match map {
+        MapKind::SensorSingle => SemanticMode::SingleView,
+        MapKind::Sensor | MapKind::Learned => SemanticMode::MultiView,
+    };
+    agent
 }
 
 fn fmt_duration(s: f64) -> String {
@@ -318,14 +491,32 @@ impl Args {
             t0.elapsed().as_secs_f32()
         );
 
-        let mut agent = match self.policy {
-            Policy::Random => MapAgentConfig::random_walk(),
-            Policy::Frontier => MapAgentConfig::frontier(),
+        let map = self.map.unwrap_or(if self.policy.strategy().is_some() {
+            MapKind::Learned
+        } else {
+            MapKind::Sensor
+        });
+        if self.policy.strategy().is_some() && map != MapKind::Learned {
+            bail!(
+                "--policy {} needs the learned map's uncertainty: use --map learned (the default)",
+                self.policy.name()
+            );
+        }
+        let models = match map {
+            MapKind::Learned => Some(self.models.resolve()?),
+            _ => None,
         };
-        agent.semantic_mode = match self.map {
-            MapKind::Sensor => SemanticMode::MultiView,
-            MapKind::SensorSingle => SemanticMode::SingleView,
-        };
+        if let Some(m) = &models {
+            // Fail before the run if the models do not load.
+            load_source(m)?;
+            eprintln!(
+                "[eval] learned map: ensemble {} ({}), segmenter {}",
+                m.predictor.display(),
+                m.label,
+                m.segmenter.display()
+            );
+        }
+        let mut agent = agent_config(self.policy, map);
         if self.gt_path {
             agent.local = l2m_agent::LocalKind::GtPath;
         }
@@ -344,19 +535,23 @@ impl Args {
             },
             gt_path: self.gt_path,
             threads,
+            models: models.clone(),
         };
         plan.run.validate()?;
-        let method = method_name(self.policy, self.map, self.gt_path, self.oracle_stop);
+        let label = models.as_ref().map(|m| m.label.clone());
+        let method = method_name(
+            self.policy,
+            map,
+            label.as_deref(),
+            self.gt_path,
+            self.oracle_stop,
+        );
         let out = self.out.clone().unwrap_or_else(|| {
-            let mut name = format!(
-                "out/eval-{}",
-                match self.policy {
-                    Policy::Random => "random",
-                    Policy::Frontier => "frontier",
-                }
-            );
-            if self.map == MapKind::SensorSingle {
-                name.push_str("-sensor-single");
+            let mut name = format!("out/eval-{}", self.policy.name());
+            match (&label, map) {
+                (Some(l), _) => name.push_str(&format!("-{}", l.to_lowercase())),
+                (None, MapKind::SensorSingle) => name.push_str("-sensor-single"),
+                _ => {}
             }
             if self.gt_path {
                 name.push_str("-gt-path");
@@ -436,12 +631,46 @@ mod tests {
     #[test]
     fn method_names_follow_the_paper() {
         assert_eq!(
-            method_name(Policy::Frontier, MapKind::Sensor, false, true),
+            method_name(Policy::Frontier, MapKind::Sensor, None, false, true),
             "Frontier + Multi-view Sem. Sensor Proj. + OracleStop"
         );
         assert_eq!(
-            method_name(Policy::Random, MapKind::SensorSingle, false, false),
+            method_name(Policy::Random, MapKind::SensorSingle, None, false, false),
             "Random Walk + Sem. Sensor Proj."
+        );
+        assert_eq!(
+            method_name(
+                Policy::UpperBound,
+                MapKind::Learned,
+                Some("Active"),
+                false,
+                false
+            ),
+            "L2M-Active-UpperBound"
+        );
+        assert_eq!(
+            method_name(
+                Policy::Frontier,
+                MapKind::Learned,
+                Some("Offline"),
+                false,
+                false
+            ),
+            "L2M-Offline-FBE"
+        );
+        assert_eq!(
+            method_name(
+                Policy::UpperBound,
+                MapKind::Learned,
+                Some("Active"),
+                true,
+                true
+            ),
+            "L2M-Active-UpperBound + GtPath + OracleStop"
+        );
+        assert_eq!(
+            ensemble_label(Path::new("datasets/models/small/bald")),
+            "BALD"
         );
     }
 }

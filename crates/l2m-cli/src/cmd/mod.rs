@@ -2,11 +2,14 @@
 
 pub mod classes;
 pub mod collect;
+pub mod collect_active;
 pub mod demo;
 pub mod episodes;
 pub mod eval;
 pub mod map_eval;
 pub mod nn_conformance;
+pub mod pipeline;
 pub mod render;
 pub mod scenes;
+pub mod tables;
 pub mod train;

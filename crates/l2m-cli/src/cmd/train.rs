@@ -1,12 +1,14 @@
-//! `l2m train-segmenter` and `l2m train`: train the image segmenter, then
-//! the ensemble members of the map predictor, on collected MCAP datasets.
+//! `l2m train-segmenter`, `l2m train` and `l2m finetune`: train the image
+//! segmenter, then the ensemble members of the map predictor, on collected
+//! MCAP datasets; then fine-tune the members on active data (§8.5).
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use clap::Parser;
+use l2m_ensemble::finetune::finetune_member_of;
 use l2m_ensemble::{
-    ImageSegmenter, ModelKind, Preset, TrainOptions, project_dataset, train_model,
+    ImageSegmenter, ModelKind, OfflineEnsemble, Preset, TrainOptions, project_dataset, train_model,
     write_ensemble_manifest,
 };
 use l2m_nn::{Device, backend_for};
@@ -191,6 +193,168 @@ impl Args {
         }
         match write_ensemble_manifest(&c.out, preset, probe.preset.width, n) {
             Ok(_) => eprintln!("wrote {}", c.out.join("ensemble.json").display()),
+            Err(e) => eprintln!("ensemble manifest not written yet: {e}"),
+        }
+        Ok(())
+    }
+}
+
+/// Fine-tune the members of an offline ensemble on active data.
+///
+/// Each member starts from its weights in `--from` and is trained with the
+/// preset's fine-tuning settings (paper: Adam lr 1e-4, betas 0.5/0.999,
+/// lr × 0.99 per epoch, loss scale 0.2, batches of 6 sequences, a
+/// checkpoint every 4 000 steps); the segmenter stays frozen and only
+/// supplies the projected segmentation. Writes a new ensemble directory
+/// (`member_k.safetensors`, `member_k.json`, `ensemble.json` once every
+/// member is done); `--resume` continues from the checkpoints in `--out`.
+#[derive(Parser, Debug)]
+pub struct FinetuneArgs {
+    /// The offline ensemble directory (`ensemble.json` + members).
+    #[arg(long)]
+    from: PathBuf,
+    /// Active training dataset (MCAP from `l2m collect-active`).
+    #[arg(long)]
+    data: PathBuf,
+    /// Held-out active validation dataset (validation loss after each epoch).
+    #[arg(long)]
+    val: Option<PathBuf>,
+    /// Trained segmenter directory (for the projected segmentation when the
+    /// dataset has no `segm_proj`).
+    #[arg(long)]
+    segmenter: Option<PathBuf>,
+    /// Output directory of the fine-tuned ensemble (must differ from --from).
+    #[arg(long)]
+    out: PathBuf,
+    /// `all` or a member index.
+    #[arg(long, default_value = "all")]
+    member: String,
+    /// `small` or `paper` (default: the preset the ensemble was trained with).
+    #[arg(long)]
+    preset: Option<String>,
+    /// Epochs (default: the preset's `finetune_epochs`).
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Learning rate (default: the preset's `finetune_lr`).
+    #[arg(long)]
+    lr: Option<f32>,
+    /// Loss scale on both cross-entropy terms (default: the preset's, 0.2).
+    #[arg(long)]
+    loss_scale: Option<f64>,
+    /// Batch size in sequences (default: the preset's).
+    #[arg(long)]
+    batch_sequences: Option<usize>,
+    /// Use at most this many active sequences (default: all).
+    #[arg(long)]
+    max_sequences: Option<usize>,
+    /// Checkpoint interval in steps (default: the preset's).
+    #[arg(long)]
+    checkpoint_every: Option<u64>,
+    /// Run seed (data order); each member derives its own from it.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Continue from the checkpoints in --out.
+    #[arg(long)]
+    resume: bool,
+    /// cpu, gpu or auto.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+}
+
+impl FinetuneArgs {
+    fn options(&self, preset: Preset, k: usize) -> TrainOptions {
+        let mut o = TrainOptions::finetune_from_preset(preset, k, self.seed);
+        if let Some(e) = self.epochs {
+            o.epochs = e;
+        }
+        if let Some(lr) = self.lr {
+            o.preset.adam.lr = lr;
+        }
+        if let Some(s) = self.loss_scale {
+            o.loss_scale = s;
+        }
+        if let Some(b) = self.batch_sequences {
+            o.batch_sequences = b;
+        }
+        if let Some(m) = self.max_sequences {
+            o.max_sequences = Some(m);
+        }
+        if let Some(c) = self.checkpoint_every {
+            o.checkpoint_every = c;
+        }
+        o.resume = self.resume;
+        o
+    }
+
+    /// Runs the command.
+    pub fn run(self) -> anyhow::Result<()> {
+        let offline = OfflineEnsemble::open(&self.from)
+            .with_context(|| format!("--from {}", self.from.display()))?;
+        let preset: Preset = match &self.preset {
+            Some(p) => p.parse()?,
+            None => offline.manifest.preset,
+        };
+        let n = offline.members();
+        let members: Vec<usize> = if self.member == "all" {
+            (0..n).collect()
+        } else {
+            let k: usize = self.member.parse().with_context(|| {
+                format!("--member `{}`: expected `all` or an index", self.member)
+            })?;
+            if k >= n {
+                bail!(
+                    "--member {k}: the ensemble in {} has {n} members (0..{})",
+                    self.from.display(),
+                    n - 1
+                );
+            }
+            vec![k]
+        };
+        let d: Device = self.device.parse()?;
+        let backend = backend_for(d)?;
+        let probe = self.options(preset, 0);
+        let seg = self.segmenter.as_deref();
+        let data = with_projection(
+            &self.data,
+            &self.out,
+            "active",
+            seg,
+            &backend,
+            probe.max_sequences,
+        )?;
+        let val = match &self.val {
+            Some(v) => Some(with_projection(
+                v,
+                &self.out,
+                "active_val",
+                seg,
+                &backend,
+                None,
+            )?),
+            None => None,
+        };
+        for k in members {
+            let opts = self.options(preset, k);
+            let out = finetune_member_of(
+                &offline,
+                k,
+                &data,
+                val.as_deref(),
+                &self.out,
+                &opts,
+                backend.clone(),
+            )?;
+            eprintln!(
+                "member {k}: fine-tuned {} steps, {:.1} samples/s{}",
+                out.steps,
+                out.samples_per_second,
+                out.val_losses
+                    .last()
+                    .map_or(String::new(), |v| format!(", val loss {v:.4}"))
+            );
+        }
+        match write_ensemble_manifest(&self.out, preset, offline.manifest.width, n) {
+            Ok(_) => eprintln!("wrote {}", self.out.join("ensemble.json").display()),
             Err(e) => eprintln!("ensemble manifest not written yet: {e}"),
         }
         Ok(())

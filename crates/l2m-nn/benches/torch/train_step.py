@@ -115,13 +115,14 @@ def main():
 
         step()
         n = 3 if w >= 0.5 else 10
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n):
             step()
         dt = (time.perf_counter() - t0) / n
+        cpu = (time.process_time() - c0) / n
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         print(f"torch {torch.__version__} hierarchical w={w}: {dt*1e3:.1f} ms/step, {b/dt:.2f} samples/s "
-              f"(batch {b}, {s}x{s}, {a.threads} threads), peak RSS {rss:.0f} MiB")
+              f"(batch {b}, {s}x{s}, {a.threads} threads), CPU {cpu*1e3:.0f} ms/step, peak RSS {rss:.0f} MiB")
 
 
 if __name__ == "__main__":

@@ -52,15 +52,20 @@ impl Implicit {
 
     /// Zero-pads one sample [Ci, H, W] into `xp` (length [`Self::padded_len`]).
     pub fn pad(&self, x: &[f32], xp: &mut [f32]) {
-        let (wp, cs) = (self.wp(), self.cs());
-        xp.fill(0.0);
+        let (wp, cs, p, w) = (self.wp(), self.cs(), self.p, self.w);
+        // Only the border and the tail are zeroed; the interior is overwritten.
         for c in 0..self.ci {
+            let plane = &mut xp[c * cs..(c + 1) * cs];
+            plane[..p * wp].fill(0.0);
+            plane[(p + self.h) * wp..].fill(0.0);
             for y in 0..self.h {
-                let dst = c * cs + (y + self.p) * wp + self.p;
-                xp[dst..dst + self.w]
-                    .copy_from_slice(&x[(c * self.h + y) * self.w..(c * self.h + y + 1) * self.w]);
+                let row = &mut plane[(y + p) * wp..(y + p + 1) * wp];
+                row[..p].fill(0.0);
+                row[p + w..].fill(0.0);
+                row[p..p + w].copy_from_slice(&x[(c * self.h + y) * w..(c * self.h + y + 1) * w]);
             }
         }
+        xp[self.ci * cs..].fill(0.0);
     }
 
     /// Weights [Co, Ci, k, k] regrouped per tap: [k·k][Co][Ci].
@@ -114,11 +119,11 @@ impl Implicit {
     /// extra columns (for the backward passes).
     pub fn widen(&self, dy: &[f32], dyw: &mut [f32]) {
         let (ho, wo, wp) = (self.ho(), self.wo(), self.wp());
-        dyw.fill(0.0);
         for o in 0..self.co {
             for y in 0..ho {
-                dyw[(o * ho + y) * wp..(o * ho + y) * wp + wo]
-                    .copy_from_slice(&dy[(o * ho + y) * wo..(o * ho + y + 1) * wo]);
+                let row = &mut dyw[(o * ho + y) * wp..(o * ho + y + 1) * wp];
+                row[..wo].copy_from_slice(&dy[(o * ho + y) * wo..(o * ho + y + 1) * wo]);
+                row[wo..].fill(0.0);
             }
         }
     }

@@ -18,9 +18,12 @@ use crate::tensor::{Labels, Tensor, check_same};
 use gemm::gemm;
 use implicit::Implicit;
 
-/// Convolutions with fewer multiply-adds per sample than this split the
-/// batch across threads (small GEMMs parallelise poorly); larger ones run
-/// one sample at a time with multi-threaded GEMMs.
+/// Convolutions with fewer multiply-adds per sample than this always split
+/// the batch across threads (small GEMMs parallelise poorly); larger ones
+/// split it when every worker gets an equal share of samples (no
+/// synchronisation inside the GEMMs, and the lowering copies run in
+/// parallel too), and otherwise run one sample at a time with
+/// multi-threaded GEMMs.
 pub const SAMPLE_PARALLEL_MAX_MACS: usize = 1 << 25;
 
 /// How the CPU backend lowers a convolution to GEMM.
@@ -91,9 +94,9 @@ impl CpuBackend {
         }
     }
     /// Chooses how batched convolutions use the threads: `true` (default)
-    /// splits the batch across rayon workers with sequential GEMMs when a
-    /// sample's GEMM is below [`SAMPLE_PARALLEL_MAX_MACS`]; `false` always
-    /// runs one sample at a time with multi-threaded GEMMs.
+    /// splits the batch across rayon workers with sequential GEMMs (see
+    /// [`SAMPLE_PARALLEL_MAX_MACS`] for when); `false` always runs one
+    /// sample at a time with multi-threaded GEMMs.
     pub fn with_sample_parallel(mut self, on: bool) -> Self {
         self.sample_parallel = on;
         self
@@ -120,13 +123,16 @@ impl CpuBackend {
     }
     /// Splits `n` samples into contiguous ranges, one per worker thread.
     fn sample_chunks(&self, g: &ConvGeom) -> usize {
-        let n = g.n;
+        let n = g.n.max(1);
+        let t = rayon::current_num_threads().max(1);
         let macs = g.co * g.ho * g.wo * g.kk();
-        if !self.sample_parallel || macs >= SAMPLE_PARALLEL_MAX_MACS {
-            return n.max(1);
+        // Large convolutions split the batch only when every worker gets the
+        // same number of samples (or many), else they run threaded GEMMs.
+        let balanced = n.is_multiple_of(t) || n >= 4 * t;
+        if !self.sample_parallel || t == 1 || (macs >= SAMPLE_PARALLEL_MAX_MACS && !balanced) {
+            return n;
         }
-        let t = rayon::current_num_threads().max(1).min(n.max(1));
-        n.max(1).div_ceil(t)
+        n.div_ceil(t.min(n))
     }
     fn implicit(&self, g: &ConvGeom) -> Option<Implicit> {
         let fits = g.s == 1 && g.k > 1;
@@ -246,6 +252,25 @@ fn im2col(g: &ConvGeom, x: &[f32], col: &mut [f32]) {
     }
 }
 
+/// The kernel of the input gradient of a stride-1 convolution:
+/// wf[ci, co, ky, kx] = w[co, ci, k−1−ky, k−1−kx].
+fn flip_transpose(w: &Tensor, g: &ConvGeom) -> Tensor {
+    let (co, ci, k) = (g.co, g.ci, g.k);
+    let kk = k * k;
+    let wd = w.data();
+    let mut f = vec![0.0f32; wd.len()];
+    for c in 0..ci {
+        for o in 0..co {
+            let dst = &mut f[(c * co + o) * kk..(c * co + o + 1) * kk];
+            let src = &wd[(o * ci + c) * kk..(o * ci + c + 1) * kk];
+            for (t, d) in dst.iter_mut().enumerate() {
+                *d = src[kk - 1 - t];
+            }
+        }
+    }
+    Tensor::new(&[ci, co, k, k], f).expect("same element count")
+}
+
 fn col2im_add(g: &ConvGeom, col: &[f32], dx: &mut [f32]) {
     let hw = g.ho * g.wo;
     let (k, s, p) = (g.k, g.s, g.p);
@@ -268,6 +293,81 @@ fn col2im_add(g: &ConvGeom, col: &[f32], dx: &mut [f32]) {
             }
         }
     }
+}
+
+/// Element counts below which element-wise ops stay on the calling thread
+/// (and the smallest piece a parallel op hands to one rayon task).
+pub const PAR_MIN_LEN: usize = 1 << 14;
+
+/// Whether an op over `len` elements is worth splitting across the pool.
+fn par_worth(len: usize) -> bool {
+    len >= 2 * PAR_MIN_LEN && rayon::current_num_threads() > 1
+}
+
+/// Runs `f(i, plane_i)` for each `plane`-long piece of `out`, in parallel when
+/// `par`. Each piece is written by one task only, so results do not depend on
+/// the split.
+fn for_planes(out: &mut [f32], plane: usize, par: bool, f: impl Fn(usize, &mut [f32]) + Sync) {
+    if plane == 0 {
+        return;
+    }
+    if par {
+        let min = (PAR_MIN_LEN / plane).max(1);
+        out.par_chunks_mut(plane)
+            .with_min_len(min)
+            .enumerate()
+            .for_each(|(i, d)| f(i, d));
+    } else {
+        out.chunks_mut(plane).enumerate().for_each(|(i, d)| f(i, d));
+    }
+}
+
+/// `(0..n).map(f)`, on the pool when `par` (order preserved).
+fn map_indices<T: Send>(n: usize, par: bool, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T> {
+    if par {
+        (0..n).into_par_iter().map(f).collect()
+    } else {
+        (0..n).map(f).collect()
+    }
+}
+
+/// Σ v in f64.
+fn sum_f64(p: &[f32]) -> f64 {
+    p.iter().map(|&v| v as f64).sum()
+}
+
+/// Σ (v − m)² in f64.
+fn sum_sq_dev(p: &[f32], m: f64) -> f64 {
+    p.iter().map(|&v| (v as f64 - m) * (v as f64 - m)).sum()
+}
+
+/// (Σ dy, Σ dy·(x − m)) in f64.
+fn dy_sums(x: &[f32], dy: &[f32], m: f64) -> (f64, f64) {
+    let (mut a, mut b) = (0.0f64, 0.0f64);
+    for (&xv, &d) in x.iter().zip(dy) {
+        a += d as f64;
+        b += d as f64 * (xv as f64 - m);
+    }
+    (a, b)
+}
+
+/// y = x·scale[ch] + shift[ch] over the `hw`-long planes of an NCHW tensor with `c` channels.
+fn affine_planes(
+    x: &[f32],
+    hw: usize,
+    c: usize,
+    scale: &[f32],
+    shift: &[f32],
+    par: bool,
+) -> Vec<f32> {
+    let mut y = vec![0.0f32; x.len()];
+    for_planes(&mut y, hw, par, |pl, o| {
+        let (sc, sh) = (scale[pl % c], shift[pl % c]);
+        for (o, &xv) in o.iter_mut().zip(&x[pl * hw..(pl + 1) * hw]) {
+            *o = xv * sc + sh;
+        }
+    });
+    y
 }
 
 fn grow(v: &mut Vec<f32>, n: usize) {
@@ -441,6 +541,23 @@ impl Backend for CpuBackend {
     ) -> Result<ConvGrads> {
         let g = ConvGeom::new(x, w, p)?;
         check_same(&[g.n, g.co, g.ho, g.wo], dy.shape(), "conv2d backward dy")?;
+        // Stride 1, k > 1: dx is the convolution of dy with the flipped,
+        // transposed kernel (padding k − 1 − p), a GEMM of depth Co·k² rather
+        // than the depth-Co products (+ col2im) of the transposed lowering.
+        if need_dx && g.s == 1 && g.k > 1 && g.p < g.k {
+            let dx = self.conv2d(
+                dy,
+                &flip_transpose(w, &g),
+                None,
+                ConvParams {
+                    stride: 1,
+                    padding: g.k - 1 - g.p,
+                },
+            )?;
+            check_same(x.shape(), dx.shape(), "conv2d backward dx")?;
+            let r = self.conv2d_backward(x, w, dy, p, has_bias, false)?;
+            return Ok(ConvGrads { dx: Some(dx), ..r });
+        }
         let hw = g.ho * g.wo;
         let run = self.conv_run(g, x, w);
         let xplane = g.ci * g.h * g.w;
@@ -539,39 +656,30 @@ impl Backend for CpuBackend {
             return Err(NnError::Invalid("batch_norm: empty batch".into()));
         }
         let xd = x.data();
-        let mut y = vec![0.0f32; x.len()];
-        let (mut mean, mut var, mut invstd) = (vec![0.0; c], vec![0.0; c], vec![0.0; c]);
-        for ch in 0..c {
-            let mut s = 0.0f64;
-            for b in 0..n {
-                s += xd[(b * c + ch) * hw..(b * c + ch + 1) * hw]
-                    .iter()
-                    .map(|&v| v as f64)
-                    .sum::<f64>();
-            }
+        let par = par_worth(x.len());
+        // Per channel: mean and biased variance in f64 (two passes), one task per channel.
+        let mv = map_indices(c, par, |ch| {
+            let planes = || (0..n).map(|b| &xd[(b * c + ch) * hw..(b * c + ch + 1) * hw]);
+            let s: f64 = planes().map(sum_f64).sum();
             let m = s / count as f64;
-            let mut ss = 0.0f64;
-            for b in 0..n {
-                ss += xd[(b * c + ch) * hw..(b * c + ch + 1) * hw]
-                    .iter()
-                    .map(|&v| (v as f64 - m) * (v as f64 - m))
-                    .sum::<f64>();
-            }
-            let v = ss / count as f64;
+            let ss: f64 = planes().map(|p| sum_sq_dev(p, m)).sum();
+            (m, ss / count as f64)
+        });
+        let mut mean = Vec::with_capacity(c);
+        let mut var = Vec::with_capacity(c);
+        let mut invstd = Vec::with_capacity(c);
+        let mut scale = Vec::with_capacity(c);
+        let mut shift = Vec::with_capacity(c);
+        for (ch, &(m, v)) in mv.iter().enumerate() {
             let is = 1.0 / (v + eps as f64).sqrt();
             let (ga, be) = (gamma.data()[ch] as f64, beta.data()[ch] as f64);
-            let scale = (ga * is) as f32;
-            let shift = (be - m * ga * is) as f32;
-            for b in 0..n {
-                let r = (b * c + ch) * hw..(b * c + ch + 1) * hw;
-                for (o, &xv) in y[r.clone()].iter_mut().zip(&xd[r]) {
-                    *o = xv * scale + shift;
-                }
-            }
-            mean[ch] = m as f32;
-            var[ch] = v as f32;
-            invstd[ch] = is as f32;
+            scale.push((ga * is) as f32);
+            shift.push((be - m * ga * is) as f32);
+            mean.push(m as f32);
+            var.push(v as f32);
+            invstd.push(is as f32);
         }
+        let y = affine_planes(xd, hw, c, &scale, &shift, par);
         Ok((
             Tensor::new(x.shape(), y)?,
             BnBatchStats {
@@ -593,32 +701,48 @@ impl Backend for CpuBackend {
         let (n, c, hw) = per_channel(x, "batch_norm backward input")?;
         check_same(x.shape(), dy.shape(), "batch_norm backward dy")?;
         check_vec(gamma, c, "batch_norm weight")?;
+        if st.mean.len() != c || st.invstd.len() != c {
+            return Err(NnError::Shape {
+                what: "batch_norm backward batch statistics".into(),
+                expected: vec![c],
+                got: vec![st.mean.len()],
+            });
+        }
         let (xd, dyd) = (x.data(), dy.data());
-        let mut dx = vec![0.0f32; x.len()];
-        let (mut dg, mut db) = (vec![0.0f32; c], vec![0.0f32; c]);
+        let par = par_worth(x.len());
         let cnt = (n * hw) as f64;
-        for ch in 0..c {
+        // Per channel: Σdy and Σdy·x̂ in f64.
+        let sums = map_indices(c, par, |ch| {
             let (m, is) = (st.mean[ch] as f64, st.invstd[ch] as f64);
             let (mut sdy, mut sdyx) = (0.0f64, 0.0f64);
             for b in 0..n {
                 let r = (b * c + ch) * hw..(b * c + ch + 1) * hw;
-                for (&xv, &d) in xd[r.clone()].iter().zip(&dyd[r]) {
-                    sdy += d as f64;
-                    sdyx += d as f64 * (xv as f64 - m) * is;
-                }
+                let (a, bb) = dy_sums(&xd[r.clone()], &dyd[r], m);
+                sdy += a;
+                sdyx += bb * is;
             }
-            dg[ch] = sdyx as f32;
-            db[ch] = sdy as f32;
-            let k = gamma.data()[ch] as f64 * is;
-            let (a, bq) = (sdy / cnt, sdyx / cnt);
-            for b in 0..n {
-                let r = (b * c + ch) * hw..(b * c + ch + 1) * hw;
-                for ((o, &xv), &d) in dx[r.clone()].iter_mut().zip(&xd[r.clone()]).zip(&dyd[r]) {
-                    let xh = (xv as f64 - m) * is;
-                    *o = (k * (d as f64 - a - xh * bq)) as f32;
-                }
+            (sdy, sdyx)
+        });
+        let dg: Vec<f32> = sums.iter().map(|s| s.1 as f32).collect();
+        let db: Vec<f32> = sums.iter().map(|s| s.0 as f32).collect();
+        // dx = k·(dy − a − x̂·bq) per channel, in f64, with k = γ·invstd,
+        // a = Σdy / count, bq = Σdy·x̂ / count.
+        let coef: Vec<[f64; 5]> = (0..c)
+            .map(|ch| {
+                let (m, is) = (st.mean[ch] as f64, st.invstd[ch] as f64);
+                let k = gamma.data()[ch] as f64 * is;
+                [k, m, is, sums[ch].0 / cnt, sums[ch].1 / cnt]
+            })
+            .collect();
+        let mut dx = vec![0.0f32; x.len()];
+        for_planes(&mut dx, hw, par, |pl, o| {
+            let [k, m, is, a, bq] = coef[pl % c];
+            let r = pl * hw..(pl + 1) * hw;
+            for ((o, &xv), &d) in o.iter_mut().zip(&xd[r.clone()]).zip(&dyd[r]) {
+                let xh = (xv as f64 - m) * is;
+                *o = (k * (d as f64 - a - xh * bq)) as f32;
             }
-        }
+        });
         Ok((
             Tensor::new(x.shape(), dx)?,
             Tensor::new(&[c], dg)?,
@@ -635,7 +759,7 @@ impl Backend for CpuBackend {
         var: &Tensor,
         eps: f32,
     ) -> Result<Tensor> {
-        let (n, c, hw) = per_channel(x, "batch_norm input")?;
+        let (_, c, hw) = per_channel(x, "batch_norm input")?;
         for (t, what) in [
             (gamma, "weight"),
             (beta, "bias"),
@@ -644,19 +768,14 @@ impl Backend for CpuBackend {
         ] {
             check_vec(t, c, &format!("batch_norm {what}"))?;
         }
-        let mut y = vec![0.0f32; x.len()];
+        let (mut scale, mut shift) = (Vec::with_capacity(c), Vec::with_capacity(c));
         for ch in 0..c {
             let is = 1.0 / (var.data()[ch] as f64 + eps as f64).sqrt();
             let ga = gamma.data()[ch] as f64;
-            let scale = (ga * is) as f32;
-            let shift = (beta.data()[ch] as f64 - mean.data()[ch] as f64 * ga * is) as f32;
-            for b in 0..n {
-                let r = (b * c + ch) * hw..(b * c + ch + 1) * hw;
-                for (o, &xv) in y[r.clone()].iter_mut().zip(&x.data()[r]) {
-                    *o = xv * scale + shift;
-                }
-            }
+            scale.push((ga * is) as f32);
+            shift.push((beta.data()[ch] as f64 - mean.data()[ch] as f64 * ga * is) as f32);
         }
+        let y = affine_planes(x.data(), hw, c, &scale, &shift, par_worth(x.len()));
         Tensor::new(x.shape(), y)
     }
 
@@ -671,52 +790,73 @@ impl Backend for CpuBackend {
     ) -> Result<(Tensor, Tensor, Tensor)> {
         let (n, c, hw) = per_channel(x, "batch_norm backward input")?;
         check_same(x.shape(), dy.shape(), "batch_norm backward dy")?;
-        let mut dx = vec![0.0f32; x.len()];
-        let (mut dg, mut db) = (vec![0.0f32; c], vec![0.0f32; c]);
-        for ch in 0..c {
-            let is = 1.0 / (var.data()[ch] as f64 + eps as f64).sqrt();
+        for (t, what) in [
+            (gamma, "weight"),
+            (mean, "running_mean"),
+            (var, "running_var"),
+        ] {
+            check_vec(t, c, &format!("batch_norm backward {what}"))?;
+        }
+        let (xd, dyd) = (x.data(), dy.data());
+        let par = par_worth(x.len());
+        let is: Vec<f64> = (0..c)
+            .map(|ch| 1.0 / (var.data()[ch] as f64 + eps as f64).sqrt())
+            .collect();
+        let sums = map_indices(c, par, |ch| {
             let m = mean.data()[ch] as f64;
-            let k = (gamma.data()[ch] as f64 * is) as f32;
             let (mut sdy, mut sdyx) = (0.0f64, 0.0f64);
             for b in 0..n {
                 let r = (b * c + ch) * hw..(b * c + ch + 1) * hw;
-                for ((o, &xv), &d) in dx[r.clone()]
-                    .iter_mut()
-                    .zip(&x.data()[r.clone()])
-                    .zip(&dy.data()[r])
-                {
-                    *o = d * k;
-                    sdy += d as f64;
-                    sdyx += d as f64 * (xv as f64 - m) * is;
-                }
+                let (a, bb) = dy_sums(&xd[r.clone()], &dyd[r], m);
+                sdy += a;
+                sdyx += bb * is[ch];
             }
-            dg[ch] = sdyx as f32;
-            db[ch] = sdy as f32;
-        }
+            (sdy, sdyx)
+        });
+        let k: Vec<f32> = (0..c)
+            .map(|ch| (gamma.data()[ch] as f64 * is[ch]) as f32)
+            .collect();
+        let mut dx = vec![0.0f32; x.len()];
+        for_planes(&mut dx, hw, par, |pl, o| {
+            let kc = k[pl % c];
+            for (o, &d) in o.iter_mut().zip(&dyd[pl * hw..(pl + 1) * hw]) {
+                *o = d * kc;
+            }
+        });
         Ok((
             Tensor::new(x.shape(), dx)?,
-            Tensor::new(&[c], dg)?,
-            Tensor::new(&[c], db)?,
+            Tensor::new(&[c], sums.iter().map(|s| s.1 as f32).collect())?,
+            Tensor::new(&[c], sums.iter().map(|s| s.0 as f32).collect())?,
         ))
     }
 
     fn relu(&self, x: &Tensor) -> Tensor {
-        let d = x
-            .data()
-            .iter()
-            .map(|&v| if v > 0.0 { v } else { 0.0 })
-            .collect();
+        let f = |&v: &f32| if v > 0.0 { v } else { 0.0 };
+        let d: Vec<f32> = if par_worth(x.len()) {
+            x.data()
+                .par_iter()
+                .with_min_len(PAR_MIN_LEN)
+                .map(f)
+                .collect()
+        } else {
+            x.data().iter().map(f).collect()
+        };
         Tensor::new(x.shape(), d).expect("same length")
     }
 
     fn relu_backward(&self, x: &Tensor, dy: &Tensor) -> Result<Tensor> {
         check_same(x.shape(), dy.shape(), "relu backward dy")?;
-        let d = x
-            .data()
-            .iter()
-            .zip(dy.data())
-            .map(|(&v, &g)| if v > 0.0 { g } else { 0.0 })
-            .collect();
+        let f = |(&v, &g): (&f32, &f32)| if v > 0.0 { g } else { 0.0 };
+        let d: Vec<f32> = if par_worth(x.len()) {
+            x.data()
+                .par_iter()
+                .zip(dy.data())
+                .with_min_len(PAR_MIN_LEN)
+                .map(f)
+                .collect()
+        } else {
+            x.data().iter().zip(dy.data()).map(f).collect()
+        };
         Tensor::new(x.shape(), d)
     }
 
@@ -735,7 +875,8 @@ impl Backend for CpuBackend {
         let (ho, wo) = (cp.out_len(h, p.kernel)?, cp.out_len(w, p.kernel)?);
         let mut y = vec![0.0f32; n * c * ho * wo];
         let mut idx = vec![0u32; y.len()];
-        for pl in 0..n * c {
+        let plane_out = ho * wo;
+        let pool_plane = |pl: usize, yp: &mut [f32], ip: &mut [u32]| {
             let src = &x.data()[pl * h * w..(pl + 1) * h * w];
             for oy in 0..ho {
                 let y0 = (oy * p.stride) as isize - p.padding as isize;
@@ -757,10 +898,22 @@ impl Backend for CpuBackend {
                             }
                         }
                     }
-                    let o = (pl * ho + oy) * wo + ox;
-                    y[o] = best;
-                    idx[o] = bi as u32;
+                    yp[oy * wo + ox] = best;
+                    ip[oy * wo + ox] = bi as u32;
                 }
+            }
+        };
+        if plane_out > 0 {
+            if par_worth(x.len()) {
+                y.par_chunks_mut(plane_out)
+                    .zip(idx.par_chunks_mut(plane_out))
+                    .enumerate()
+                    .for_each(|(pl, (yp, ip))| pool_plane(pl, yp, ip));
+            } else {
+                y.chunks_mut(plane_out)
+                    .zip(idx.chunks_mut(plane_out))
+                    .enumerate()
+                    .for_each(|(pl, (yp, ip))| pool_plane(pl, yp, ip));
             }
         }
         Ok((Tensor::new(&[n, c, ho, wo], y)?, idx))
@@ -782,18 +935,25 @@ impl Backend for CpuBackend {
             }
         };
         if argmax.len() != dy.len() || dy.shape().first() != Some(&n) {
-            return Err(NnError::Invalid(
-                "max_pool2d backward: arg-max and dy disagree".into(),
-            ));
+            return Err(NnError::Invalid(format!(
+                "max_pool2d backward: arg-max has {} entries and dy shape {:?}, expected equal counts and batch {n}",
+                argmax.len(),
+                dy.shape()
+            )));
         }
         let per = dy.len() / (n * c).max(1);
+        if let Some(&bad) = argmax.iter().find(|&&i| i as usize >= h * w) {
+            return Err(NnError::Invalid(format!(
+                "max_pool2d backward: arg-max index {bad} outside the {h}x{w} input plane"
+            )));
+        }
         let mut dx = vec![0.0f32; n * c * h * w];
-        for pl in 0..n * c {
-            let d = &mut dx[pl * h * w..(pl + 1) * h * w];
+        let par = par_worth(dx.len());
+        for_planes(&mut dx, h * w, par, |pl, d| {
             for o in pl * per..(pl + 1) * per {
                 d[argmax[o] as usize] += dy.data()[o];
             }
-        }
+        });
         Tensor::new(x_shape, dx)
     }
 
@@ -802,18 +962,19 @@ impl Backend for CpuBackend {
         let (ty, tx) = (upsample_taps(h), upsample_taps(w));
         let (ho, wo) = (2 * h, 2 * w);
         let mut y = vec![0.0f32; n * c * ho * wo];
-        for pl in 0..n * c {
+        let par = par_worth(y.len());
+        for_planes(&mut y, ho * wo, par, |pl, d| {
             let s = &x.data()[pl * h * w..(pl + 1) * h * w];
-            let d = &mut y[pl * ho * wo..(pl + 1) * ho * wo];
             for (oy, &(y0, y1, wy)) in ty.iter().enumerate() {
                 let (r0, r1) = (&s[y0 * w..(y0 + 1) * w], &s[y1 * w..(y1 + 1) * w]);
-                for (ox, &(x0, x1, wx)) in tx.iter().enumerate() {
+                let drow = &mut d[oy * wo..(oy + 1) * wo];
+                for (o, &(x0, x1, wx)) in drow.iter_mut().zip(&tx) {
                     let top = (1.0 - wx) * r0[x0] + wx * r0[x1];
                     let bot = (1.0 - wx) * r1[x0] + wx * r1[x1];
-                    d[oy * wo + ox] = (1.0 - wy) * top + wy * bot;
+                    *o = (1.0 - wy) * top + wy * bot;
                 }
             }
-        }
+        });
         Tensor::new(&[n, c, ho, wo], y)
     }
 
@@ -830,9 +991,8 @@ impl Backend for CpuBackend {
         let (ty, tx) = (upsample_taps(h), upsample_taps(w));
         let (ho, wo) = (2 * h, 2 * w);
         let mut dx = vec![0.0f32; n * c * h * w];
-        for pl in 0..n * c {
+        for_planes(&mut dx, h * w, par_worth(dy.len()), |pl, d| {
             let g = &dy.data()[pl * ho * wo..(pl + 1) * ho * wo];
-            let d = &mut dx[pl * h * w..(pl + 1) * h * w];
             for (oy, &(y0, y1, wy)) in ty.iter().enumerate() {
                 for (ox, &(x0, x1, wx)) in tx.iter().enumerate() {
                     let v = g[oy * wo + ox];
@@ -843,14 +1003,23 @@ impl Backend for CpuBackend {
                     d[y1 * w + x1] += wx * bot;
                 }
             }
-        }
+        });
         Tensor::new(x_shape, dx)
     }
 
     fn add(&self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
-        let mut o = a.clone();
-        o.add_assign(b)?;
-        Ok(o)
+        check_same(a.shape(), b.shape(), "add")?;
+        let d: Vec<f32> = if par_worth(a.len()) {
+            a.data()
+                .par_iter()
+                .zip(b.data())
+                .with_min_len(PAR_MIN_LEN)
+                .map(|(x, y)| x + y)
+                .collect()
+        } else {
+            a.data().iter().zip(b.data()).map(|(x, y)| x + y).collect()
+        };
+        Tensor::new(a.shape(), d)
     }
 
     fn concat_channels(&self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
@@ -864,11 +1033,12 @@ impl Backend for CpuBackend {
             });
         }
         let (pa, pb) = (ca * h * w, cb * h * w);
-        let mut o = Vec::with_capacity(a.len() + b.len());
-        for i in 0..n {
-            o.extend_from_slice(&a.data()[i * pa..(i + 1) * pa]);
-            o.extend_from_slice(&b.data()[i * pb..(i + 1) * pb]);
-        }
+        let mut o = vec![0.0f32; a.len() + b.len()];
+        let par = par_worth(o.len());
+        for_planes(&mut o, pa + pb, par, |i, d| {
+            d[..pa].copy_from_slice(&a.data()[i * pa..(i + 1) * pa]);
+            d[pa..].copy_from_slice(&b.data()[i * pb..(i + 1) * pb]);
+        });
         Tensor::new(&[n, ca + cb, h, w], o)
     }
 
@@ -880,12 +1050,12 @@ impl Backend for CpuBackend {
             )));
         }
         let (pa, pb) = (ca * h * w, (c - ca) * h * w);
-        let (mut a, mut b) = (Vec::with_capacity(n * pa), Vec::with_capacity(n * pb));
-        for i in 0..n {
-            let s = &x.data()[i * (pa + pb)..(i + 1) * (pa + pb)];
-            a.extend_from_slice(&s[..pa]);
-            b.extend_from_slice(&s[pa..]);
-        }
+        let (mut a, mut b) = (vec![0.0f32; n * pa], vec![0.0f32; n * pb]);
+        let src = |i: usize| &x.data()[i * (pa + pb)..(i + 1) * (pa + pb)];
+        // Each output is filled by its own pass (one of them may be empty).
+        let par = par_worth(x.len());
+        for_planes(&mut a, pa, par, |i, d| d.copy_from_slice(&src(i)[..pa]));
+        for_planes(&mut b, pb, par, |i, d| d.copy_from_slice(&src(i)[pa..]));
         Ok((
             Tensor::new(&[n, ca, h, w], a)?,
             Tensor::new(&[n, c - ca, h, w], b)?,
@@ -920,46 +1090,96 @@ impl Backend for CpuBackend {
         }
         let z = logits.data();
         let mut grad = vec![0.0f32; z.len()];
-        let (mut total, mut wsum) = (0.0f64, 0.0f64);
-        let mut probs = vec![0.0f64; c];
-        // First pass: loss and unnormalised gradient weights.
-        for bi in 0..b {
-            for si in 0..s {
-                let t = target.data()[bi * s + si];
-                if opts.ignore_index == Some(t) {
-                    continue;
-                }
-                if t < 0 || t as usize >= c {
+        // One task per batch item (its [C, S] block of logits and gradient);
+        // partial sums are added in batch order, so the result does not depend
+        // on the thread count.
+        // Planes are walked contiguously (a per-position loop over classes
+        // would stride by a whole plane); exp in f32 (within an ulp, terms
+        // below e^-87 flushed to 0), sums and the loss in f64.
+        let item = |bi: usize, gb: &mut [f32]| -> Result<(f64, f64)> {
+            let zb = &z[bi * c * s..(bi + 1) * c * s];
+            let tb = &target.data()[bi * s..(bi + 1) * s];
+            for (si, &t) in tb.iter().enumerate() {
+                if opts.ignore_index != Some(t) && (t < 0 || t as usize >= c) {
                     return Err(NnError::Invalid(format!(
                         "cross_entropy: target {t} at position {} outside 0..{c}",
                         bi * s + si
                     )));
                 }
-                let t = t as usize;
-                let at = |ci: usize| (bi * c + ci) * s + si;
-                let mx = (0..c)
-                    .map(|ci| z[at(ci)] as f64)
-                    .fold(f64::NEG_INFINITY, f64::max);
-                let mut se = 0.0f64;
-                for (ci, p) in probs.iter_mut().enumerate() {
-                    *p = (z[at(ci)] as f64 - mx).exp();
-                    se += *p;
-                }
-                let lse = mx + se.ln();
-                let wt = opts.class_weights.as_ref().map_or(1.0, |w| w[t] as f64);
-                total += wt * (lse - z[at(t)] as f64);
-                wsum += wt;
-                for (ci, p) in probs.iter().enumerate() {
-                    let oh = if ci == t { 1.0 } else { 0.0 };
-                    grad[at(ci)] = (wt * (p / se - oh)) as f32;
+            }
+            let mut mx = vec![f32::NEG_INFINITY; s];
+            for plane in zb.chunks(s) {
+                for (m, &v) in mx.iter_mut().zip(plane) {
+                    *m = m.max(v);
                 }
             }
+            let mut se = vec![0.0f64; s];
+            for (plane, gp) in zb.chunks(s).zip(gb.chunks_mut(s)) {
+                for (((g, &v), &m), acc) in gp.iter_mut().zip(plane).zip(&mx).zip(se.iter_mut()) {
+                    let d = v - m;
+                    let e = if d < -87.0 { 0.0 } else { d.exp() };
+                    *g = e;
+                    *acc += e as f64;
+                }
+            }
+            let (mut total, mut wsum) = (0.0f64, 0.0f64);
+            // Per position: weight (0 when ignored), loss term, then grad = wt·(p − onehot).
+            let mut wpos = vec![0.0f64; s];
+            for (si, &t) in tb.iter().enumerate() {
+                if opts.ignore_index == Some(t) {
+                    continue;
+                }
+                let t = t as usize;
+                let wt = opts.class_weights.as_ref().map_or(1.0, |w| w[t] as f64);
+                let lse = mx[si] as f64 + se[si].ln();
+                total += wt * (lse - zb[t * s + si] as f64);
+                wsum += wt;
+                wpos[si] = wt;
+            }
+            for (ci, gp) in gb.chunks_mut(s).enumerate() {
+                for (si, g) in gp.iter_mut().enumerate() {
+                    let t = tb[si];
+                    let oh = if t == ci as i64 { 1.0 } else { 0.0 };
+                    *g = if wpos[si] == 0.0 {
+                        0.0
+                    } else {
+                        (wpos[si] * (*g as f64 / se[si] - oh)) as f32
+                    };
+                }
+            }
+            Ok((total, wsum))
+        };
+        let block = c * s;
+        let parts: Vec<Result<(f64, f64)>> = if block == 0 {
+            Vec::new()
+        } else if par_worth(z.len()) {
+            grad.par_chunks_mut(block)
+                .enumerate()
+                .map(|(bi, gb)| item(bi, gb))
+                .collect()
+        } else {
+            grad.chunks_mut(block)
+                .enumerate()
+                .map(|(bi, gb)| item(bi, gb))
+                .collect()
+        };
+        let (mut total, mut wsum) = (0.0f64, 0.0f64);
+        for p in parts {
+            let (t, w) = p?;
+            total += t;
+            wsum += w;
         }
         if wsum == 0.0 {
             return Ok((0.0, Tensor::new(sh, grad)?));
         }
         let inv = (1.0 / wsum) as f32;
-        grad.iter_mut().for_each(|g| *g *= inv);
+        if par_worth(grad.len()) {
+            grad.par_iter_mut()
+                .with_min_len(PAR_MIN_LEN)
+                .for_each(|g| *g *= inv);
+        } else {
+            grad.iter_mut().for_each(|g| *g *= inv);
+        }
         Ok((total / wsum, Tensor::new(sh, grad)?))
     }
 
@@ -981,20 +1201,32 @@ impl Backend for CpuBackend {
         let bc1 = 1.0 - b1.powi(h.t as i32);
         let bc2s = (1.0 - b2.powi(h.t as i32)).sqrt();
         let step = h.lr as f64 / bc1;
-        for (((pv, &gv), mv), vv) in p
-            .data_mut()
-            .iter_mut()
-            .zip(g.data())
-            .zip(m.data_mut())
-            .zip(v.data_mut())
-        {
+        let eps = h.eps as f64;
+        // Element-wise, so any split gives bit-identical results.
+        let update = |(((pv, &gv), mv), vv): (((&mut f32, &f32), &mut f32), &mut f32)| {
             let gd = gv as f64;
             let mn = b1 * *mv as f64 + (1.0 - b1) * gd;
             let vn = b2 * *vv as f64 + (1.0 - b2) * gd * gd;
             *mv = mn as f32;
             *vv = vn as f32;
-            let denom = vn.sqrt() / bc2s + h.eps as f64;
+            let denom = vn.sqrt() / bc2s + eps;
             *pv = (*pv as f64 - step * mn / denom) as f32;
+        };
+        if par_worth(p.len()) {
+            p.data_mut()
+                .par_iter_mut()
+                .zip(g.data())
+                .zip(m.data_mut())
+                .zip(v.data_mut())
+                .with_min_len(PAR_MIN_LEN)
+                .for_each(update);
+        } else {
+            p.data_mut()
+                .iter_mut()
+                .zip(g.data())
+                .zip(m.data_mut())
+                .zip(v.data_mut())
+                .for_each(update);
         }
         Ok(())
     }
@@ -1106,6 +1338,73 @@ mod tests {
                         }
                     }
                 }
+            }
+        }
+    }
+
+    /// dx of every lowering (the flipped-kernel convolution for stride 1,
+    /// the transposed GEMM + col2im otherwise) against the defining sum
+    /// dx[c, iy, ix] = Σ_o Σ_ky Σ_kx dy[o, oy, ox] · w[o, c, ky, kx] with
+    /// iy = oy·s + ky − p, ix = ox·s + kx − p.
+    #[test]
+    fn input_gradient_matches_direct_sum() {
+        let mut rng = SplitMix64::new(11);
+        for algo in [ConvAlgo::Auto, ConvAlgo::Im2col, ConvAlgo::Implicit] {
+            let be = CpuBackend::with_conv_algo(algo);
+            for (ci, co, h, w, k, s, p) in [
+                (9, 8, 10, 9, 3, 1, 1),
+                (3, 10, 7, 8, 3, 1, 0),
+                (8, 9, 9, 9, 3, 1, 2),
+                (2, 3, 9, 11, 5, 1, 2),
+                (3, 2, 9, 8, 3, 2, 1),
+                (4, 3, 6, 6, 1, 1, 0),
+            ] {
+                let n = 3;
+                let x = randn(&[n, ci, h, w], &mut rng);
+                let wt = randn(&[co, ci, k, k], &mut rng);
+                let cp = ConvParams {
+                    stride: s,
+                    padding: p,
+                };
+                let (ho, wo) = (cp.out_len(h, k).unwrap(), cp.out_len(w, k).unwrap());
+                let dy = randn(&[n, co, ho, wo], &mut rng);
+                let got = be.conv2d_backward(&x, &wt, &dy, cp, false, true).unwrap();
+                let mut want = vec![0.0f64; x.len()];
+                for b in 0..n {
+                    for o in 0..co {
+                        for oy in 0..ho {
+                            for ox in 0..wo {
+                                let d = dy.data()[((b * co + o) * ho + oy) * wo + ox] as f64;
+                                for c in 0..ci {
+                                    for ky in 0..k {
+                                        for kx in 0..k {
+                                            let iy = (oy * s + ky) as isize - p as isize;
+                                            let ix = (ox * s + kx) as isize - p as isize;
+                                            if iy < 0
+                                                || ix < 0
+                                                || iy >= h as isize
+                                                || ix >= w as isize
+                                            {
+                                                continue;
+                                            }
+                                            want[((b * ci + c) * h + iy as usize) * w
+                                                + ix as usize] += d * wt.data()
+                                                [((o * ci + c) * k + ky) * k + kx]
+                                                as f64;
+                                        }
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+                let want =
+                    Tensor::new(x.shape(), want.iter().map(|&v| v as f32).collect()).unwrap();
+                close(
+                    got.dx.as_ref().unwrap(),
+                    &want,
+                    &format!("{algo:?} dx k{k} s{s} p{p}"),
+                );
             }
         }
     }

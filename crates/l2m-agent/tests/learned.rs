@@ -1,0 +1,145 @@
+//! The learned pipeline in the agent: segmenter + ensemble as the semantic
+//! source, L2M's uncertainty goals and the active-training destinations.
+//! The models are randomly initialised (the checks are about the plumbing,
+//! shapes and the decisions recomputed from the agent's own maps).
+
+mod common;
+
+use std::sync::Arc;
+
+use l2m_active::Objective;
+use l2m_agent::{ActiveGoalConfig, GoalKind, LearnedSource, MapAgentConfig, SensorMapAgent};
+use l2m_core::classes::NUM_SEMANTIC;
+use l2m_core::{Environment, GoalCategory};
+use l2m_ensemble::models::{predictor_config, segmenter_config};
+use l2m_ensemble::{Ensemble, ImageSegmenter};
+use l2m_nn::Backend;
+use l2m_nn::cpu::CpuBackend;
+use l2m_nn::model::Model;
+use l2m_policy::{Strategy, UncertaintyGoalConfig};
+use l2m_runner::Agent;
+
+const WIDTH: f64 = 0.0625;
+
+fn source(members: usize) -> LearnedSource {
+    let cpu: Arc<dyn Backend> = Arc::new(CpuBackend::new());
+    let seg =
+        ImageSegmenter::new(Model::new(segmenter_config(WIDTH), 7, cpu.clone()).unwrap()).unwrap();
+    let ens = Ensemble::new(
+        (0..members)
+            .map(|k| Model::new(predictor_config(WIDTH), 100 + k as u64, cpu.clone()).unwrap())
+            .collect(),
+    )
+    .unwrap();
+    LearnedSource::new(seg, ens, "test-ensemble")
+}
+
+#[test]
+fn learned_source_fills_the_maps_and_the_snapshot() {
+    let mut env = common::env(common::two_rooms());
+    let camera = env.camera();
+    let cfg = MapAgentConfig {
+        goal: GoalKind::Uncertainty(UncertaintyGoalConfig::for_strategy(Strategy::UpperBound)),
+        stop: None,
+        ..MapAgentConfig::default()
+    };
+    let mut agent = SensorMapAgent::with_source(cfg, camera, None, Box::new(source(3))).unwrap();
+    let mut obs = env.reset(common::start()).unwrap();
+    agent.reset(&obs, GoalCategory::Bed, 1);
+    for _ in 0..3 {
+        let a = agent.act(&obs);
+        let out = env.step(a).unwrap();
+        agent.notify(&out);
+        obs = env.observe().unwrap();
+    }
+    let stats = agent.stats();
+    assert_eq!(stats.errors, 0, "{:?}", stats.first_error);
+    let snap = agent.snapshot().unwrap();
+    assert_eq!(snap.step, 2);
+    let o = snap.outputs.expect("the learned source's outputs are kept");
+    let g = o.grid.size;
+    assert_eq!(o.occupancy_input.as_ref().unwrap().len(), 3 * g * g);
+    assert_eq!(o.predicted_occupancy.as_ref().unwrap().len(), 3 * g * g);
+    assert_eq!(o.semantic_mean.len(), NUM_SEMANTIC * g * g);
+    let seg = o.segmentation.as_ref().unwrap();
+    assert_eq!((seg.width, seg.height), (128, 128));
+    // Three members disagree somewhere, so V has registered something.
+    let v = snap.map.uncertainty();
+    assert!(
+        v.iter().any(|&x| x > 0.0),
+        "the ensemble variance reached V"
+    );
+    // The ensemble mean is a distribution per cell.
+    for cell in [0, g * g / 2 + g / 2] {
+        let s: f32 = (0..NUM_SEMANTIC)
+            .map(|k| o.semantic_mean[k * g * g + cell])
+            .sum();
+        assert!((s - 1.0).abs() < 1e-4, "cell {cell} sums to {s}");
+    }
+    // UpperBound picked a goal among the unexplored cells.
+    let goal = snap.goal.expect("a goal was selected");
+    let n = snap.map.size();
+    assert!(
+        !snap.explored[goal.0 * n + goal.1],
+        "goal {goal:?} is unexplored"
+    );
+}
+
+#[test]
+fn active_goal_is_the_argmax_of_the_accumulated_uncertainty() {
+    let mut env = common::env(common::two_rooms());
+    let camera = env.camera();
+    let cfg = MapAgentConfig {
+        goal: GoalKind::Active(ActiveGoalConfig {
+            objective: Objective::Variance,
+            ..ActiveGoalConfig::default()
+        }),
+        stop: None,
+        replan_interval: 1,
+        ..MapAgentConfig::default()
+    };
+    let mut agent = SensorMapAgent::with_source(cfg, camera, None, Box::new(source(2))).unwrap();
+    let obs = env.reset(common::start()).unwrap();
+    agent.reset(&obs, GoalCategory::Bed, 2);
+    agent.act(&obs);
+    let stats = agent.stats();
+    assert_eq!(stats.errors, 0, "{:?}", stats.first_error);
+    let snap = agent.snapshot().unwrap();
+    let u = snap
+        .active_uncertainty
+        .as_ref()
+        .expect("active agents keep U");
+    let crop = snap
+        .outputs
+        .and_then(|o| o.active_uncertainty.as_ref())
+        .expect("the blurred crop u_t is kept");
+    assert!(crop.iter().all(|&x| x >= 0.0) && crop.iter().any(|&x| x > 0.0));
+    // Recompute the destination from the snapshot's own U and mask: the
+    // first maximum over unexplored cells.
+    let n = snap.map.size();
+    let mut best: Option<(usize, f32)> = None;
+    for (i, &x) in u.iter().enumerate() {
+        if !snap.explored[i] && x > 0.0 && best.is_none_or(|(_, b)| x > b) {
+            best = Some((i, x));
+        }
+    }
+    let (i, _) = best.expect("some unexplored cell is uncertain");
+    assert_eq!(snap.goal, Some((i / n, i % n)));
+}
+
+#[test]
+fn active_goals_need_ensemble_members() {
+    let mut env = common::env(common::two_rooms());
+    let camera = env.camera();
+    let cfg = MapAgentConfig {
+        goal: GoalKind::Active(ActiveGoalConfig::default()),
+        ..MapAgentConfig::default()
+    };
+    // The sensor projection has no members: the step records a clear error.
+    let mut agent = SensorMapAgent::new(cfg, camera, None).unwrap();
+    let obs = env.reset(common::start()).unwrap();
+    agent.reset(&obs, GoalCategory::Bed, 3);
+    agent.act(&obs);
+    let e = agent.stats().first_error.expect("an error was recorded");
+    assert!(e.contains("ensemble members"), "{e}");
+}

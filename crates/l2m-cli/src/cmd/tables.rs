@@ -1,0 +1,573 @@
+//! `l2m tables`: the paper's result tables on our benchmark, regenerated
+//! into `docs/results.md` from the bundled ensembles and the validation
+//! episodes (reference section 10 layouts), with mean ± standard error over
+//! episodes:
+//!
+//! 1. active-training strategies on navigation (Offline, Entropy, BALD,
+//!    Active, all with UpperBound) and on map prediction (`map-eval`);
+//! 2. baselines and goal-selection variants;
+//! 3. the error analysis on hard episodes (GtPath, OracleStop, both);
+//! 4. easy against hard episodes;
+//!
+//! plus per-category success as a table and a PNG bar chart. Every run's
+//! records go to `--work/<run>/episodes.jsonl`; a run whose records exist
+//! (for the same episodes) is reused, so an interrupted `tables` resumes.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use l2m_core::GoalCategory;
+use l2m_runner::{
+    EpisodeRecord, GroupSummary, RunConfig, comparison_table, read_jsonl, summarize, write_jsonl,
+};
+use l2m_world::agent::AgentConfig;
+use l2m_world::episodes::EpisodeTask;
+
+use crate::cmd::eval::{
+    EvalPlan, MapKind, ModelArgs, Policy, agent_config, load_source, load_tasks, resolve_scenes,
+    resolve_threads, run_tasks, scene_data,
+};
+use crate::data;
+
+/// Regenerate the result tables (docs/results.md).
+#[derive(clap::Args)]
+pub struct Args {
+    /// Episodes per run, evenly spaced over the validation file (keeps the
+    /// category and difficulty mix); 0 runs all of them.
+    #[arg(long, default_value_t = 44)]
+    limit: usize,
+    /// Hard episodes in the error analysis (evenly spaced over the hard
+    /// ones); 0 runs all of them.
+    #[arg(long, default_value_t = 22)]
+    hard_limit: usize,
+    /// Folder of the bundled models (segmenter, offline, entropy, bald, active).
+    #[arg(long)]
+    models: Option<PathBuf>,
+    /// Folder for the per-run records.
+    #[arg(long, default_value = "out/tables")]
+    work: PathBuf,
+    /// The Markdown file written.
+    #[arg(long, default_value = "docs/results.md")]
+    out: PathBuf,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Episodes used by map-eval for the map-prediction table.
+    #[arg(long, default_value_t = 44)]
+    map_limit: usize,
+    /// Skip the map-prediction table.
+    #[arg(long)]
+    no_map: bool,
+}
+
+/// One navigation run of a table.
+#[derive(Clone, Debug)]
+struct RunSpec {
+    key: String,
+    label: String,
+    policy: Policy,
+    map: MapKind,
+    ensemble: Option<&'static str>,
+    gt_path: bool,
+    oracle_stop: bool,
+    hard_only: bool,
+}
+
+fn spec(
+    key: &str,
+    label: &str,
+    policy: Policy,
+    ensemble: Option<&'static str>,
+    gt_path: bool,
+    oracle_stop: bool,
+    hard_only: bool,
+) -> RunSpec {
+    RunSpec {
+        key: key.into(),
+        label: label.into(),
+        policy,
+        map: if ensemble.is_some() {
+            MapKind::Learned
+        } else {
+            MapKind::Sensor
+        },
+        ensemble,
+        gt_path,
+        oracle_stop,
+        hard_only,
+    }
+}
+
+fn runs() -> Vec<RunSpec> {
+    use Policy::*;
+    vec![
+        spec(
+            "offline-ub",
+            "L2M-Offline-UpperBound",
+            UpperBound,
+            Some("offline"),
+            false,
+            false,
+            false,
+        ),
+        spec(
+            "entropy-ub",
+            "L2M-Entropy-UpperBound",
+            UpperBound,
+            Some("entropy"),
+            false,
+            false,
+            false,
+        ),
+        spec(
+            "bald-ub",
+            "L2M-BALD-UpperBound",
+            UpperBound,
+            Some("bald"),
+            false,
+            false,
+            false,
+        ),
+        spec(
+            "active-ub",
+            "L2M-Active-UpperBound",
+            UpperBound,
+            Some("active"),
+            false,
+            false,
+            false,
+        ),
+        spec("random", "Random Walk", Random, None, false, false, false),
+        spec(
+            "offline-fbe",
+            "L2M-Offline-FBE",
+            Frontier,
+            Some("offline"),
+            false,
+            false,
+            false,
+        ),
+        spec(
+            "active-mean",
+            "L2M-Active-Mean",
+            Mean,
+            Some("active"),
+            false,
+            false,
+            false,
+        ),
+        spec(
+            "active-lb",
+            "L2M-Active-LowerBound",
+            LowerBound,
+            Some("active"),
+            false,
+            false,
+            false,
+        ),
+        spec(
+            "active-mixed",
+            "L2M-Active-Mixed",
+            Mixed,
+            Some("active"),
+            false,
+            false,
+            false,
+        ),
+        spec(
+            "hard-l2m",
+            "L2M",
+            UpperBound,
+            Some("active"),
+            false,
+            false,
+            true,
+        ),
+        spec(
+            "hard-gtpath",
+            "L2M + GtPath",
+            UpperBound,
+            Some("active"),
+            true,
+            false,
+            true,
+        ),
+        spec(
+            "hard-oraclestop",
+            "L2M + OracleStop",
+            UpperBound,
+            Some("active"),
+            false,
+            true,
+            true,
+        ),
+        spec(
+            "hard-both",
+            "L2M + GtPath + OracleStop",
+            UpperBound,
+            Some("active"),
+            true,
+            true,
+            true,
+        ),
+    ]
+}
+
+impl Args {
+    pub fn run(self) -> Result<()> {
+        let t0 = Instant::now();
+        let models = self.models.clone().unwrap_or_else(data::models_dir);
+        let threads = resolve_threads(self.threads);
+        let limit = (self.limit > 0).then_some(self.limit);
+        let (tasks, total) = load_tasks(None, limit)?;
+        let (all_tasks, _) = load_tasks(None, None)?;
+        let hard: Vec<EpisodeTask> = all_tasks
+            .into_iter()
+            .filter(|t| t.difficulty.name() == "hard")
+            .collect();
+        let hard = {
+            let idx = crate::cmd::eval::spaced_indices(
+                hard.len(),
+                (self.hard_limit > 0).then_some(self.hard_limit),
+            );
+            idx.into_iter().map(|i| hard[i].clone()).collect::<Vec<_>>()
+        };
+        if hard.is_empty() {
+            bail!("the validation episodes have no hard episodes");
+        }
+        let body = AgentConfig::default();
+        let mut needed: Vec<EpisodeTask> = tasks.clone();
+        needed.extend(hard.iter().cloned());
+        let scenes = scene_data(resolve_scenes(&needed, None)?, &body, threads);
+        std::fs::create_dir_all(&self.work)
+            .with_context(|| format!("creating {}", self.work.display()))?;
+        eprintln!(
+            "[tables] {} of {total} episodes per run, {} hard episodes, {threads} threads, models {}",
+            tasks.len(),
+            hard.len(),
+            models.display()
+        );
+        let mut results: BTreeMap<String, (RunSpec, Vec<EpisodeRecord>)> = BTreeMap::new();
+        for r in runs() {
+            let set = if r.hard_only { &hard } else { &tasks };
+            let records = self.run_one(&r, set, &scenes, &models, threads)?;
+            results.insert(r.key.clone(), (r, records));
+        }
+        let map_md = if self.no_map {
+            None
+        } else {
+            Some(self.map_table(&models)?)
+        };
+        let md = render(&results, map_md.as_deref(), &tasks, &hard, &self, &models);
+        if let Some(dir) = self.out.parent() {
+            std::fs::create_dir_all(dir).ok();
+        }
+        let png = self.out.with_file_name("results-per-category.png");
+        per_category_png(&png, &results)?;
+        std::fs::write(&self.out, md).with_context(|| format!("writing {}", self.out.display()))?;
+        eprintln!(
+            "[tables] wrote {} and {} in {:.1} min",
+            self.out.display(),
+            png.display(),
+            t0.elapsed().as_secs_f64() / 60.0
+        );
+        Ok(())
+    }
+
+    fn run_one(
+        &self,
+        r: &RunSpec,
+        tasks: &[EpisodeTask],
+        scenes: &BTreeMap<String, crate::cmd::eval::SceneData>,
+        models: &Path,
+        threads: usize,
+    ) -> Result<Vec<EpisodeRecord>> {
+        let dir = self.work.join(&r.key);
+        let file = dir.join("episodes.jsonl");
+        let ids: Vec<&str> = tasks.iter().map(|t| t.episode_id.as_str()).collect();
+        if file.is_file() {
+            let recs = read_jsonl(&file)?;
+            if recs.iter().map(|r| r.id.as_str()).eq(ids.iter().copied()) {
+                eprintln!("[tables] {}: reusing {}", r.label, file.display());
+                return Ok(recs);
+            }
+        }
+        let models = match r.ensemble {
+            Some(name) => {
+                let m = ModelArgs {
+                    predictor: Some(models.join(name)),
+                    segmenter: Some(models.join("segmenter")),
+                    label: None,
+                }
+                .resolve()?;
+                load_source(&m)?;
+                Some(m)
+            }
+            None => None,
+        };
+        let mut agent = agent_config(r.policy, r.map);
+        if r.gt_path {
+            agent.local = l2m_agent::LocalKind::GtPath;
+        }
+        if r.oracle_stop {
+            agent.stop = None;
+        }
+        let plan = EvalPlan {
+            agent,
+            run: RunConfig {
+                oracle_stop: r.oracle_stop,
+                ..RunConfig::default()
+            },
+            gt_path: r.gt_path,
+            threads,
+            models,
+        };
+        let t = Instant::now();
+        let label = r.label.clone();
+        let results = run_tasks(tasks, scenes, &plan, |done, total, _| {
+            if done % 10 == 0 || done == total {
+                eprintln!(
+                    "[tables] {label}: {done}/{total} episodes ({:.0} s)",
+                    t.elapsed().as_secs_f64()
+                );
+            }
+        });
+        let mut records = Vec::with_capacity(results.len());
+        for res in results {
+            records.push(res.with_context(|| format!("run {}", r.label))?);
+        }
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        write_jsonl(&file, &records)?;
+        Ok(records)
+    }
+
+    fn map_table(&self, models: &Path) -> Result<String> {
+        let out = self.work.join("map-eval");
+        let summary = out.join("summary.md");
+        let mut args: Vec<String> = vec![
+            "map-eval".into(),
+            "--out".into(),
+            out.display().to_string(),
+            "--segmenter".into(),
+            models.join("segmenter").display().to_string(),
+            "--limit".into(),
+            self.map_limit.to_string(),
+        ];
+        for (label, name) in [
+            ("L2M-Offline", "offline"),
+            ("L2M-Entropy", "entropy"),
+            ("L2M-BALD", "bald"),
+            ("L2M-Active", "active"),
+        ] {
+            args.push("--predictor".into());
+            args.push(format!("{label}={}", models.join(name).display()));
+        }
+        eprintln!("[tables] map prediction: l2m {}", args.join(" "));
+        let status = Command::new(std::env::current_exe()?)
+            .args(&args)
+            .status()
+            .context("running map-eval")?;
+        if !status.success() {
+            bail!("map-eval failed ({status})");
+        }
+        std::fs::read_to_string(&summary).with_context(|| format!("reading {}", summary.display()))
+    }
+}
+
+fn group<'a>(
+    results: &'a BTreeMap<String, (RunSpec, Vec<EpisodeRecord>)>,
+    key: &str,
+) -> Option<(&'a str, GroupSummary)> {
+    results
+        .get(key)
+        .map(|(r, recs)| (r.label.as_str(), summarize(recs).overall))
+}
+
+fn table(results: &BTreeMap<String, (RunSpec, Vec<EpisodeRecord>)>, keys: &[&str]) -> String {
+    let rows: Vec<(&str, GroupSummary)> = keys.iter().filter_map(|k| group(results, k)).collect();
+    let refs: Vec<(&str, &GroupSummary)> = rows.iter().map(|(l, g)| (*l, g)).collect();
+    comparison_table(&refs)
+}
+
+fn render(
+    results: &BTreeMap<String, (RunSpec, Vec<EpisodeRecord>)>,
+    map_md: Option<&str>,
+    tasks: &[EpisodeTask],
+    hard: &[EpisodeTask],
+    args: &Args,
+    models: &Path,
+) -> String {
+    let mut md = String::new();
+    let _ = writeln!(md, "# Results on our benchmark\n");
+    let _ = writeln!(
+        md,
+        "Generated by `cargo xtask tables --limit {} --hard-limit {} --map-limit {}` from the \
+         bundled small-preset models in `{}` and the default validation episodes \
+         (`datasets/episodes/val.json.gz`: 11 houses never seen in training). Each navigation \
+         run uses the same {} episodes, evenly spaced over the file (all 11 categories, easy \
+         and hard); the error analysis uses {} hard episodes. Values are mean ± standard error \
+         over episodes (reference section 9.1); the per-episode records are in `{}`.\n",
+        args.limit,
+        args.hard_limit,
+        args.map_limit,
+        models.display(),
+        tasks.len(),
+        hard.len(),
+        args.work.display()
+    );
+    let _ = writeln!(
+        md,
+        "## 1. Active-training strategies (navigation, all with UpperBound)\n\n{}",
+        table(
+            results,
+            &["entropy-ub", "offline-ub", "bald-ub", "active-ub"]
+        )
+    );
+    if let Some(m) = map_md {
+        let _ = writeln!(
+            md,
+            "## 1b. Map prediction (map-eval; occupancy and the 9 semantic classes)\n\n{}\n",
+            m.trim()
+        );
+    }
+    let _ = writeln!(
+        md,
+        "## 2. Baselines and goal-selection variants (a1 = 0.1, a2 = 0.75)\n\n{}",
+        table(
+            results,
+            &[
+                "random",
+                "offline-fbe",
+                "offline-ub",
+                "active-mean",
+                "active-lb",
+                "active-mixed",
+                "active-ub"
+            ]
+        )
+    );
+    let _ = writeln!(
+        md,
+        "## 3. Error analysis on hard episodes (L2M = L2M-Active-UpperBound)\n\n{}",
+        table(
+            results,
+            &["hard-l2m", "hard-gtpath", "hard-oraclestop", "hard-both"]
+        )
+    );
+    let mut easy_hard = String::from(
+        "| Method | Split (episodes) | SPL (%) | Soft SPL (%) | Success (%) | DTS (m) |\n|---|---|---|---|---|---|\n",
+    );
+    for key in ["offline-fbe", "offline-ub", "active-ub"] {
+        if let Some((r, recs)) = results.get(key) {
+            for (d, g) in summarize(recs).by_difficulty {
+                let _ = writeln!(
+                    easy_hard,
+                    "| {} | {d} ({}) | {} | {} | {} | {} |",
+                    r.label,
+                    g.episodes,
+                    l2m_runner::fmt_percent(&g.spl),
+                    l2m_runner::fmt_percent(&g.soft_spl),
+                    l2m_runner::fmt_percent(&g.success),
+                    l2m_runner::fmt_metres(&g.dts)
+                );
+            }
+        }
+    }
+    let _ = writeln!(md, "## 4. Easy against hard episodes\n\n{easy_hard}");
+    let _ = writeln!(
+        md,
+        "## Per category (Success %, mean ± SE)\n\n![per-category success](results-per-category.png)\n\n\
+         Bars, left to right in each category group: {}.\n",
+        CHART_RUNS
+            .iter()
+            .map(|(k, c)| format!(
+                "{} ({})",
+                results.get(*k).map_or(*k, |(r, _)| r.label.as_str()),
+                c.0
+            ))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let mut head = String::from("| Category |");
+    let mut sep = String::from("|---|");
+    for (k, _) in CHART_RUNS {
+        let _ = write!(
+            head,
+            " {} |",
+            results.get(*k).map_or(*k, |(r, _)| r.label.as_str())
+        );
+        sep.push_str("---|");
+    }
+    let _ = writeln!(md, "{head}\n{sep}");
+    for cat in GoalCategory::ALL {
+        let mut row = format!("| {} |", cat.name());
+        for (k, _) in CHART_RUNS {
+            let cell = results
+                .get(*k)
+                .and_then(|(_, recs)| summarize(recs).by_category.get(cat.name()).copied())
+                .map_or("–".to_string(), |g| {
+                    format!("{} ({})", l2m_runner::fmt_percent(&g.success), g.episodes)
+                });
+            let _ = write!(row, " {cell} |");
+        }
+        let _ = writeln!(md, "{row}");
+    }
+    md
+}
+
+/// The runs in the per-category chart, with their bar colours.
+const CHART_RUNS: &[(&str, (&str, [u8; 3]))] = &[
+    ("random", ("grey", [150, 150, 150])),
+    ("offline-fbe", ("orange", [230, 140, 30])),
+    ("offline-ub", ("blue", [60, 110, 220])),
+    ("active-ub", ("green", [40, 170, 80])),
+];
+
+/// A bar chart of per-category success: one group of bars per category (in
+/// [`GoalCategory::ALL`] order), grid lines at 0, 25, 50, 75 and 100 %.
+fn per_category_png(
+    path: &Path,
+    results: &BTreeMap<String, (RunSpec, Vec<EpisodeRecord>)>,
+) -> Result<()> {
+    let (bar, gap, h, margin) = (10usize, 14usize, 200usize, 10usize);
+    let groups = GoalCategory::ALL.len();
+    let gw = CHART_RUNS.len() * bar + gap;
+    let w = margin * 2 + groups * gw;
+    let hh = h + margin * 2;
+    let mut img = vec![255u8; w * hh * 3];
+    let mut put = |x: usize, y: usize, c: [u8; 3]| {
+        if x < w && y < hh {
+            let i = (y * w + x) * 3;
+            img[i..i + 3].copy_from_slice(&c);
+        }
+    };
+    for q in 0..=4 {
+        let y = margin + h - q * h / 4;
+        for x in margin..w - margin {
+            put(x, y, [210, 210, 210]);
+        }
+    }
+    for (g, cat) in GoalCategory::ALL.iter().enumerate() {
+        for (b, (key, (_, colour))) in CHART_RUNS.iter().enumerate() {
+            let Some((_, recs)) = results.get(*key) else {
+                continue;
+            };
+            let Some(s) = summarize(recs).by_category.get(cat.name()).copied() else {
+                continue;
+            };
+            let v = s.success.mean.clamp(0.0, 1.0);
+            let top = margin + h - (v * h as f64).round() as usize;
+            let x0 = margin + g * gw + gap / 2 + b * bar;
+            for y in top..=margin + h {
+                for x in x0..x0 + bar - 1 {
+                    put(x, y, *colour);
+                }
+            }
+        }
+    }
+    crate::imageio::write_rgb(path, w, hh, &img)
+}
