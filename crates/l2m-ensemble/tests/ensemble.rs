@@ -244,10 +244,21 @@ fn segmenter_and_member_training_reduce_the_loss_and_reload() {
     let o = l2m_nn::Tensor::new(&[1, 3, G, G], occ.clone()).unwrap();
     let s = l2m_nn::Tensor::new(&[1, 27, G, G], segm.clone()).unwrap();
     let q = reloaded.predict_probs(&[o, s]).unwrap();
-    assert_eq!(p.semantic.members[0], q[1].data());
-    assert_eq!(p.occupancy.members[0], q[0].data());
+    // The ensemble's softmax (a polynomial exp) agrees with the model's
+    // (libm) to float rounding.
+    let close = |a: &[f32], b: &[f32]| {
+        assert_eq!(a.len(), b.len());
+        let worst = a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-6, "largest difference {worst}");
+    };
+    close(&p.semantic.members[0], q[1].data());
+    close(&p.occupancy.members[0], q[0].data());
     // A single member: mean = member, variance 0.
-    assert_eq!(p.semantic.mean, q[1].data());
+    assert_eq!(p.semantic.mean, p.semantic.members[0]);
     assert!(p.semantic.variance.iter().all(|&v| v == 0.0));
     // Segmenter probabilities sum to one per pixel.
     let rgb = Image::from_vec(IMG, IMG, 3, vec![128u8; IMG * IMG * 3]);

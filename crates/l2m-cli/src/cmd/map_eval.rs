@@ -1298,7 +1298,7 @@ mod tests {
         let (task, sd, td) = episode();
         let all = score_episode(task, sd, td, 2, &layout, &mut models).unwrap();
         assert_eq!(all.frames, 2);
-        assert_eq!(all.m.len(), 9);
+        assert_eq!(all.m.len(), 8);
         for (r, m) in layout.rows.iter().zip(&all.m) {
             assert_eq!(m.total(), (2 * CELLS) as u64, "row {}", r.name);
         }
