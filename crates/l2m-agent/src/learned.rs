@@ -10,6 +10,7 @@
 //! data were made (`l2m-collect`'s `downsample` mode): RGB area-averaged,
 //! depth nearest-resized, the camera rescaled to that size.
 
+use std::borrow::Cow;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -85,10 +86,14 @@ impl LearnedSource {
         self.ensemble.n_members()
     }
 
-    fn rgb_at_size(&self, rgb: &RgbImage, step: usize) -> Result<RgbImage, AgentError> {
+    fn rgb_at_size<'a>(
+        &self,
+        rgb: &'a RgbImage,
+        step: usize,
+    ) -> Result<Cow<'a, RgbImage>, AgentError> {
         let n = self.image_size;
         if rgb.width == n && rgb.height == n {
-            return Ok(rgb.clone());
+            return Ok(Cow::Borrowed(rgb));
         }
         if !rgb.width.is_multiple_of(n)
             || !rgb.height.is_multiple_of(n)
@@ -103,15 +108,15 @@ impl LearnedSource {
                 ),
             });
         }
-        Ok(downsample_area(rgb, n, n))
+        Ok(Cow::Owned(downsample_area(rgb, n, n)))
     }
 
-    fn depth_at_size(&self, depth: &DepthImage) -> DepthImage {
+    fn depth_at_size<'a>(&self, depth: &'a DepthImage) -> Cow<'a, DepthImage> {
         let n = self.image_size;
         if depth.width == n && depth.height == n {
-            depth.clone()
+            Cow::Borrowed(depth)
         } else {
-            resize_nearest(depth, n, n)
+            Cow::Owned(resize_nearest(depth, n, n))
         }
     }
 }
