@@ -32,6 +32,12 @@
 //!   instance: a hash of the instance id (the room id for floors and
 //!   ceilings) scales brightness by a factor in `[0.75, 1.25]` and adds a
 //!   tint of up to `+-0.1` to each channel, so two chairs differ in colour;
+//!   the furniture classes that the map metrics and the ObjectNav goals use
+//!   (chair, table, cushion, sofa, bed, counter, cabinet, toilet, fireplace
+//!   and the rest) have distinct hues, so that colour alone separates them
+//!   up to that perturbation and shape does the rest (a brown-for-all-wood
+//!   palette left the CPU-sized segmenter unable to tell furniture from
+//!   floor and doors);
 //! * `texture = 1 + a * n(f * p) + a/2 * n(2.7 f * p)` with `n` a
 //!   deterministic 3-D value noise in `[-1, 1]` of the world hit point `p`,
 //!   with a per-class frequency `f` and amplitude `a` (fine fabric grain on
@@ -111,29 +117,29 @@ pub fn base_colour(class: SemanticClass) -> [f32; 3] {
 
 const BASE: [[f32; 3]; 27] = [
     [0.0, 0.0, 0.0],    // void
-    [0.55, 0.35, 0.20], // chair
+    [0.80, 0.16, 0.12], // chair
     [0.60, 0.45, 0.30], // door
-    [0.45, 0.30, 0.18], // table
-    [0.70, 0.25, 0.30], // cushion
-    [0.30, 0.35, 0.55], // sofa
-    [0.85, 0.82, 0.75], // bed
+    [0.85, 0.74, 0.12], // table
+    [0.85, 0.22, 0.70], // cushion
+    [0.16, 0.26, 0.80], // sofa
+    [0.14, 0.70, 0.74], // bed
     [0.20, 0.55, 0.20], // plant
     [0.90, 0.90, 0.92], // sink
-    [0.95, 0.95, 0.93], // toilet
+    [0.72, 0.62, 0.96], // toilet
     [0.08, 0.08, 0.10], // tv_monitor
     [0.70, 0.80, 0.85], // shower
     [0.92, 0.92, 0.88], // bathtub
-    [0.65, 0.62, 0.58], // counter
+    [0.92, 0.50, 0.10], // counter
     [0.75, 0.76, 0.78], // appliances
     [0.85, 0.83, 0.78], // structure
     [0.55, 0.50, 0.45], // other
     [0.62, 0.50, 0.38], // free-space (floor)
     [0.60, 0.40, 0.55], // picture
-    [0.50, 0.33, 0.22], // cabinet
-    [0.58, 0.40, 0.26], // chest_of_drawers
-    [0.40, 0.28, 0.18], // stool
-    [0.35, 0.60, 0.80], // towel
-    [0.55, 0.25, 0.18], // fireplace
+    [0.10, 0.48, 0.38], // cabinet
+    [0.56, 0.76, 0.20], // chest_of_drawers
+    [0.58, 0.18, 0.90], // stool
+    [0.96, 0.62, 0.72], // towel
+    [0.45, 0.08, 0.05], // fireplace
     [0.25, 0.25, 0.28], // gym_equipment
     [0.45, 0.50, 0.35], // seating
     [0.50, 0.45, 0.65], // clothes
