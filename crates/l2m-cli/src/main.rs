@@ -49,6 +49,8 @@ enum Command {
     CollectActive(cmd::collect_active::Args),
     /// The small preset's whole learning pipeline (reproduces datasets/models/small).
     Pipeline(cmd::pipeline::Args),
+    /// Pixel metrics of an image segmenter on a collected dataset.
+    SegEval(cmd::seg_eval::Args),
     /// Regenerate the paper's result tables on our benchmark (docs/results.md).
     Tables(cmd::tables::Args),
 }
@@ -70,5 +72,6 @@ fn main() -> anyhow::Result<()> {
         Command::CollectActive(a) => a.run(),
         Command::Pipeline(a) => a.run(),
         Command::Tables(a) => a.run(),
+        Command::SegEval(a) => a.run(),
     }
 }

@@ -11,5 +11,6 @@ pub mod nn_conformance;
 pub mod pipeline;
 pub mod render;
 pub mod scenes;
+pub mod seg_eval;
 pub mod tables;
 pub mod train;
