@@ -268,7 +268,16 @@ impl Args {
         }
         let png = self.out.with_file_name("results-per-category.png");
         per_category_png(&png, &results)?;
-        std::fs::write(&self.out, md).with_context(|| format!("writing {}", self.out.display()))?;
+        let previous = match std::fs::read_to_string(&self.out) {
+            Ok(text) => Some(text),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+            Err(e) => return Err(e).with_context(|| format!("reading {}", self.out.display())),
+        };
+        let text = splice_generated(previous.as_deref(), &md);
+        let tmp = self.out.with_extension("md.tmp");
+        std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, &self.out)
+            .with_context(|| format!("renaming {} to {}", tmp.display(), self.out.display()))?;
         eprintln!(
             "[tables] wrote {} and {} in {:.1} min",
             self.out.display(),
@@ -375,6 +384,34 @@ impl Args {
             bail!("map-eval failed ({status})");
         }
         std::fs::read_to_string(&summary).with_context(|| format!("reading {}", summary.display()))
+    }
+}
+
+/// Marks the start of the part of the results file that `tables` owns.
+pub const BEGIN_MARK: &str =
+    "<!-- l2m tables: generated section begins; `cargo xtask tables` rewrites it -->";
+/// Marks its end.
+pub const END_MARK: &str = "<!-- l2m tables: generated section ends -->";
+
+/// The results file with the generated section replaced by `generated`:
+/// text before [`BEGIN_MARK`] and after [`END_MARK`] (hand-written analysis,
+/// other issues' tables) is kept; a file without the marks gets the section
+/// appended; no file gives just the section.
+pub fn splice_generated(previous: Option<&str>, generated: &str) -> String {
+    let section = format!("{BEGIN_MARK}\n{}\n{END_MARK}\n", generated.trim_end());
+    let Some(prev) = previous else {
+        return section;
+    };
+    match (prev.find(BEGIN_MARK), prev.find(END_MARK)) {
+        (Some(b), Some(e)) if e > b => {
+            let after = &prev[e + END_MARK.len()..];
+            let after = after.strip_prefix('\n').unwrap_or(after);
+            format!("{}{section}{after}", &prev[..b])
+        }
+        _ => {
+            let sep = if prev.ends_with('\n') { "\n" } else { "\n\n" };
+            format!("{prev}{sep}{section}")
+        }
     }
 }
 
@@ -570,4 +607,28 @@ fn per_category_png(
         }
     }
     crate::imageio::write_rgb(path, w, hh, &img)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn splice_keeps_text_around_the_generated_section() {
+        let fresh = splice_generated(None, "# T\n\nrow 1\n");
+        assert_eq!(fresh, format!("{BEGIN_MARK}\n# T\n\nrow 1\n{END_MARK}\n"));
+        let appended = splice_generated(Some("# Old\nkept"), "gen");
+        assert_eq!(
+            appended,
+            format!("# Old\nkept\n\n{BEGIN_MARK}\ngen\n{END_MARK}\n")
+        );
+        let doc = format!("intro\n{BEGIN_MARK}\nold table\n{END_MARK}\nanalysis\n");
+        let replaced = splice_generated(Some(&doc), "new table\n");
+        assert_eq!(
+            replaced,
+            format!("intro\n{BEGIN_MARK}\nnew table\n{END_MARK}\nanalysis\n")
+        );
+        // Idempotent: regenerating gives the same file.
+        assert_eq!(splice_generated(Some(&replaced), "new table\n"), replaced);
+    }
 }
