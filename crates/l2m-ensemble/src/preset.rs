@@ -64,6 +64,8 @@ impl Preset {
                 adam,
                 members: 4,
                 segmenter_batch_sequences: 5,
+                segmenter_frame_stride: 1,
+                segmenter_epochs: 10,
                 predictor_batch_sequences: 12,
                 epochs: 10,
                 checkpoint_every: 30_000,
@@ -79,7 +81,9 @@ impl Preset {
                 width: 0.125,
                 adam: AdamConfig { lr: 1e-3, ..adam },
                 members: 4,
-                segmenter_batch_sequences: 1,
+                segmenter_batch_sequences: 8,
+                segmenter_frame_stride: 5,
+                segmenter_epochs: 6,
                 predictor_batch_sequences: 2,
                 epochs: 2,
                 checkpoint_every: 50,
@@ -120,6 +124,14 @@ pub struct PresetConfig {
     pub members: usize,
     /// Segmenter batch, in sequences (all T frames of each).
     pub segmenter_batch_sequences: usize,
+    /// Segmenter frames: every `segmenter_frame_stride`-th frame of each
+    /// sequence in a batch (1: all T frames). The T frames of a window are
+    /// near-duplicates of one room; a stride gives more rooms per batch (so
+    /// batch-norm statistics are not those of a single room) for the same
+    /// compute.
+    pub segmenter_frame_stride: usize,
+    /// Segmenter epochs (over the strided frames).
+    pub segmenter_epochs: usize,
     /// Map-predictor batch, in sequences (all T frames of each).
     pub predictor_batch_sequences: usize,
     /// Epochs per model.

@@ -96,6 +96,10 @@ pub struct TrainOptions {
     pub seed: u64,
     /// Batch size in sequences.
     pub batch_sequences: usize,
+    /// Use every `frame_stride`-th frame of each sequence (1: all), starting
+    /// at offset `(position + epoch) % frame_stride`, so successive epochs
+    /// see different frames.
+    pub frame_stride: usize,
     /// Use at most this many training sequences (file order); `None`: all.
     pub max_sequences: Option<usize>,
     /// Checkpoint interval in steps (also one at the end).
@@ -132,11 +136,18 @@ impl TrainOptions {
         let p = preset.config();
         Self {
             preset: p,
-            epochs: p.epochs,
+            epochs: match kind {
+                ModelKind::Segmenter => p.segmenter_epochs,
+                ModelKind::Member(_) => p.epochs,
+            },
             seed,
             batch_sequences: match kind {
                 ModelKind::Segmenter => p.segmenter_batch_sequences,
                 ModelKind::Member(_) => p.predictor_batch_sequences,
+            },
+            frame_stride: match kind {
+                ModelKind::Segmenter => p.segmenter_frame_stride,
+                ModelKind::Member(_) => 1,
             },
             max_sequences: p.max_sequences,
             checkpoint_every: p.checkpoint_every,
@@ -159,6 +170,7 @@ impl TrainOptions {
         o.preset.adam.lr = p.finetune_lr;
         o.epochs = p.finetune_epochs;
         o.batch_sequences = p.finetune_batch_sequences;
+        o.frame_stride = 1;
         o.checkpoint_every = p.finetune_checkpoint_every;
         o.loss_scale = p.finetune_loss_scale;
         o.max_sequences = None;
@@ -226,6 +238,13 @@ pub struct CheckpointState {
     /// initialisation).
     #[serde(default)]
     pub init_digest: Option<String>,
+    /// The frame stride of the run (absent in older checkpoints: 1).
+    #[serde(default = "unit_stride")]
+    pub frame_stride: usize,
+}
+
+fn unit_stride() -> usize {
+    1
 }
 
 fn unit_scale() -> f64 {
@@ -713,6 +732,12 @@ pub fn train_model(
         .and_then(|v| v.as_str())
         .map(str::to_string);
     let ckpt = checkpoint_path(out, kind);
+    if opts.frame_stride == 0 {
+        return Err(EnsembleError::Invalid(
+            "frame stride must be at least 1".into(),
+        ));
+    }
+    let stride = opts.frame_stride;
     let fresh_state = CheckpointState {
         model: kind.name(),
         seed,
@@ -732,6 +757,7 @@ pub fn train_model(
         seconds: 0.0,
         loss_scale: opts.loss_scale,
         init_digest: init_digest.clone(),
+        frame_stride: stride,
     };
     let (mut opt, mut state) = if opts.resume && ckpt.is_file() {
         let (o, s) = load_checkpoint(&ckpt, &mut model, opts.preset.adam)?;
@@ -764,6 +790,13 @@ pub fn train_model(
                 "sequence count",
                 s.sequences.to_string(),
                 n_seq.to_string(),
+            ));
+        }
+        if s.frame_stride != stride {
+            return Err(mismatch(
+                "frame stride",
+                s.frame_stride.to_string(),
+                stride.to_string(),
             ));
         }
         if s.loss_scale != opts.loss_scale {
@@ -853,7 +886,9 @@ pub fn train_model(
             let chunk = &order[state.batch * bs..((state.batch + 1) * bs).min(n_seq)];
             let mut frames = Vec::new();
             for &pos in chunk {
-                frames.extend(reader.read_sequence(pos)?);
+                let seq = reader.read_sequence(pos)?;
+                let offset = (pos + state.epoch) % stride.min(seq.len().max(1));
+                frames.extend(seq.into_iter().skip(offset).step_by(stride));
             }
             let (x, y) = make_batch(kind, &frames)?;
             let (_, loss, grads) =

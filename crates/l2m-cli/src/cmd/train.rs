@@ -47,6 +47,16 @@ pub struct Common {
     /// cpu, gpu or auto.
     #[arg(long, default_value = "cpu")]
     device: String,
+    /// Adam learning rate (default: the preset's).
+    #[arg(long)]
+    lr: Option<f32>,
+    /// Batch size in sequences (default: the preset's).
+    #[arg(long)]
+    batch_sequences: Option<usize>,
+    /// Use every k-th frame of each sequence (default: the preset's; the
+    /// small segmenter uses 5, the members 1).
+    #[arg(long)]
+    frame_stride: Option<usize>,
 }
 
 impl Common {
@@ -61,6 +71,15 @@ impl Common {
         }
         if let Some(c) = self.checkpoint_every {
             o.checkpoint_every = c;
+        }
+        if let Some(lr) = self.lr {
+            o.preset.adam.lr = lr;
+        }
+        if let Some(b) = self.batch_sequences {
+            o.batch_sequences = b;
+        }
+        if let Some(k) = self.frame_stride {
+            o.frame_stride = k;
         }
         o.resume = self.resume;
         Ok((preset, o))
@@ -121,7 +140,8 @@ pub struct Args {
 }
 
 /// Returns a dataset with `segm_proj`: the input itself if it has it, else a
-/// cached projected copy in `out` (made with the segmenter once).
+/// cached projected copy in `out` (made with the segmenter once, named by
+/// the digest of its weights).
 fn with_projection(
     data: &Path,
     out: &Path,
@@ -134,7 +154,17 @@ fn with_projection(
     if reader.info().has_segm_proj {
         return Ok(data.to_path_buf());
     }
-    let cached = out.join(format!("{tag}_projected.mcap"));
+    // The cache is keyed by the segmenter's weights: retraining the
+    // segmenter must not reuse the old one's projections.
+    let cached = match segmenter {
+        Some(dir) => {
+            let weights = dir.join(l2m_ensemble::models::SEGMENTER_FILE);
+            let digest = l2m_ensemble::train::file_digest(&weights)
+                .with_context(|| format!("reading segmenter weights {}", weights.display()))?;
+            out.join(format!("{tag}_projected_{}.mcap", &digest[..12]))
+        }
+        None => out.join(format!("{tag}_projected.mcap")),
+    };
     if cached.is_file() {
         let n = DatasetReader::open(&cached)?.len();
         let want = max_sequences.map_or(reader.len(), |m| m.min(reader.len()));
