@@ -391,3 +391,63 @@ fn bad_files_are_rejected_with_their_names() {
     assert!(err.contains("segm_proj"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn frame_stride_subsamples_each_sequence_and_is_checked_on_resume() {
+    let dir = tmpdir("stride");
+    let data = dir.join("train.mcap");
+    write_dataset(&data, 6, 4, false);
+    let cpu = backend_for(Device::Cpu).unwrap();
+    let kind = ModelKind::Segmenter;
+    let samples = |out: &Path, opts: &TrainOptions| {
+        let mut m = Model::new(
+            l2m_ensemble::models::segmenter_config(opts.preset.width),
+            1,
+            cpu.clone(),
+        )
+        .unwrap();
+        load_checkpoint(&checkpoint_path(out, kind), &mut m, opts.preset.adam)
+            .unwrap()
+            .1
+            .samples
+    };
+    // 6 sequences of T = 2 frames, 2 epochs: all frames = 24 samples; every
+    // 2nd frame = 1 frame per sequence per epoch = 12 samples.
+    let mut all = tiny_opts(kind, 2);
+    all.frame_stride = 1;
+    let a = dir.join("all");
+    train_model(kind, &data, None, &a, &all, cpu.clone()).unwrap();
+    assert_eq!(samples(&a, &all), 6 * T as u64 * 2);
+    let mut strided = all.clone();
+    strided.frame_stride = 2;
+    let b = dir.join("strided");
+    let rb = train_model(kind, &data, None, &b, &strided, cpu.clone()).unwrap();
+    assert_eq!(
+        rb.steps, 6,
+        "the stride changes frames per batch, not batches"
+    );
+    assert_eq!(samples(&b, &strided), 6 * 2);
+    let seg_params = |d: &Path| {
+        let m = Model::from_checkpoint(
+            l2m_ensemble::models::segmenter_config(all.preset.width),
+            &d.join(l2m_ensemble::models::SEGMENTER_FILE),
+            cpu.clone(),
+        )
+        .unwrap();
+        all_params(&m)
+    };
+    assert_ne!(seg_params(&a), seg_params(&b));
+    // Resuming with another stride is refused and says so.
+    let mut wrong = strided.clone();
+    wrong.frame_stride = 1;
+    wrong.resume = true;
+    wrong.epochs = 3;
+    let err = train_model(kind, &data, None, &b, &wrong, cpu.clone()).unwrap_err();
+    assert!(err.to_string().contains("frame stride"), "{err}");
+    // A zero stride is an error, not a division by zero.
+    let mut zero = all.clone();
+    zero.frame_stride = 0;
+    let err = train_model(kind, &data, None, &dir.join("zero"), &zero, cpu.clone()).unwrap_err();
+    assert!(err.to_string().contains("frame stride"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
