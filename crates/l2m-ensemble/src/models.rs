@@ -75,8 +75,13 @@ pub struct TrainingInfo {
     /// fine-tuned records compare).
     pub train_loss: f64,
     /// Validation loss after the last epoch, if a validation set was given
-    /// (unscaled, like `train_loss`).
+    /// (unscaled, like `train_loss`); with best-epoch selection, that of the
+    /// selected epoch.
     pub val_loss: Option<f64>,
+    /// The epoch (1-based) whose weights were kept, when the run selected
+    /// the best validation epoch (absent: the last epoch's weights).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub selected_epoch: Option<usize>,
     /// The training dataset file.
     pub dataset: String,
     /// Wall-clock seconds of training (summed over resumed runs).

@@ -66,6 +66,7 @@ impl Preset {
                 segmenter_batch_sequences: 5,
                 segmenter_frame_stride: 1,
                 segmenter_epochs: 10,
+                segmenter_select_best: false,
                 predictor_batch_sequences: 12,
                 epochs: 10,
                 checkpoint_every: 30_000,
@@ -84,6 +85,7 @@ impl Preset {
                 segmenter_batch_sequences: 8,
                 segmenter_frame_stride: 5,
                 segmenter_epochs: 6,
+                segmenter_select_best: true,
                 predictor_batch_sequences: 2,
                 epochs: 2,
                 checkpoint_every: 50,
@@ -132,6 +134,9 @@ pub struct PresetConfig {
     pub segmenter_frame_stride: usize,
     /// Segmenter epochs (over the strided frames).
     pub segmenter_epochs: usize,
+    /// Keep the segmenter weights of the epoch with the lowest validation
+    /// loss (when a validation set is given) instead of the last epoch's.
+    pub segmenter_select_best: bool,
     /// Map-predictor batch, in sequences (all T frames of each).
     pub predictor_batch_sequences: usize,
     /// Epochs per model.

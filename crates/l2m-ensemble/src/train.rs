@@ -100,6 +100,10 @@ pub struct TrainOptions {
     /// at offset `(position + epoch) % frame_stride`, so successive epochs
     /// see different frames.
     pub frame_stride: usize,
+    /// With a validation set: the final weights are those of the epoch with
+    /// the lowest validation loss (kept in `best_<model>.safetensors` as
+    /// training goes), not the last epoch's; the record says which epoch.
+    pub select_best: bool,
     /// Use at most this many training sequences (file order); `None`: all.
     pub max_sequences: Option<usize>,
     /// Checkpoint interval in steps (also one at the end).
@@ -149,6 +153,7 @@ impl TrainOptions {
                 ModelKind::Segmenter => p.segmenter_frame_stride,
                 ModelKind::Member(_) => 1,
             },
+            select_best: kind == ModelKind::Segmenter && p.segmenter_select_best,
             max_sequences: p.max_sequences,
             checkpoint_every: p.checkpoint_every,
             stop_after_steps: None,
@@ -171,6 +176,7 @@ impl TrainOptions {
         o.epochs = p.finetune_epochs;
         o.batch_sequences = p.finetune_batch_sequences;
         o.frame_stride = 1;
+        o.select_best = false;
         o.checkpoint_every = p.finetune_checkpoint_every;
         o.loss_scale = p.finetune_loss_scale;
         o.max_sequences = None;
@@ -241,6 +247,10 @@ pub struct CheckpointState {
     /// The frame stride of the run (absent in older checkpoints: 1).
     #[serde(default = "unit_stride")]
     pub frame_stride: usize,
+    /// The best validation loss so far and its epoch (1-based), when
+    /// selecting the best epoch.
+    #[serde(default)]
+    pub best_val: Option<(usize, f64)>,
 }
 
 fn unit_stride() -> usize {
@@ -365,6 +375,12 @@ impl Optimizer {
 /// The checkpoint path of `kind` in `out`.
 pub fn checkpoint_path(out: &Path, kind: ModelKind) -> PathBuf {
     out.join(format!("checkpoint_{}.safetensors", kind.name()))
+}
+
+/// The weights of the best validation epoch so far
+/// ([`TrainOptions::select_best`]).
+pub fn best_path(out: &Path, kind: ModelKind) -> PathBuf {
+    out.join(format!("best_{}.safetensors", kind.name()))
 }
 
 fn save_checkpoint(
@@ -758,6 +774,7 @@ pub fn train_model(
         loss_scale: opts.loss_scale,
         init_digest: init_digest.clone(),
         frame_stride: stride,
+        best_val: None,
     };
     let (mut opt, mut state) = if opts.resume && ckpt.is_file() {
         let (o, s) = load_checkpoint(&ckpt, &mut model, opts.preset.adam)?;
@@ -936,6 +953,12 @@ pub fn train_model(
             let vl = validation_loss(&mut model, kind, v, bs, None)?;
             state.last_val_loss = Some(vl);
             val_losses.push(vl);
+            if opts.select_best && state.best_val.is_none_or(|(_, b)| vl < b) {
+                state.best_val = Some((state.epoch + 1, vl));
+                save_model_atomic(&model, &best_path(out, kind))?;
+                // The checkpoint and the best weights must agree on resume.
+                save(&model, &opt, &mut state)?;
+            }
         }
         if opts.progress {
             eprintln!(
@@ -962,7 +985,11 @@ pub fn train_model(
         steps: state.step,
         samples: state.samples,
         train_loss: state.last_epoch_loss.unwrap_or(f64::NAN),
-        val_loss: state.last_val_loss,
+        val_loss: match (opts.select_best, state.best_val) {
+            (true, Some((_, v))) => Some(v),
+            _ => state.last_val_loss,
+        },
+        selected_epoch: state.best_val.filter(|_| opts.select_best).map(|(e, _)| e),
         dataset: data.display().to_string(),
         seconds: state.seconds,
         finetune: match (&opts.init, init_digest) {
@@ -979,10 +1006,20 @@ pub fn train_model(
         },
     };
     let info_json = serde_json::to_string_pretty(&info).expect("info serialises");
+    let best = best_path(out, kind);
+    let save_final = |model: &Model, w: &Path| -> Result<()> {
+        if info.selected_epoch.is_some() {
+            let bytes = std::fs::read(&best)
+                .map_err(|e| EnsembleError::io(&best, "reading the best epoch's weights", e))?;
+            write_atomic(w, &bytes)
+        } else {
+            save_model_atomic(model, w)
+        }
+    };
     let weights = match kind {
         ModelKind::Segmenter => {
             let w = out.join(SEGMENTER_FILE);
-            save_model_atomic(&model, &w)?;
+            save_final(&model, &w)?;
             Manifest {
                 format: MANIFEST_FORMAT.into(),
                 kind: "segmenter".into(),
@@ -997,7 +1034,7 @@ pub fn train_model(
         }
         ModelKind::Member(k) => {
             let w = out.join(member_file(k));
-            save_model_atomic(&model, &w)?;
+            save_final(&model, &w)?;
             write_atomic(&out.join(member_info_file(k)), info_json.as_bytes())?;
             w
         }

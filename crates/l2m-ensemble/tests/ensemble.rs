@@ -451,3 +451,43 @@ fn frame_stride_subsamples_each_sequence_and_is_checked_on_resume() {
     assert!(err.to_string().contains("frame stride"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn best_validation_epoch_is_kept_and_recorded() {
+    let dir = tmpdir("best");
+    let data = dir.join("train.mcap");
+    let val = dir.join("val.mcap");
+    write_dataset(&data, 4, 5, false);
+    write_dataset(&val, 2, 6, false);
+    let cpu = backend_for(Device::Cpu).unwrap();
+    let kind = ModelKind::Segmenter;
+    let mut opts = tiny_opts(kind, 4);
+    opts.frame_stride = 1;
+    opts.select_best = true;
+    let out = dir.join("seg");
+    let r = train_model(kind, &data, Some(&val), &out, &opts, cpu.clone()).unwrap();
+    assert_eq!(r.val_losses.len(), 4);
+    let (best_i, best_v) = r
+        .val_losses
+        .iter()
+        .copied()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    let seg = ImageSegmenter::load(&out, cpu.clone()).unwrap();
+    let info = &seg.manifest().unwrap().training[0];
+    assert_eq!(info.selected_epoch, Some(best_i + 1));
+    assert_eq!(info.val_loss, Some(best_v));
+    // The final weights are the best epoch's file, byte for byte.
+    assert_eq!(
+        std::fs::read(out.join(l2m_ensemble::models::SEGMENTER_FILE)).unwrap(),
+        std::fs::read(l2m_ensemble::train::best_path(&out, kind)).unwrap()
+    );
+    // Without selection the record names no epoch.
+    opts.select_best = false;
+    let plain = dir.join("plain");
+    train_model(kind, &data, Some(&val), &plain, &opts, cpu.clone()).unwrap();
+    let seg = ImageSegmenter::load(&plain, cpu).unwrap();
+    assert_eq!(seg.manifest().unwrap().training[0].selected_epoch, None);
+    std::fs::remove_dir_all(&dir).ok();
+}
