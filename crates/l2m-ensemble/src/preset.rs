@@ -19,10 +19,14 @@ pub enum Preset {
     Paper,
     /// A CPU budget: width 1/8 (channel counts divided by 8: 8 instead of
     /// 64 in the first layers), Adam lr 1e-3 instead of 2e-4 (so that
-    /// the few steps make progress; betas and decay as the paper), N = 4, batches of
-    /// 1 sequence (segmenter) and 2 sequences (predictor), every collected
-    /// sequence (the pipeline collects 12 per training house, 672 in all),
-    /// 2 epochs per model. It gives up capacity
+    /// the few steps make progress; betas and decay as the paper), N = 4.
+    /// Segmenter: batches of 8 sequences × every 5th frame (16 frames from
+    /// 8 rooms: with one sequence per batch, batch-norm statistics were a
+    /// single room's and the validation loss swung by 2× between epochs),
+    /// 8 epochs over those frames, keeping the epoch with the lowest
+    /// validation loss. Predictor: batches of 2 sequences, 2 epochs. Every
+    /// collected sequence (the pipeline collects 12 per training house, 672
+    /// in all). It gives up capacity
     /// (about 1/64 of the parameters), data (a few thousand frames instead
     /// of ~900K) and training length (minutes instead of 24-72 h per model),
     /// so its maps are much blurrier than the paper's.
@@ -84,7 +88,7 @@ impl Preset {
                 members: 4,
                 segmenter_batch_sequences: 8,
                 segmenter_frame_stride: 5,
-                segmenter_epochs: 6,
+                segmenter_epochs: 8,
                 segmenter_select_best: true,
                 predictor_batch_sequences: 2,
                 epochs: 2,
