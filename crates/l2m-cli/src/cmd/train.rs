@@ -134,9 +134,53 @@ pub struct Args {
     /// `all` or a member index.
     #[arg(long, default_value = "all")]
     member: String,
+    /// Members trained at once (each a thread sharing the CPU backend's
+    /// pool; results do not depend on it). 0: one per core.
+    #[arg(long, default_value_t = 0)]
+    lanes: usize,
     /// Ensemble size (default: the preset's).
     #[arg(long)]
     members: Option<usize>,
+}
+
+/// Runs `job` for every member, `lanes` members at a time (0: one lane per
+/// core), each lane a thread taking members in order; the first error stops
+/// the lane that hit it and is returned once the others finish (their
+/// checkpoints stay, so `--resume` continues).
+fn in_lanes<F>(members: &[usize], lanes: usize, job: F) -> anyhow::Result<()>
+where
+    F: Fn(usize) -> anyhow::Result<()> + Sync,
+{
+    let lanes = match lanes {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    }
+    .clamp(1, members.len().max(1));
+    if lanes == 1 {
+        return members.iter().try_for_each(|&k| job(k));
+    }
+    let results: Vec<anyhow::Result<()>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..lanes)
+            .map(|lane| {
+                let job = &job;
+                s.spawn(move || {
+                    members
+                        .iter()
+                        .skip(lane)
+                        .step_by(lanes)
+                        .try_for_each(|&k| job(k).with_context(|| format!("member {k}")))
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("a training lane panicked")))
+            })
+            .collect()
+    });
+    results.into_iter().collect()
 }
 
 /// Returns a dataset with `segm_proj`: the input itself if it has it, else a
@@ -212,7 +256,7 @@ impl Args {
             Some(v) => Some(with_projection(v, &c.out, "val", seg, &backend, None)?),
             None => None,
         };
-        for k in members {
+        in_lanes(&members, self.lanes, |k| {
             let kind = ModelKind::Member(k);
             let (_, opts) = c.options(kind)?;
             let out = train_model(kind, &data, val.as_deref(), &c.out, &opts, backend.clone())?;
@@ -220,7 +264,8 @@ impl Args {
                 "member {k}: {} steps, {:.1} samples/s",
                 out.steps, out.samples_per_second
             );
-        }
+            Ok(())
+        })?;
         match write_ensemble_manifest(&c.out, preset, probe.preset.width, n) {
             Ok(_) => eprintln!("wrote {}", c.out.join("ensemble.json").display()),
             Err(e) => eprintln!("ensemble manifest not written yet: {e}"),
@@ -259,6 +304,10 @@ pub struct FinetuneArgs {
     /// `all` or a member index.
     #[arg(long, default_value = "all")]
     member: String,
+    /// Members trained at once (each a thread sharing the CPU backend's
+    /// pool; results do not depend on it). 0: one per core.
+    #[arg(long, default_value_t = 0)]
+    lanes: usize,
     /// `small` or `paper` (default: the preset the ensemble was trained with).
     #[arg(long)]
     preset: Option<String>,
@@ -363,7 +412,7 @@ impl FinetuneArgs {
             )?),
             None => None,
         };
-        for k in members {
+        in_lanes(&members, self.lanes, |k| {
             let opts = self.options(preset, k);
             let out = finetune_member_of(
                 &offline,
@@ -382,7 +431,8 @@ impl FinetuneArgs {
                     .last()
                     .map_or(String::new(), |v| format!(", val loss {v:.4}"))
             );
-        }
+            Ok(())
+        })?;
         match write_ensemble_manifest(&self.out, preset, offline.manifest.width, n) {
             Ok(_) => eprintln!("wrote {}", self.out.join("ensemble.json").display()),
             Err(e) => eprintln!("ensemble manifest not written yet: {e}"),
