@@ -440,3 +440,32 @@ impl FinetuneArgs {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod lane_tests {
+    use super::in_lanes;
+    use std::sync::Mutex;
+
+    #[test]
+    fn every_member_runs_once_and_errors_name_the_member() {
+        for lanes in [0, 1, 2, 3, 9] {
+            let seen = Mutex::new(Vec::new());
+            in_lanes(&[0, 1, 2, 3, 4], lanes, |k| {
+                seen.lock().unwrap().push(k);
+                Ok(())
+            })
+            .unwrap();
+            let mut seen = seen.into_inner().unwrap();
+            seen.sort();
+            assert_eq!(seen, [0, 1, 2, 3, 4], "lanes {lanes}");
+        }
+        let err = in_lanes(&[0, 1, 2], 2, |k| {
+            if k == 2 {
+                anyhow::bail!("boom")
+            }
+            Ok(())
+        })
+        .unwrap_err();
+        assert!(format!("{err:#}").contains("member 2: boom"), "{err:#}");
+    }
+}
