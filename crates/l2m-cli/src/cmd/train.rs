@@ -157,7 +157,9 @@ where
     }
     .clamp(1, members.len().max(1));
     if lanes == 1 {
-        return members.iter().try_for_each(|&k| job(k));
+        return members
+            .iter()
+            .try_for_each(|&k| job(k).with_context(|| format!("member {k}")));
     }
     let results: Vec<anyhow::Result<()>> = std::thread::scope(|s| {
         let handles: Vec<_> = (0..lanes)
