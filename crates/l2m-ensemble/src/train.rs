@@ -104,6 +104,11 @@ pub struct TrainOptions {
     /// the lowest validation loss (kept in `best_<model>.safetensors` as
     /// training goes), not the last epoch's; the record says which epoch.
     pub select_best: bool,
+    /// Members: weight the semantic head's cross-entropy by class
+    /// ([`balanced_semantic_crop_weights`]); the occupancy head stays
+    /// unweighted. Off in both presets (the paper's loss is unweighted, and
+    /// the bundled small members were trained without it).
+    pub balanced_semantic_loss: bool,
     /// Use at most this many training sequences (file order); `None`: all.
     pub max_sequences: Option<usize>,
     /// Checkpoint interval in steps (also one at the end).
@@ -154,6 +159,7 @@ impl TrainOptions {
                 ModelKind::Member(_) => 1,
             },
             select_best: kind == ModelKind::Segmenter && p.segmenter_select_best,
+            balanced_semantic_loss: false,
             max_sequences: p.max_sequences,
             checkpoint_every: p.checkpoint_every,
             stop_after_steps: None,
@@ -251,6 +257,9 @@ pub struct CheckpointState {
     /// selecting the best epoch.
     #[serde(default)]
     pub best_val: Option<(usize, f64)>,
+    /// Whether the semantic head's loss is class-weighted (absent: false).
+    #[serde(default)]
+    pub balanced_semantic_loss: bool,
 }
 
 fn unit_stride() -> usize {
@@ -282,7 +291,7 @@ pub fn forward_backward_scaled(
     model: &mut Model,
     inputs: &[Tensor],
     targets: &[Labels],
-    ce: &CeOptions,
+    ce: &[CeOptions],
     scale: f64,
 ) -> Result<(f64, f64, BTreeMap<String, Tensor>)> {
     if !(scale.is_finite() && scale > 0.0) {
@@ -291,13 +300,13 @@ pub fn forward_backward_scaled(
         )));
     }
     if scale == 1.0 {
-        let (loss, _, grads) = model.forward_backward(inputs, targets, ce)?;
+        let (loss, _, grads) = model.forward_backward_per_output(inputs, targets, ce)?;
         return Ok((loss, loss, grads));
     }
     let mut g = Graph::new(model.backend().clone());
     let vars: Vec<_> = inputs.iter().map(|t| g.input(t.clone())).collect();
     let outs = model.forward(&mut g, &vars, true)?;
-    let loss = model.loss(&mut g, &outs, targets, ce)?;
+    let loss = model.loss_per_output(&mut g, &outs, targets, ce)?;
     let value = g.value(loss);
     let ce_sum = value.data()[0] as f64;
     let seed = Tensor::full(value.shape(), scale as f32);
@@ -662,6 +671,29 @@ pub fn balanced_class_weights(reader: &mut DatasetReader, n_seq: usize) -> Resul
     Ok(weights_from_counts(&counts))
 }
 
+/// Class weights for the map predictor's semantic head
+/// ([`TrainOptions::balanced_semantic_loss`]): the weights of
+/// [`weights_from_counts`] from the ground-truth semantic crops (`gt_sem`)
+/// of the first `n_seq` training sequences. Object cells are a few per cent
+/// of a crop, so with a small budget the unweighted loss is minimised by
+/// predicting void, floor and wall only.
+pub fn balanced_semantic_crop_weights(
+    reader: &mut DatasetReader,
+    n_seq: usize,
+) -> Result<Vec<f32>> {
+    let mut counts = vec![0u64; SEM_CLASSES];
+    for pos in 0..n_seq {
+        for f in reader.read_sequence(pos)? {
+            for &l in f.gt_sem.data() {
+                if let Some(c) = counts.get_mut(l as usize) {
+                    *c += 1;
+                }
+            }
+        }
+    }
+    Ok(weights_from_counts(&counts))
+}
+
 /// The weights of [`balanced_class_weights`] from per-class pixel counts.
 pub fn weights_from_counts(counts: &[u64]) -> Vec<f32> {
     let total: u64 = counts.iter().sum();
@@ -775,6 +807,7 @@ pub fn train_model(
         init_digest: init_digest.clone(),
         frame_stride: stride,
         best_val: None,
+        balanced_semantic_loss: opts.balanced_semantic_loss,
     };
     let (mut opt, mut state) = if opts.resume && ckpt.is_file() {
         let (o, s) = load_checkpoint(&ckpt, &mut model, opts.preset.adam)?;
@@ -807,6 +840,13 @@ pub fn train_model(
                 "sequence count",
                 s.sequences.to_string(),
                 n_seq.to_string(),
+            ));
+        }
+        if s.balanced_semantic_loss != opts.balanced_semantic_loss {
+            return Err(mismatch(
+                "balanced semantic loss",
+                s.balanced_semantic_loss.to_string(),
+                opts.balanced_semantic_loss.to_string(),
             ));
         }
         if s.frame_stride != stride {
@@ -862,13 +902,21 @@ pub fn train_model(
         }
         (Optimizer::new(opts.preset.adam), fresh_state)
     };
-    let ce = CeOptions {
-        class_weights: if kind == ModelKind::Segmenter && opts.preset.preset == Preset::Small {
-            Some(balanced_class_weights(&mut reader, n_seq)?)
-        } else {
-            None
-        },
-        ..CeOptions::default()
+    let ce: Vec<CeOptions> = match kind {
+        ModelKind::Segmenter => vec![CeOptions {
+            class_weights: (opts.preset.preset == Preset::Small)
+                .then(|| balanced_class_weights(&mut reader, n_seq))
+                .transpose()?,
+            ..CeOptions::default()
+        }],
+        ModelKind::Member(_) if opts.balanced_semantic_loss => vec![
+            CeOptions::default(),
+            CeOptions {
+                class_weights: Some(balanced_semantic_crop_weights(&mut reader, n_seq)?),
+                ..CeOptions::default()
+            },
+        ],
+        ModelKind::Member(_) => vec![CeOptions::default()],
     };
     let t0 = Instant::now();
     let seconds_before = state.seconds;

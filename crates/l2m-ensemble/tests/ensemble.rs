@@ -491,3 +491,109 @@ fn best_validation_epoch_is_kept_and_recorded() {
     assert_eq!(seg.manifest().unwrap().training[0].selected_epoch, None);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Weighted mean softmax cross-entropy of `[1, C, cells]` logits, by hand.
+fn ce_by_hand(logits: &[f32], c: usize, target: &[i64], w: Option<&[f32]>) -> f64 {
+    let cells = target.len();
+    let (mut num, mut den) = (0.0f64, 0.0f64);
+    for (i, &t) in target.iter().enumerate() {
+        let z: Vec<f64> = (0..c).map(|k| logits[k * cells + i] as f64).collect();
+        let lse = z.iter().map(|v| v.exp()).sum::<f64>().ln();
+        let wt = w.map_or(1.0, |w| w[t as usize] as f64);
+        num += wt * (lse - z[t as usize]);
+        den += wt;
+    }
+    num / den
+}
+
+#[test]
+fn per_output_loss_options_weight_each_head_on_its_own() {
+    use l2m_nn::backend::CeOptions;
+    let cpu = backend_for(Device::Cpu).unwrap();
+    let model = Model::new(predictor_config(0.0625), 1, cpu.clone()).unwrap();
+    let occ: Vec<f32> = vec![0.5, -1.0, 2.0, 0.0, 0.3, 1.0];
+    let sem: Vec<f32> = (0..27 * 2)
+        .map(|i| ((i * 7) % 11) as f32 / 5.0 - 1.0)
+        .collect();
+    let (to, ts) = (vec![2i64, 0], vec![5i64, 17]);
+    let w3 = vec![1.0f32, 2.0, 0.5];
+    let mut w27 = vec![1.0f32; 27];
+    w27[5] = 4.0;
+    w27[17] = 0.25;
+    let opts = [
+        CeOptions {
+            class_weights: Some(w3.clone()),
+            ..CeOptions::default()
+        },
+        CeOptions {
+            class_weights: Some(w27.clone()),
+            ..CeOptions::default()
+        },
+    ];
+    let mut g = l2m_nn::autograd::Graph::new(cpu.clone());
+    let a = g.input(l2m_nn::Tensor::new(&[1, 3, 1, 2], occ.clone()).unwrap());
+    let b = g.input(l2m_nn::Tensor::new(&[1, 27, 1, 2], sem.clone()).unwrap());
+    let targets = [
+        l2m_nn::Labels::new(&[1, 1, 2], to.clone()).unwrap(),
+        l2m_nn::Labels::new(&[1, 1, 2], ts.clone()).unwrap(),
+    ];
+    let l = model
+        .loss_per_output(&mut g, &[a, b], &targets, &opts)
+        .unwrap();
+    let got = g.value(l).data()[0] as f64;
+    let want = ce_by_hand(&occ, 3, &to, Some(&w3)) + ce_by_hand(&sem, 27, &ts, Some(&w27));
+    assert!((got - want).abs() < 1e-5, "{got} vs {want}");
+    // One entry applies to every output (the old behaviour).
+    let l1 = model
+        .loss_per_output(&mut g, &[a, b], &targets, &[CeOptions::default()])
+        .unwrap();
+    let want1 = ce_by_hand(&occ, 3, &to, None) + ce_by_hand(&sem, 27, &ts, None);
+    assert!((g.value(l1).data()[0] as f64 - want1).abs() < 1e-5);
+    // Two entries for... two outputs is fine; three is an error that says so.
+    let three = [
+        CeOptions::default(),
+        CeOptions::default(),
+        CeOptions::default(),
+    ];
+    let err = model
+        .loss_per_output(&mut g, &[a, b], &targets, &three)
+        .unwrap_err();
+    assert!(
+        err.to_string().contains("3 loss options for 2 outputs"),
+        "{err}"
+    );
+}
+
+#[test]
+fn balanced_semantic_loss_changes_training_and_is_checked_on_resume() {
+    let dir = tmpdir("balsem");
+    let data = dir.join("train.mcap");
+    write_dataset(&data, 4, 9, true);
+    let cpu = backend_for(Device::Cpu).unwrap();
+    // The weights follow the crop label counts.
+    let mut reader = l2m_record::DatasetReader::open(&data).unwrap();
+    let mut counts = vec![0u64; 27];
+    for pos in 0..4 {
+        for f in reader.read_sequence(pos).unwrap() {
+            for &l in f.gt_sem.data() {
+                counts[l as usize] += 1;
+            }
+        }
+    }
+    let w = l2m_ensemble::train::balanced_semantic_crop_weights(&mut reader, 4).unwrap();
+    assert_eq!(w, l2m_ensemble::train::weights_from_counts(&counts));
+    let kind = ModelKind::Member(1);
+    let plain = tiny_opts(kind, 1);
+    let mut balanced = plain.clone();
+    balanced.balanced_semantic_loss = true;
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    train_model(kind, &data, None, &a, &plain, cpu.clone()).unwrap();
+    train_model(kind, &data, None, &b, &balanced, cpu.clone()).unwrap();
+    assert_ne!(final_params(&a), final_params(&b));
+    let mut wrong = plain.clone();
+    wrong.resume = true;
+    wrong.epochs = 2;
+    let err = train_model(kind, &data, None, &b, &wrong, cpu).unwrap_err();
+    assert!(err.to_string().contains("balanced semantic loss"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -204,7 +204,8 @@ fn loss_scale_multiplies_the_loss_and_every_gradient() {
     let ce = CeOptions::default();
     let fresh = || Model::new(predictor_config(WIDTH), 5, cpu.clone()).unwrap();
 
-    let (l1, ce1, g1) = forward_backward_scaled(&mut fresh(), &x, &y, &ce, 1.0).unwrap();
+    let (l1, ce1, g1) =
+        forward_backward_scaled(&mut fresh(), &x, &y, std::slice::from_ref(&ce), 1.0).unwrap();
     let (lm, _, gm) = fresh().forward_backward(&x, &y, &ce).unwrap();
     assert_eq!(l1.to_bits(), lm.to_bits());
     assert_eq!(ce1.to_bits(), l1.to_bits());
@@ -212,7 +213,8 @@ fn loss_scale_multiplies_the_loss_and_every_gradient() {
     // Untrained 3- and 27-class heads: the loss is near ln 3 + ln 27.
     assert!(l1 > 1.0 && l1 < 10.0, "{l1}");
 
-    let (l2, ce2, g2) = forward_backward_scaled(&mut fresh(), &x, &y, &ce, 0.2).unwrap();
+    let (l2, ce2, g2) =
+        forward_backward_scaled(&mut fresh(), &x, &y, std::slice::from_ref(&ce), 0.2).unwrap();
     assert_eq!(
         ce2.to_bits(),
         ce1.to_bits(),
@@ -239,12 +241,13 @@ fn loss_scale_multiplies_the_loss_and_every_gradient() {
     assert!(nonzero > 100, "gradients should not vanish ({nonzero})");
 
     // A power-of-two scale commutes exactly with every linear backward step.
-    let (_, _, gh) = forward_backward_scaled(&mut fresh(), &x, &y, &ce, 0.5).unwrap();
+    let (_, _, gh) =
+        forward_backward_scaled(&mut fresh(), &x, &y, std::slice::from_ref(&ce), 0.5).unwrap();
     for (name, a) in &g1 {
         let halves: Vec<f32> = a.data().iter().map(|v| 0.5 * v).collect();
         assert_eq!(gh[name].data(), halves.as_slice(), "{name}");
     }
-    assert!(forward_backward_scaled(&mut fresh(), &x, &y, &ce, 0.0).is_err());
+    assert!(forward_backward_scaled(&mut fresh(), &x, &y, std::slice::from_ref(&ce), 0.0).is_err());
     std::fs::remove_dir_all(&dir).ok();
 }
 

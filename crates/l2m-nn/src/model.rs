@@ -172,13 +172,26 @@ impl Model {
         }
     }
     /// The training loss: the sum over outputs of the mean cross-entropy
-    /// against the matching target (class weights / ignore index in `opts`).
+    /// against the matching target (class weights / ignore index in `opts`,
+    /// the same for every output).
     pub fn loss(
         &self,
         graph: &mut Graph,
         outputs: &[Var],
         targets: &[Labels],
         opts: &CeOptions,
+    ) -> Result<Var> {
+        self.loss_per_output(graph, outputs, targets, std::slice::from_ref(opts))
+    }
+    /// [`Model::loss`] with options per output: `opts` holds one entry for
+    /// every output (e.g. 3-class weights for the occupancy head and 27-class
+    /// weights for the semantic head), or a single entry used for all.
+    pub fn loss_per_output(
+        &self,
+        graph: &mut Graph,
+        outputs: &[Var],
+        targets: &[Labels],
+        opts: &[CeOptions],
     ) -> Result<Var> {
         if outputs.len() != targets.len() || outputs.is_empty() {
             return Err(NnError::Invalid(format!(
@@ -187,9 +200,18 @@ impl Model {
                 targets.len()
             )));
         }
-        let mut total = graph.cross_entropy(outputs[0], &targets[0], opts)?;
-        for (o, t) in outputs.iter().zip(targets).skip(1) {
-            let l = graph.cross_entropy(*o, t, opts)?;
+        if opts.len() != 1 && opts.len() != outputs.len() {
+            return Err(NnError::Invalid(format!(
+                "loss: {} loss options for {} outputs; expected 1 or {}",
+                opts.len(),
+                outputs.len(),
+                outputs.len()
+            )));
+        }
+        let opt = |i: usize| &opts[i.min(opts.len() - 1)];
+        let mut total = graph.cross_entropy(outputs[0], &targets[0], opt(0))?;
+        for (i, (o, t)) in outputs.iter().zip(targets).enumerate().skip(1) {
+            let l = graph.cross_entropy(*o, t, opt(i))?;
             total = graph.add(total, l)?;
         }
         Ok(total)
@@ -202,10 +224,20 @@ impl Model {
         targets: &[Labels],
         opts: &CeOptions,
     ) -> Result<(f64, Vec<Tensor>, BTreeMap<String, Tensor>)> {
+        self.forward_backward_per_output(inputs, targets, std::slice::from_ref(opts))
+    }
+    /// [`Model::forward_backward`] with loss options per output
+    /// ([`Model::loss_per_output`]).
+    pub fn forward_backward_per_output(
+        &mut self,
+        inputs: &[Tensor],
+        targets: &[Labels],
+        opts: &[CeOptions],
+    ) -> Result<(f64, Vec<Tensor>, BTreeMap<String, Tensor>)> {
         let mut g = Graph::new(self.backend.clone());
         let vars: Vec<Var> = inputs.iter().map(|t| g.input(t.clone())).collect();
         let outs = self.forward(&mut g, &vars, true)?;
-        let loss = self.loss(&mut g, &outs, targets, opts)?;
+        let loss = self.loss_per_output(&mut g, &outs, targets, opts)?;
         let lv = g.value(loss).data()[0] as f64;
         let grads = g.backward(loss)?.named(&g);
         let outs = outs.iter().map(|&o| g.value(o).clone()).collect();

@@ -57,6 +57,10 @@ pub struct Common {
     /// small segmenter uses 5, the members 1).
     #[arg(long)]
     frame_stride: Option<usize>,
+    /// Weight the members' semantic loss by class (inverse square-root
+    /// frequency of the ground-truth crop labels, clipped to [0.25, 4]).
+    #[arg(long)]
+    balanced_semantic_loss: bool,
 }
 
 impl Common {
@@ -81,6 +85,7 @@ impl Common {
         if let Some(k) = self.frame_stride {
             o.frame_stride = k;
         }
+        o.balanced_semantic_loss = self.balanced_semantic_loss && kind != ModelKind::Segmenter;
         o.resume = self.resume;
         Ok((preset, o))
     }
