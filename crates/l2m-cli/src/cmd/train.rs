@@ -14,6 +14,39 @@ use l2m_ensemble::{
 use l2m_nn::{Device, backend_for};
 use l2m_record::DatasetReader;
 
+/// The command-line overrides that `train`, `train-segmenter` and
+/// `finetune` share, applied on top of the preset's options (`None`: keep
+/// the preset's value).
+struct Overrides {
+    epochs: Option<usize>,
+    lr: Option<f32>,
+    batch_sequences: Option<usize>,
+    max_sequences: Option<usize>,
+    checkpoint_every: Option<u64>,
+    resume: bool,
+}
+
+impl Overrides {
+    fn apply(self, o: &mut TrainOptions) {
+        if let Some(e) = self.epochs {
+            o.epochs = e;
+        }
+        if let Some(lr) = self.lr {
+            o.preset.adam.lr = lr;
+        }
+        if let Some(b) = self.batch_sequences {
+            o.batch_sequences = b;
+        }
+        if let Some(m) = self.max_sequences {
+            o.max_sequences = Some(m);
+        }
+        if let Some(c) = self.checkpoint_every {
+            o.checkpoint_every = c;
+        }
+        o.resume = self.resume;
+    }
+}
+
 /// Options shared by both commands.
 #[derive(Parser, Debug, Clone)]
 pub struct Common {
@@ -67,26 +100,19 @@ impl Common {
     fn options(&self, kind: ModelKind) -> anyhow::Result<(Preset, TrainOptions)> {
         let preset: Preset = self.preset.parse()?;
         let mut o = TrainOptions::from_preset(preset, kind, self.seed);
-        if let Some(e) = self.epochs {
-            o.epochs = e;
+        Overrides {
+            epochs: self.epochs,
+            lr: self.lr,
+            batch_sequences: self.batch_sequences,
+            max_sequences: self.max_sequences,
+            checkpoint_every: self.checkpoint_every,
+            resume: self.resume,
         }
-        if let Some(m) = self.max_sequences {
-            o.max_sequences = Some(m);
-        }
-        if let Some(c) = self.checkpoint_every {
-            o.checkpoint_every = c;
-        }
-        if let Some(lr) = self.lr {
-            o.preset.adam.lr = lr;
-        }
-        if let Some(b) = self.batch_sequences {
-            o.batch_sequences = b;
-        }
+        .apply(&mut o);
         if let Some(k) = self.frame_stride {
             o.frame_stride = k;
         }
         o.balanced_semantic_loss = self.balanced_semantic_loss && kind != ModelKind::Segmenter;
-        o.resume = self.resume;
         Ok((preset, o))
     }
     fn backend(&self) -> anyhow::Result<std::sync::Arc<dyn l2m_nn::Backend>> {
@@ -350,25 +376,18 @@ pub struct FinetuneArgs {
 impl FinetuneArgs {
     fn options(&self, preset: Preset, k: usize) -> TrainOptions {
         let mut o = TrainOptions::finetune_from_preset(preset, k, self.seed);
-        if let Some(e) = self.epochs {
-            o.epochs = e;
+        Overrides {
+            epochs: self.epochs,
+            lr: self.lr,
+            batch_sequences: self.batch_sequences,
+            max_sequences: self.max_sequences,
+            checkpoint_every: self.checkpoint_every,
+            resume: self.resume,
         }
-        if let Some(lr) = self.lr {
-            o.preset.adam.lr = lr;
-        }
+        .apply(&mut o);
         if let Some(s) = self.loss_scale {
             o.loss_scale = s;
         }
-        if let Some(b) = self.batch_sequences {
-            o.batch_sequences = b;
-        }
-        if let Some(m) = self.max_sequences {
-            o.max_sequences = Some(m);
-        }
-        if let Some(c) = self.checkpoint_every {
-            o.checkpoint_every = c;
-        }
-        o.resume = self.resume;
         o
     }
 
