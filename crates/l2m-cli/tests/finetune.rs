@@ -92,7 +92,7 @@ fn offline(dir: &Path, data: &Path) {
         o.progress = false;
         train_model(kind, data, None, dir, &o, cpu.clone()).unwrap();
     }
-    write_ensemble_manifest(dir, Preset::Small, Preset::Small.config().width, 2).unwrap();
+    write_ensemble_manifest(dir, Preset::Small, Preset::Small.config().width, 1, 2).unwrap();
 }
 
 fn finetune(from: &Path, data: &Path, out: &Path, extra: &[&str]) -> std::process::Output {

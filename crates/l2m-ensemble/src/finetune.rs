@@ -144,5 +144,7 @@ pub fn finetune_member_of(
     }
     let mut o = opts.clone();
     o.init = Some(init);
+    // The members' architecture is the ensemble's, whatever the preset says.
+    o.preset.segm_channels = offline.manifest.segm_channels;
     train_model(ModelKind::Member(k), data, val, out, &o, backend)
 }

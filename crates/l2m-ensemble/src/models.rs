@@ -37,13 +37,21 @@ pub fn segmenter_config(width: f64) -> ModelConfig {
     }
 }
 
-/// The two-stage map predictor (§4.4): occupancy 3 × G × G and projected
-/// segmentation 27 × G × G -> occupancy logits and 27-class logits.
+/// The two-stage map predictor (§4.4) as published: occupancy 3 × G × G and
+/// projected segmentation 27 × G × G -> occupancy logits and 27-class
+/// logits, the segmentation squeezed to one channel.
 pub fn predictor_config(width: f64) -> ModelConfig {
+    predictor_config_with(width, 1)
+}
+
+/// The two-stage map predictor with the segmentation squeezed to
+/// `segm_channels` channels (1: as published, ⚠D3).
+pub fn predictor_config_with(width: f64, segm_channels: usize) -> ModelConfig {
     ModelConfig {
         arch: Architecture::Hierarchical {
             n_occ: OCC_CLASSES,
             n_sem: SEM_CLASSES,
+            segm_channels,
         },
         width,
     }
@@ -125,12 +133,20 @@ pub struct Manifest {
     pub preset: Preset,
     /// The width factor.
     pub width: f64,
+    /// Ensembles: the members' segmentation squeeze width
+    /// ([`predictor_config_with`]); 1 (the published model) when absent.
+    #[serde(default = "one")]
+    pub segm_channels: usize,
     /// Number of models (1 for the segmenter, N for the ensemble).
     pub members: usize,
     /// The weight files, relative to the directory, one per model.
     pub files: Vec<String>,
     /// The training record of each model.
     pub training: Vec<TrainingInfo>,
+}
+
+fn one() -> usize {
+    1
 }
 
 impl Manifest {
@@ -441,7 +457,8 @@ impl Ensemble {
                 m.config().arch,
                 Architecture::Hierarchical {
                     n_occ: 3,
-                    n_sem: 27
+                    n_sem: 27,
+                    ..
                 }
             ) {
                 return Err(EnsembleError::Invalid(format!(
@@ -469,7 +486,7 @@ impl Ensemble {
                 ));
             }
             members.push(Model::from_checkpoint(
-                predictor_config(manifest.width),
+                predictor_config_with(manifest.width, manifest.segm_channels),
                 &wpath,
                 backend.clone(),
             )?);

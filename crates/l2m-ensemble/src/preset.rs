@@ -65,6 +65,7 @@ impl Preset {
             Preset::Paper => PresetConfig {
                 preset: self,
                 width: 1.0,
+                segm_channels: 1,
                 adam,
                 members: 4,
                 segmenter_batch_sequences: 5,
@@ -84,6 +85,7 @@ impl Preset {
             Preset::Small => PresetConfig {
                 preset: self,
                 width: 0.125,
+                segm_channels: 1,
                 adam: AdamConfig { lr: 1e-3, ..adam },
                 members: 4,
                 segmenter_batch_sequences: 8,
@@ -124,6 +126,10 @@ pub struct PresetConfig {
     pub preset: Preset,
     /// Network width factor w.
     pub width: f64,
+    /// Channels of the map predictor's 1 × 1 squeeze of the projected
+    /// segmentation (`Architecture::Hierarchical::segm_channels`): 1 is the
+    /// published code (⚠D3).
+    pub segm_channels: usize,
     /// The optimiser (decay applied once per epoch).
     pub adam: AdamConfig,
     /// Ensemble size N.

@@ -47,7 +47,7 @@ use crate::error::{EnsembleError, Result};
 use crate::models::{
     ENSEMBLE_MANIFEST, FinetuneInfo, MANIFEST_FORMAT, Manifest, OCC_CLASSES, SEGMENTER_FILE,
     SEGMENTER_MANIFEST, SEM_CLASSES, Segmenter, TrainingInfo, member_file, member_info_file,
-    predictor_config, save_model_atomic, segmenter_config, write_atomic,
+    predictor_config_with, save_model_atomic, segmenter_config, write_atomic,
 };
 use crate::preset::{Preset, PresetConfig};
 
@@ -77,10 +77,10 @@ impl ModelKind {
         };
         Rng::derive(seed, stream).next_u64()
     }
-    fn config(self, width: f64) -> ModelConfig {
+    fn config(self, p: &PresetConfig) -> ModelConfig {
         match self {
-            ModelKind::Segmenter => segmenter_config(width),
-            ModelKind::Member(_) => predictor_config(width),
+            ModelKind::Segmenter => segmenter_config(p.width),
+            ModelKind::Member(_) => predictor_config_with(p.width, p.segm_channels),
         }
     }
 }
@@ -757,7 +757,7 @@ pub fn train_model(
             opts.loss_scale
         )));
     }
-    let mut model = Model::new(kind.config(width), seed, backend.clone())?;
+    let mut model = Model::new(kind.config(&opts.preset), seed, backend.clone())?;
     let init_digest = match &opts.init {
         Some(init) => {
             if !init.path.is_file() {
@@ -1073,6 +1073,7 @@ pub fn train_model(
                 kind: "segmenter".into(),
                 preset: opts.preset.preset,
                 width,
+                segm_channels: 1,
                 members: 1,
                 files: vec![SEGMENTER_FILE.into()],
                 training: vec![info],
@@ -1099,11 +1100,13 @@ pub fn train_model(
 
 /// Writes `ensemble.json` for members `0..n` of `dir` (each needs its
 /// `member_k.safetensors` and `member_k.json`); an error names the first
-/// missing file.
+/// missing file. `width` and `segm_channels` are the members' architecture
+/// ([`predictor_config_with`]).
 pub fn write_ensemble_manifest(
     dir: &Path,
     preset: Preset,
     width: f64,
+    segm_channels: usize,
     n: usize,
 ) -> Result<Manifest> {
     let mut training = Vec::with_capacity(n);
@@ -1129,6 +1132,7 @@ pub fn write_ensemble_manifest(
         kind: "ensemble".into(),
         preset,
         width,
+        segm_channels,
         members: n,
         files,
         training,

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use l2m_core::Rng;
 use l2m_core::geometry::Pose2;
 use l2m_core::image::Image;
-use l2m_ensemble::models::{member_file, predictor_config};
+use l2m_ensemble::models::{member_file, predictor_config, predictor_config_with};
 use l2m_ensemble::train::{checkpoint_path, load_checkpoint};
 use l2m_ensemble::{
     Ensemble, EnsembleStats, ImageSegmenter, MapPredictor, ModelKind, Preset, Segmenter,
@@ -221,9 +221,9 @@ fn segmenter_and_member_training_reduce_the_loss_and_reload() {
         out.epoch_losses
     );
     assert!(out.samples_per_second > 0.0);
-    write_ensemble_manifest(&ens_dir, Preset::Small, 0.0625, 1).unwrap();
+    write_ensemble_manifest(&ens_dir, Preset::Small, 0.0625, 1, 1).unwrap();
     assert!(
-        write_ensemble_manifest(&ens_dir, Preset::Small, 0.0625, 2)
+        write_ensemble_manifest(&ens_dir, Preset::Small, 0.0625, 1, 2)
             .unwrap_err()
             .to_string()
             .contains("member_1.safetensors")
@@ -365,7 +365,7 @@ fn bad_files_are_rejected_with_their_names() {
     );
 
     // Manifest listing a missing member file.
-    write_ensemble_manifest(&dir, Preset::Small, 0.0625, 1).unwrap();
+    write_ensemble_manifest(&dir, Preset::Small, 0.0625, 1, 1).unwrap();
     std::fs::remove_file(dir.join(member_file(0))).unwrap();
     let err = Ensemble::load(&dir, cpu.clone()).unwrap_err().to_string();
     assert!(err.contains("member_0.safetensors"), "{err}");
@@ -595,5 +595,62 @@ fn balanced_semantic_loss_changes_training_and_is_checked_on_resume() {
     wrong.epochs = 2;
     let err = train_model(kind, &data, None, &b, &wrong, cpu).unwrap_err();
     assert!(err.to_string().contains("balanced semantic loss"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn members_with_a_wider_segmentation_squeeze_train_save_and_load() {
+    let dir = tmpdir("segm-channels");
+    let data = dir.join("train.mcap");
+    write_dataset(&data, 3, 5, true);
+    let cpu = backend_for(Device::Cpu).unwrap();
+    let kind = ModelKind::Member(0);
+    let mut opts = tiny_opts(kind, 1);
+    opts.preset.segm_channels = 4;
+    let ens_dir = dir.join("ens");
+    train_model(kind, &data, None, &ens_dir, &opts, cpu.clone()).unwrap();
+    let m = write_ensemble_manifest(&ens_dir, Preset::Small, 0.0625, 4, 1).unwrap();
+    assert_eq!(m.segm_channels, 4);
+    // The manifest carries the architecture: loading builds 4-channel members.
+    let mut ens = Ensemble::load(&ens_dir, cpu.clone()).unwrap();
+    assert_eq!(ens.manifest().unwrap().segm_channels, 4);
+    let mut direct = Model::from_checkpoint(
+        predictor_config_with(0.0625, 4),
+        &ens_dir.join(member_file(0)),
+        cpu.clone(),
+    )
+    .unwrap();
+    assert_eq!(
+        direct
+            .params()
+            .get("layer_imgSegm_in.0.weight")
+            .unwrap()
+            .shape(),
+        &[4, 27, 1, 1]
+    );
+    let occ: Vec<f32> = (0..3 * G * G).map(|i| (i % 3) as f32 / 3.0).collect();
+    let segm: Vec<f32> = (0..27 * G * G).map(|i| (i % 11) as f32 / 30.0).collect();
+    let p = ens.predict(&occ, &segm, G).unwrap();
+    let q = direct
+        .predict_probs(&[
+            l2m_nn::Tensor::new(&[1, 3, G, G], occ.clone()).unwrap(),
+            l2m_nn::Tensor::new(&[1, 27, G, G], segm.clone()).unwrap(),
+        ])
+        .unwrap();
+    let worst = p.semantic.members[0]
+        .iter()
+        .zip(q[1].data())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-6, "largest difference {worst}");
+    // A manifest without the field is the published model (1 channel):
+    // loading these weights with it names the mismatching parameter.
+    let path = ens_dir.join("ensemble.json");
+    let mut json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    json.as_object_mut().unwrap().remove("segm_channels");
+    std::fs::write(&path, serde_json::to_string(&json).unwrap()).unwrap();
+    let e = Ensemble::load(&ens_dir, cpu).unwrap_err().to_string();
+    assert!(e.contains("layer_imgSegm_in"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -128,7 +128,7 @@ fn offline_ensemble(dir: &Path, data: &Path, n: usize) {
         let kind = ModelKind::Member(k);
         train_model(kind, data, None, dir, &tiny_offline_opts(kind), cpu.clone()).unwrap();
     }
-    write_ensemble_manifest(dir, Preset::Small, WIDTH, n).unwrap();
+    write_ensemble_manifest(dir, Preset::Small, WIDTH, 1, n).unwrap();
 }
 
 fn params_bits(m: &Model) -> Vec<(String, Vec<u32>)> {
@@ -388,7 +388,7 @@ fn finetuning_starts_from_the_offline_member_and_resumes_bit_for_bit() {
     let mut o0 = tiny_finetune_opts(0, 1);
     o0.checkpoint_every = 0;
     finetune_member(&off, 0, &active, None, &a, &o0, cpu.clone()).unwrap();
-    let m = write_ensemble_manifest(&a, Preset::Small, WIDTH, 2).unwrap();
+    let m = write_ensemble_manifest(&a, Preset::Small, WIDTH, 1, 2).unwrap();
     assert!(m.training.iter().all(|t| t.finetune.is_some()));
     let ens = Ensemble::load(&a, cpu.clone()).unwrap();
     assert_eq!(ens.members().len(), 2);

@@ -209,6 +209,7 @@ fn main() {
         arch: Architecture::Hierarchical {
             n_occ: 3,
             n_sem: 27,
+            segm_channels: 1,
         },
         width: w,
     };

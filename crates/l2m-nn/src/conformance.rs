@@ -684,6 +684,7 @@ fn model_fixture(
         _ => Architecture::Hierarchical {
             n_occ: fx.meta_or("n_occ", 3)?,
             n_sem: fx.meta_or("n_sem", 27)?,
+            segm_channels: fx.meta_or("segm_channels", 1)?,
         },
     };
     let mut model = Model::new(ModelConfig { arch, width }, 0, backend.clone())?;

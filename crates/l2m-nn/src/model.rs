@@ -38,6 +38,10 @@ pub enum Architecture {
         n_occ: usize,
         /// Semantic classes (27).
         n_sem: usize,
+        /// Channels the 1 × 1 squeeze of the projected segmentation gives
+        /// the semantic stage: 1 in the published code (⚠D3; the paper
+        /// feeds all 27), more widens that bottleneck.
+        segm_channels: usize,
     },
 }
 
@@ -83,8 +87,17 @@ impl Model {
             Architecture::ResnetUnetBlock { n_in, n_out } => {
                 Net::Unet(ResNetUnet::new("", n_in, n_out, c, false))
             }
-            Architecture::Hierarchical { n_occ, n_sem } => {
-                Net::Hier(Hierarchical::new(n_occ, n_sem, c))
+            Architecture::Hierarchical {
+                n_occ,
+                n_sem,
+                segm_channels,
+            } => {
+                if segm_channels == 0 {
+                    return Err(NnError::Invalid(
+                        "hierarchical model: segm_channels must be at least 1".into(),
+                    ));
+                }
+                Net::Hier(Hierarchical::new(n_occ, n_sem, segm_channels, c))
             }
         };
         let mut params = ParamStore::new();

@@ -460,8 +460,9 @@ impl ResNetUnet {
     }
 }
 
-/// The two-stage hierarchical map predictor: occupancy UNet, 27→1 squeeze of
-/// the segmentation, semantic UNet on cat[occupancy logits, squeeze].
+/// The two-stage hierarchical map predictor: occupancy UNet, 27→k squeeze of
+/// the segmentation (k = 1 in the published code), semantic UNet on
+/// cat[occupancy logits, squeeze].
 #[derive(Clone, Debug)]
 pub struct Hierarchical {
     /// Occupancy classes (3).
@@ -470,21 +471,22 @@ pub struct Hierarchical {
     pub n_sem: usize,
     /// `unet1`: resnet_unet_block(n_occ, n_occ).
     pub unet1: ResNetUnet,
-    /// `layer_imgSegm_in`: CBR(n_sem, 1, 1, 0).
+    /// `layer_imgSegm_in`: CBR(n_sem, segm_channels, 1, 0).
     pub squeeze: Cbr,
-    /// `unet2`: resnet_unet_block(n_occ + 1, n_sem).
+    /// `unet2`: resnet_unet_block(n_occ + segm_channels, n_sem).
     pub unet2: ResNetUnet,
 }
 
 impl Hierarchical {
-    /// Builds the model for widths `c`.
-    pub fn new(n_occ: usize, n_sem: usize, c: Widths) -> Self {
+    /// Builds the model for widths `c`; the segmentation is squeezed to
+    /// `segm_channels` channels (1: the published code, §4.4 ⚠D3).
+    pub fn new(n_occ: usize, n_sem: usize, segm_channels: usize, c: Widths) -> Self {
         Self {
             n_occ,
             n_sem,
             unet1: ResNetUnet::new("unet1", n_occ, n_occ, c, false),
-            squeeze: Cbr::new("layer_imgSegm_in", n_sem, 1, 1, 0),
-            unet2: ResNetUnet::new("unet2", n_occ + 1, n_sem, c, false),
+            squeeze: Cbr::new("layer_imgSegm_in", n_sem, segm_channels, 1, 0),
+            unet2: ResNetUnet::new("unet2", n_occ + segm_channels, n_sem, c, false),
         }
     }
     /// Adds its parameters to `store`.

@@ -30,12 +30,70 @@ fn parameter_counts_match_the_reference_table() {
     let hier = Architecture::Hierarchical {
         n_occ: 3,
         n_sem: 27,
+        segm_channels: 1,
     };
     assert_eq!(counts(block, 1.0), ((87, 5_016_963), (50, 7_168)));
     assert_eq!(counts(block, 0.25), ((87, 317_283), (50, 1_792)));
     assert_eq!(counts(hier, 0.25), ((178, 635_932), (102, 3_586)));
     assert_eq!(counts(seg, 1.0), ((110, 17_806_235), (64, 14_336)));
     assert_eq!(counts(seg, 0.25), ((110, 1_118_459), (64, 3_584)));
+}
+
+#[test]
+fn segm_channels_widen_only_the_squeeze_and_unet2_inputs() {
+    let hier = |segm_channels| Architecture::Hierarchical {
+        n_occ: 3,
+        n_sem: 27,
+        segm_channels,
+    };
+    let m1 = Model::new(
+        ModelConfig {
+            arch: hier(1),
+            width: 0.25,
+        },
+        1,
+        cpu(),
+    )
+    .unwrap();
+    let mut m8 = Model::new(
+        ModelConfig {
+            arch: hier(8),
+            width: 0.25,
+        },
+        1,
+        cpu(),
+    )
+    .unwrap();
+    let shape = |m: &Model, n: &str| m.params().get(n).unwrap().shape().to_vec();
+    assert_eq!(shape(&m1, "layer_imgSegm_in.0.weight"), vec![1, 27, 1, 1]);
+    assert_eq!(shape(&m8, "layer_imgSegm_in.0.weight"), vec![8, 27, 1, 1]);
+    // unet2 sees cat[occupancy logits (3), squeeze (k)].
+    assert_eq!(shape(&m1, "unet2.layer0.0.weight")[1], 4);
+    assert_eq!(shape(&m8, "unet2.layer0.0.weight")[1], 11);
+    assert_eq!(shape(&m8, "unet2.conv_original_size0.0.weight")[1], 11);
+    // Hand count of the extra trainable scalars: squeeze conv 27·7 + bias 7,
+    // BN γ/β 2·7; unet2's two input convs (7x7 to 16 and 3x3 to 16 channels
+    // at w = 0.25) gain 7 input channels each.
+    let (t1, t8) = (
+        m1.params().count(ParamKind::Trainable).1,
+        m8.params().count(ParamKind::Trainable).1,
+    );
+    assert_eq!(t8 - t1, 27 * 7 + 7 + 2 * 7 + 7 * 16 * 49 + 7 * 16 * 9);
+    // A forward pass takes the 27-channel segmentation as before.
+    let occ = Tensor::new(&[1, 3, 16, 16], vec![0.5; 768]).unwrap();
+    let segm = Tensor::new(&[1, 27, 16, 16], vec![1.0 / 27.0; 27 * 256]).unwrap();
+    let p = m8.predict_probs(&[occ, segm]).unwrap();
+    assert_eq!(p[1].shape(), &[1, 27, 16, 16]);
+    let e = Model::new(
+        ModelConfig {
+            arch: hier(0),
+            width: 0.25,
+        },
+        1,
+        cpu(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("segm_channels"), "{e}");
 }
 
 #[test]
@@ -279,6 +337,7 @@ fn train_step_updates_parameters_and_buffers_predict_changes_nothing() {
         arch: Architecture::Hierarchical {
             n_occ: 3,
             n_sem: 27,
+            segm_channels: 1,
         },
         width: 0.0625,
     };

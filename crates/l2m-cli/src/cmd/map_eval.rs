@@ -1253,6 +1253,7 @@ mod tests {
             kind: kind.into(),
             preset: Preset::Small,
             width: 0.125,
+            segm_channels: 1,
             members: files.len(),
             files,
             training: Vec::new(),

@@ -94,6 +94,11 @@ pub struct Common {
     /// frequency of the ground-truth crop labels, clipped to [0.25, 4]).
     #[arg(long)]
     balanced_semantic_loss: bool,
+    /// Members: channels the 1 x 1 squeeze of the projected segmentation
+    /// gives the semantic stage (default: the preset's; 1 is the published
+    /// model, 27 the paper's description).
+    #[arg(long)]
+    segm_channels: Option<usize>,
 }
 
 impl Common {
@@ -113,6 +118,10 @@ impl Common {
             o.frame_stride = k;
         }
         o.balanced_semantic_loss = self.balanced_semantic_loss && kind != ModelKind::Segmenter;
+        if let Some(k) = self.segm_channels {
+            anyhow::ensure!(k >= 1, "--segm-channels {k}: expected at least 1");
+            o.preset.segm_channels = k;
+        }
         Ok((preset, o))
     }
     fn backend(&self) -> anyhow::Result<std::sync::Arc<dyn l2m_nn::Backend>> {
@@ -299,7 +308,13 @@ impl Args {
             );
             Ok(())
         })?;
-        match write_ensemble_manifest(&c.out, preset, probe.preset.width, n) {
+        match write_ensemble_manifest(
+            &c.out,
+            preset,
+            probe.preset.width,
+            probe.preset.segm_channels,
+            n,
+        ) {
             Ok(_) => eprintln!("wrote {}", c.out.join("ensemble.json").display()),
             Err(e) => eprintln!("ensemble manifest not written yet: {e}"),
         }
@@ -459,7 +474,13 @@ impl FinetuneArgs {
             );
             Ok(())
         })?;
-        match write_ensemble_manifest(&self.out, preset, offline.manifest.width, n) {
+        match write_ensemble_manifest(
+            &self.out,
+            preset,
+            offline.manifest.width,
+            offline.manifest.segm_channels,
+            n,
+        ) {
             Ok(_) => eprintln!("wrote {}", self.out.join("ensemble.json").display()),
             Err(e) => eprintln!("ensemble manifest not written yet: {e}"),
         }
