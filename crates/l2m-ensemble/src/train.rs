@@ -109,6 +109,10 @@ pub struct TrainOptions {
     /// unweighted. Off in both presets (the paper's loss is unweighted, and
     /// the bundled small members were trained without it).
     pub balanced_semantic_loss: bool,
+    /// The lower clip of those semantic-head weights (the upper is 4; the
+    /// segmenter's weights keep `[0.25, 4]`). Lower values let the rare
+    /// object classes outweigh floor and void more.
+    pub semantic_weight_floor: f32,
     /// Use at most this many training sequences (file order); `None`: all.
     pub max_sequences: Option<usize>,
     /// Checkpoint interval in steps (also one at the end).
@@ -160,6 +164,7 @@ impl TrainOptions {
             },
             select_best: kind == ModelKind::Segmenter && p.segmenter_select_best,
             balanced_semantic_loss: false,
+            semantic_weight_floor: DEFAULT_WEIGHT_FLOOR,
             max_sequences: p.max_sequences,
             checkpoint_every: p.checkpoint_every,
             stop_after_steps: None,
@@ -260,7 +265,17 @@ pub struct CheckpointState {
     /// Whether the semantic head's loss is class-weighted (absent: false).
     #[serde(default)]
     pub balanced_semantic_loss: bool,
+    /// [`TrainOptions::semantic_weight_floor`] (0.25 when absent).
+    #[serde(default = "default_weight_floor")]
+    pub semantic_weight_floor: f32,
 }
+
+fn default_weight_floor() -> f32 {
+    DEFAULT_WEIGHT_FLOOR
+}
+
+/// The default lower clip of the balanced class weights.
+pub const DEFAULT_WEIGHT_FLOOR: f32 = 0.25;
 
 fn unit_stride() -> usize {
     1
@@ -680,6 +695,7 @@ pub fn balanced_class_weights(reader: &mut DatasetReader, n_seq: usize) -> Resul
 pub fn balanced_semantic_crop_weights(
     reader: &mut DatasetReader,
     n_seq: usize,
+    floor: f32,
 ) -> Result<Vec<f32>> {
     let mut counts = vec![0u64; SEM_CLASSES];
     for pos in 0..n_seq {
@@ -691,11 +707,16 @@ pub fn balanced_semantic_crop_weights(
             }
         }
     }
-    Ok(weights_from_counts(&counts))
+    Ok(weights_from_counts_clipped(&counts, floor, 4.0))
 }
 
 /// The weights of [`balanced_class_weights`] from per-class pixel counts.
 pub fn weights_from_counts(counts: &[u64]) -> Vec<f32> {
+    weights_from_counts_clipped(counts, DEFAULT_WEIGHT_FLOOR, 4.0)
+}
+
+/// `sqrt(f_median / f_c)` clipped to `[lo, hi]` (classes with no pixel: 1).
+pub fn weights_from_counts_clipped(counts: &[u64], lo: f32, hi: f32) -> Vec<f32> {
     let total: u64 = counts.iter().sum();
     let mut present: Vec<f64> = counts
         .iter()
@@ -713,7 +734,7 @@ pub fn weights_from_counts(counts: &[u64]) -> Vec<f32> {
             if c == 0 {
                 1.0
             } else {
-                ((median / (c as f64 / total as f64)).sqrt()).clamp(0.25, 4.0) as f32
+                ((median / (c as f64 / total as f64)).sqrt()).clamp(lo as f64, hi as f64) as f32
             }
         })
         .collect()
@@ -808,6 +829,7 @@ pub fn train_model(
         frame_stride: stride,
         best_val: None,
         balanced_semantic_loss: opts.balanced_semantic_loss,
+        semantic_weight_floor: opts.semantic_weight_floor,
     };
     let (mut opt, mut state) = if opts.resume && ckpt.is_file() {
         let (o, s) = load_checkpoint(&ckpt, &mut model, opts.preset.adam)?;
@@ -847,6 +869,13 @@ pub fn train_model(
                 "balanced semantic loss",
                 s.balanced_semantic_loss.to_string(),
                 opts.balanced_semantic_loss.to_string(),
+            ));
+        }
+        if opts.balanced_semantic_loss && s.semantic_weight_floor != opts.semantic_weight_floor {
+            return Err(mismatch(
+                "semantic weight floor",
+                s.semantic_weight_floor.to_string(),
+                opts.semantic_weight_floor.to_string(),
             ));
         }
         if s.frame_stride != stride {
@@ -912,7 +941,11 @@ pub fn train_model(
         ModelKind::Member(_) if opts.balanced_semantic_loss => vec![
             CeOptions::default(),
             CeOptions {
-                class_weights: Some(balanced_semantic_crop_weights(&mut reader, n_seq)?),
+                class_weights: Some(balanced_semantic_crop_weights(
+                    &mut reader,
+                    n_seq,
+                    opts.semantic_weight_floor,
+                )?),
                 ..CeOptions::default()
             },
         ],

@@ -580,8 +580,22 @@ fn balanced_semantic_loss_changes_training_and_is_checked_on_resume() {
             }
         }
     }
-    let w = l2m_ensemble::train::balanced_semantic_crop_weights(&mut reader, 4).unwrap();
+    let w = l2m_ensemble::train::balanced_semantic_crop_weights(&mut reader, 4, 0.25).unwrap();
     assert_eq!(w, l2m_ensemble::train::weights_from_counts(&counts));
+    let w = l2m_ensemble::train::balanced_semantic_crop_weights(&mut reader, 4, 0.05).unwrap();
+    assert_eq!(
+        w,
+        l2m_ensemble::train::weights_from_counts_clipped(&counts, 0.05, 4.0)
+    );
+    // By hand: frequencies 0.6, 0.2, 0.1, 0.05, 0.05 (median 0.1), so
+    // sqrt(0.1 / f) = 0.408, 0.707, 1, 1.414, 1.414; absent classes 1.
+    let hand = l2m_ensemble::train::weights_from_counts_clipped(&[60, 20, 10, 5, 5, 0], 0.5, 1.2);
+    let want = [0.5, 0.5f32.sqrt(), 1.0, 1.2, 1.2, 1.0];
+    for (h, w) in hand.iter().zip(want) {
+        assert!((h - w).abs() < 1e-6, "{hand:?}");
+    }
+    let hand = l2m_ensemble::train::weights_from_counts_clipped(&[60, 20, 10, 5, 5, 0], 0.1, 4.0);
+    assert!((hand[0] - (0.1f32 / 0.6).sqrt()).abs() < 1e-6, "{hand:?}");
     let kind = ModelKind::Member(1);
     let plain = tiny_opts(kind, 1);
     let mut balanced = plain.clone();
@@ -593,8 +607,14 @@ fn balanced_semantic_loss_changes_training_and_is_checked_on_resume() {
     let mut wrong = plain.clone();
     wrong.resume = true;
     wrong.epochs = 2;
-    let err = train_model(kind, &data, None, &b, &wrong, cpu).unwrap_err();
+    let err = train_model(kind, &data, None, &b, &wrong, cpu.clone()).unwrap_err();
     assert!(err.to_string().contains("balanced semantic loss"), "{err}");
+    let mut floor = balanced.clone();
+    floor.resume = true;
+    floor.epochs = 2;
+    floor.semantic_weight_floor = 0.05;
+    let err = train_model(kind, &data, None, &b, &floor, cpu).unwrap_err();
+    assert!(err.to_string().contains("semantic weight floor"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
