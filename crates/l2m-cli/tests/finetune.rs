@@ -10,7 +10,7 @@ use std::process::Command;
 use l2m_core::Rng;
 use l2m_core::geometry::Pose2;
 use l2m_core::image::Image;
-use l2m_ensemble::models::{ENSEMBLE_MANIFEST, member_file, predictor_config};
+use l2m_ensemble::models::{ENSEMBLE_MANIFEST, member_file, predictor_config_with};
 use l2m_ensemble::{
     Manifest, ModelKind, Preset, TrainOptions, train_model, write_ensemble_manifest,
 };
@@ -92,7 +92,8 @@ fn offline(dir: &Path, data: &Path) {
         o.progress = false;
         train_model(kind, data, None, dir, &o, cpu.clone()).unwrap();
     }
-    write_ensemble_manifest(dir, Preset::Small, Preset::Small.config().width, 1, 2).unwrap();
+    let p = Preset::Small.config();
+    write_ensemble_manifest(dir, Preset::Small, p.width, p.segm_channels, 2).unwrap();
 }
 
 fn finetune(from: &Path, data: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
@@ -113,8 +114,9 @@ fn finetune(from: &Path, data: &Path, out: &Path, extra: &[&str]) -> std::proces
 /// Every parameter and buffer of a member file, as bits.
 fn bits(path: &Path) -> Vec<(String, Vec<u32>)> {
     let cpu = backend_for(Device::Cpu).unwrap();
-    let width = Preset::Small.config().width;
-    let m = Model::from_checkpoint(predictor_config(width), path, cpu).unwrap();
+    let p = Preset::Small.config();
+    let m =
+        Model::from_checkpoint(predictor_config_with(p.width, p.segm_channels), path, cpu).unwrap();
     m.params()
         .iter()
         .map(|(n, t, _)| {

@@ -72,6 +72,8 @@ impl Preset {
                 segmenter_frame_stride: 1,
                 segmenter_epochs: 10,
                 segmenter_select_best: false,
+                balanced_semantic_loss: false,
+                semantic_weight_floor: 0.25,
                 predictor_batch_sequences: 12,
                 epochs: 10,
                 checkpoint_every: 30_000,
@@ -85,15 +87,17 @@ impl Preset {
             Preset::Small => PresetConfig {
                 preset: self,
                 width: 0.125,
-                segm_channels: 1,
+                segm_channels: 27,
                 adam: AdamConfig { lr: 1e-3, ..adam },
                 members: 4,
                 segmenter_batch_sequences: 8,
                 segmenter_frame_stride: 5,
                 segmenter_epochs: 8,
                 segmenter_select_best: true,
+                balanced_semantic_loss: true,
+                semantic_weight_floor: 0.05,
                 predictor_batch_sequences: 2,
-                epochs: 2,
+                epochs: 6,
                 checkpoint_every: 50,
                 max_sequences: None,
                 finetune_lr: 2e-4,
@@ -147,6 +151,12 @@ pub struct PresetConfig {
     /// Keep the segmenter weights of the epoch with the lowest validation
     /// loss (when a validation set is given) instead of the last epoch's.
     pub segmenter_select_best: bool,
+    /// Members (and their fine-tuning): class-weight the semantic head's
+    /// cross-entropy (`TrainOptions::balanced_semantic_loss`); the paper's
+    /// loss is unweighted.
+    pub balanced_semantic_loss: bool,
+    /// The lower clip of those weights (`TrainOptions::semantic_weight_floor`).
+    pub semantic_weight_floor: f32,
     /// Map-predictor batch, in sequences (all T frames of each).
     pub predictor_batch_sequences: usize,
     /// Epochs per model.

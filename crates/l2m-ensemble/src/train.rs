@@ -106,8 +106,8 @@ pub struct TrainOptions {
     pub select_best: bool,
     /// Members: weight the semantic head's cross-entropy by class
     /// ([`balanced_semantic_crop_weights`]); the occupancy head stays
-    /// unweighted. Off in both presets (the paper's loss is unweighted, and
-    /// the bundled small members were trained without it).
+    /// unweighted. From the preset (`PresetConfig::balanced_semantic_loss`;
+    /// the paper's loss is unweighted).
     pub balanced_semantic_loss: bool,
     /// The lower clip of those semantic-head weights (the upper is 4; the
     /// segmenter's weights keep `[0.25, 4]`). Lower values let the rare
@@ -163,8 +163,9 @@ impl TrainOptions {
                 ModelKind::Member(_) => 1,
             },
             select_best: kind == ModelKind::Segmenter && p.segmenter_select_best,
-            balanced_semantic_loss: false,
-            semantic_weight_floor: DEFAULT_WEIGHT_FLOOR,
+            balanced_semantic_loss: matches!(kind, ModelKind::Member(_))
+                && p.balanced_semantic_loss,
+            semantic_weight_floor: p.semantic_weight_floor,
             max_sequences: p.max_sequences,
             checkpoint_every: p.checkpoint_every,
             stop_after_steps: None,

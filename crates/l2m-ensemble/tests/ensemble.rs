@@ -114,6 +114,8 @@ fn write_dataset(path: &Path, sequences: u64, seed: u64, with_segm: bool) {
 fn tiny_opts(kind: ModelKind, epochs: usize) -> TrainOptions {
     let mut o = TrainOptions::from_preset(Preset::Small, kind, 7);
     o.preset.width = 0.0625;
+    // The published one-channel squeeze (the wide one has its own test).
+    o.preset.segm_channels = 1;
     o.preset.adam.lr = 2e-3;
     o.epochs = epochs;
     o.batch_sequences = 2;
@@ -597,7 +599,8 @@ fn balanced_semantic_loss_changes_training_and_is_checked_on_resume() {
     let hand = l2m_ensemble::train::weights_from_counts_clipped(&[60, 20, 10, 5, 5, 0], 0.1, 4.0);
     assert!((hand[0] - (0.1f32 / 0.6).sqrt()).abs() < 1e-6, "{hand:?}");
     let kind = ModelKind::Member(1);
-    let plain = tiny_opts(kind, 1);
+    let mut plain = tiny_opts(kind, 1);
+    plain.balanced_semantic_loss = false;
     let mut balanced = plain.clone();
     balanced.balanced_semantic_loss = true;
     let (a, b) = (dir.join("a"), dir.join("b"));
@@ -612,7 +615,7 @@ fn balanced_semantic_loss_changes_training_and_is_checked_on_resume() {
     let mut floor = balanced.clone();
     floor.resume = true;
     floor.epochs = 2;
-    floor.semantic_weight_floor = 0.05;
+    floor.semantic_weight_floor = balanced.semantic_weight_floor * 2.0;
     let err = train_model(kind, &data, None, &b, &floor, cpu).unwrap_err();
     assert!(err.to_string().contains("semantic weight floor"), "{err}");
     std::fs::remove_dir_all(&dir).ok();

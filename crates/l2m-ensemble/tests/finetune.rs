@@ -103,6 +103,8 @@ fn write_dataset(path: &Path, sequences: u64, seed: u64, bias: usize, objective:
 fn tiny_offline_opts(kind: ModelKind) -> TrainOptions {
     let mut o = TrainOptions::from_preset(Preset::Small, kind, 3);
     o.preset.width = WIDTH;
+    // The published one-channel squeeze (the wide one has its own test).
+    o.preset.segm_channels = 1;
     o.preset.adam.lr = 2e-3;
     o.epochs = 1;
     o.batch_sequences = 2;
@@ -115,6 +117,8 @@ fn tiny_offline_opts(kind: ModelKind) -> TrainOptions {
 fn tiny_finetune_opts(k: usize, epochs: usize) -> TrainOptions {
     let mut o = TrainOptions::finetune_from_preset(Preset::Small, k, 11);
     o.preset.width = WIDTH;
+    // The published one-channel squeeze (the wide one has its own test).
+    o.preset.segm_channels = 1;
     o.epochs = epochs;
     o.checkpoint_every = 2;
     o.progress = false;

@@ -92,11 +92,12 @@ pub struct Common {
     frame_stride: Option<usize>,
     /// Weight the members' semantic loss by class (inverse square-root
     /// frequency of the ground-truth crop labels, clipped to [0.25, 4]).
+    /// (default: the preset's; `--balanced-semantic-loss` alone means true).
+    #[arg(long, num_args = 0..=1, default_missing_value = "true")]
+    balanced_semantic_loss: Option<bool>,
+    /// Lower clip of those weights (default: the preset's; the upper is 4).
     #[arg(long)]
-    balanced_semantic_loss: bool,
-    /// Lower clip of those weights (default 0.25; the upper is 4).
-    #[arg(long, default_value_t = l2m_ensemble::train::DEFAULT_WEIGHT_FLOOR)]
-    semantic_weight_floor: f32,
+    semantic_weight_floor: Option<f32>,
     /// Members: channels the 1 x 1 squeeze of the projected segmentation
     /// gives the semantic stage (default: the preset's; 1 is the published
     /// model, 27 the paper's description).
@@ -120,13 +121,16 @@ impl Common {
         if let Some(k) = self.frame_stride {
             o.frame_stride = k;
         }
-        o.balanced_semantic_loss = self.balanced_semantic_loss && kind != ModelKind::Segmenter;
-        anyhow::ensure!(
-            self.semantic_weight_floor > 0.0 && self.semantic_weight_floor <= 4.0,
-            "--semantic-weight-floor {}: expected a number in (0, 4]",
-            self.semantic_weight_floor
-        );
-        o.semantic_weight_floor = self.semantic_weight_floor;
+        if let Some(b) = self.balanced_semantic_loss {
+            o.balanced_semantic_loss = b && kind != ModelKind::Segmenter;
+        }
+        if let Some(f) = self.semantic_weight_floor {
+            anyhow::ensure!(
+                f > 0.0 && f <= 4.0,
+                "--semantic-weight-floor {f}: expected a number in (0, 4]"
+            );
+            o.semantic_weight_floor = f;
+        }
         if let Some(k) = self.segm_channels {
             anyhow::ensure!(k >= 1, "--segm-channels {k}: expected at least 1");
             o.preset.segm_channels = k;
