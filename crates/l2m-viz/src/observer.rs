@@ -1,0 +1,162 @@
+//! [`StepObserver`]: what an episode loop calls after each agent step to
+//! feed a rerun recording ([`EpisodeViz`]) and an episode recording
+//! ([`EpisodeRecorder`], one MCAP file per episode). The disabled observer
+//! holds no buffers and returns at the first branch, so an agent loop that
+//! always calls it pays nothing when nothing listens (measured by
+//! `cargo bench -p l2m-viz --bench observer`).
+
+use l2m_agent::{ArcOracle, SensorMapAgent};
+use l2m_core::{Action, Observation};
+use l2m_record::{Array, EpisodeRecorder, StepRecord};
+
+use crate::capture::{capture_maps, step_extra};
+use crate::error::Result;
+use crate::frame::{EpisodeHeader, GroundTruth, MapSet, VizStep, maps};
+use crate::recorder::EpisodeViz;
+
+/// Feeds the rerun visualiser and the episode recorder of one episode.
+#[derive(Default)]
+pub struct StepObserver {
+    viz: EpisodeViz,
+    mcap: Option<EpisodeRecorder>,
+    oracle: Option<ArcOracle>,
+    maps: MapSet,
+    gt_semantic: Option<Array<f32>>,
+    last_step: Option<u32>,
+    last_snapshot: Option<u32>,
+    error: Option<String>,
+}
+
+impl StepObserver {
+    /// Observes nothing.
+    pub fn disabled() -> Self {
+        Self::default()
+    }
+
+    /// Observes into `viz` (possibly disabled) and `mcap` (if any);
+    /// `oracle` gives the distance to the goal for the scalar series.
+    pub fn new(viz: EpisodeViz, mcap: Option<EpisodeRecorder>, oracle: Option<ArcOracle>) -> Self {
+        Self {
+            viz,
+            mcap,
+            oracle,
+            ..Self::default()
+        }
+    }
+
+    /// True if anything listens.
+    #[inline]
+    pub fn is_active(&self) -> bool {
+        self.viz.is_enabled() || self.mcap.is_some()
+    }
+
+    /// Starts the episode: the static entities of the visualiser; the
+    /// ground-truth top-down map, if given, goes into the recording's
+    /// step-0 snapshot.
+    pub fn begin(&mut self, header: &EpisodeHeader, gt: &GroundTruth) -> Result<()> {
+        if !self.is_active() {
+            return Ok(());
+        }
+        self.gt_semantic = gt.semantic.clone();
+        self.viz.begin(header, gt)
+    }
+
+    /// After `agent` chose `action` for `obs`. Errors are kept (the first
+    /// one, see [`take_error`](Self::take_error)) so the agent loop goes on.
+    #[inline]
+    pub fn after_act(&mut self, obs: &Observation, action: Action, agent: &SensorMapAgent<'_>) {
+        if !self.is_active() {
+            return;
+        }
+        if let Err(e) = self.observe(obs, action, agent) {
+            self.error.get_or_insert_with(|| e.to_string());
+        }
+    }
+
+    fn observe(
+        &mut self,
+        obs: &Observation,
+        action: Action,
+        agent: &SensorMapAgent<'_>,
+    ) -> Result<()> {
+        let Some(snap) = agent.snapshot() else {
+            return Ok(());
+        };
+        let step = snap.step as u32;
+        let distance = self
+            .oracle
+            .as_ref()
+            .and_then(|o| o.distance_to_goal(snap.pose.position()));
+        let extra = step_extra(&snap, distance);
+        let record = StepRecord {
+            step,
+            pose: snap.pose,
+            action: Some(action),
+            goal_cell: snap.goal.map(|(r, c)| [r, c]),
+            stop: action == Action::Stop || snap.stopped,
+            extra: serde_json::to_value(&extra).expect("step extras serialise"),
+        };
+        let due = self.mcap.as_ref().is_some_and(|m| m.snapshot_due(step));
+        if self.viz.is_enabled() || due {
+            capture_maps(&snap, &mut self.maps);
+        }
+        self.viz.log_step(&VizStep {
+            record: &record,
+            extra: &extra,
+            rgb: &obs.rgb,
+            depth: &obs.depth,
+            labels: obs.semantic.as_ref(),
+            maps: &self.maps,
+        })?;
+        if let Some(m) = self.mcap.as_mut() {
+            m.record_step(&record, &obs.rgb, &obs.depth, obs.semantic.as_ref())?;
+            self.last_step = Some(step);
+            if due {
+                self.record_maps(step)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn record_maps(&mut self, step: u32) -> Result<()> {
+        let Some(m) = self.mcap.as_mut() else {
+            return Ok(());
+        };
+        let mut list: Vec<(&str, &Array<f32>)> =
+            self.maps.iter().map(|(k, v)| (k.as_str(), v)).collect();
+        if self.last_snapshot.is_none()
+            && let Some(gt) = &self.gt_semantic
+        {
+            list.push((maps::GT_SEMANTIC, gt));
+        }
+        m.record_maps(step, &list)?;
+        self.last_snapshot = Some(step);
+        Ok(())
+    }
+
+    /// Adds a map snapshot at the last recorded step if it has none (the
+    /// final state of the maps); call it once the episode is over, before
+    /// [`take_recording`](Self::take_recording).
+    pub fn finish_maps(&mut self, agent: &SensorMapAgent<'_>) {
+        let Some(step) = self.last_step else { return };
+        if self.last_snapshot == Some(step) || self.mcap.is_none() {
+            return;
+        }
+        let Some(snap) = agent.snapshot() else { return };
+        capture_maps(&snap, &mut self.maps);
+        if let Err(e) = self.record_maps(step) {
+            self.error.get_or_insert_with(|| e.to_string());
+        }
+    }
+
+    /// The episode recorder, to [`finish`](EpisodeRecorder::finish) with
+    /// the episode record once the runner has scored the episode.
+    pub fn take_recording(&mut self) -> Option<EpisodeRecorder> {
+        self.mcap.take()
+    }
+
+    /// The first error met while observing, if any.
+    pub fn take_error(&mut self) -> Option<String> {
+        self.error.take()
+    }
+}
