@@ -26,6 +26,8 @@ Project commands (run by the release build of `l2m`, see `cargo xtask <command> 
   scenes      generate a scene set (train | val)
   episodes    generate ObjectNav episodes for a split
   render      render observations and a top-down map for an episode
+  replay      an episode recording (eval --record) to a rerun recording
+              (replay FILE.mcap --rrd OUT.rrd) or figure strips (--png DIR)
   (and every other `l2m` subcommand)
 ";
 
@@ -165,13 +167,22 @@ fn python_mcap_present() -> bool {
         .unwrap_or(false)
 }
 
-/// Installs the reference Python `mcap` reader (PyPI) that the format tests
-/// open our files with.
-fn ensure_python_packages() -> Result<(), String> {
-    if python_mcap_present() {
-        return Ok(());
-    }
-    eprintln!("xtask: installing the Python `mcap` reader (python3 -m pip install mcap)");
+/// The Python rerun SDK of the version `l2m-viz` depends on (`re_sdk` 0.36):
+/// the `.rrd` reader of the visualisation tests.
+const PYTHON_RERUN: &str = "rerun-sdk==0.36.3";
+
+/// True if `python3` imports `rerun` of the version in [`PYTHON_RERUN`].
+fn python_rerun_present() -> bool {
+    let want = PYTHON_RERUN.rsplit("==").next().unwrap_or_default();
+    Command::new("python3")
+        .args(["-c", "import rerun; print(rerun.__version__)"])
+        .output()
+        .map(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == want)
+        .unwrap_or(false)
+}
+
+fn pip_install(what: &str, why: &str) {
+    eprintln!("xtask: installing {why} (python3 -m pip install {what})");
     let mut c = Command::new("python3");
     c.args([
         "-m",
@@ -179,10 +190,21 @@ fn ensure_python_packages() -> Result<(), String> {
         "install",
         "--quiet",
         "--disable-pip-version-check",
-        "mcap",
+        what,
     ]);
     if let Err(e) = run(c) {
-        eprintln!("xtask: could not install the Python mcap reader: {e}");
+        eprintln!("xtask: could not install {why}: {e}");
+    }
+}
+
+/// Installs the reference Python readers (PyPI) that the format tests open
+/// our files with: `mcap`, and the rerun SDK of our rerun version.
+fn ensure_python_packages() -> Result<(), String> {
+    if !python_mcap_present() {
+        pip_install("mcap", "the Python `mcap` reader");
+    }
+    if !python_rerun_present() {
+        pip_install(PYTHON_RERUN, "the Python rerun SDK (the .rrd reader)");
     }
     Ok(())
 }
@@ -210,6 +232,10 @@ fn test(rest: &[String]) -> Result<(), String> {
     if python_mcap_present() {
         // The reader is installed, so the cross-reader tests must run.
         c.env("L2M_REQUIRE_PYTHON_MCAP", "1");
+    }
+    if python_rerun_present() {
+        // Likewise for the rerun SDK that reads our .rrd files.
+        c.env("L2M_REQUIRE_PYTHON_RERUN", "1");
     }
     run(c)
 }

@@ -69,7 +69,7 @@ fn heavy_dependencies_stay_in_their_crates() {
                 "{name} must not depend on wgpu (only l2m-nn does)"
             );
         }
-        for heavy in ["rerun", "re_sdk"] {
+        for heavy in ["rerun", "re_sdk", "re_sdk_types"] {
             if deps.iter().any(|d| d == heavy) {
                 assert_eq!(
                     name, "l2m-viz",

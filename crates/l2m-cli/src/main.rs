@@ -53,6 +53,8 @@ enum Command {
     SegEval(cmd::seg_eval::Args),
     /// Regenerate the paper's result tables on our benchmark (docs/results.md).
     Tables(cmd::tables::Args),
+    /// Turn an episode recording (eval --record) into a rerun recording or PNG strips.
+    Replay(cmd::viz::ReplayArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -73,5 +75,6 @@ fn main() -> anyhow::Result<()> {
         Command::Pipeline(a) => a.run(),
         Command::Tables(a) => a.run(),
         Command::SegEval(a) => a.run(),
+        Command::Replay(a) => a.run(),
     }
 }

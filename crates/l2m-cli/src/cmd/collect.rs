@@ -9,6 +9,7 @@ use l2m_collect::{CollectConfig, ImageMode, RunOptions, TrajectorySource, collec
 use l2m_record::Shard;
 use l2m_world::sets::Split;
 
+use crate::cmd::viz::VizArgs;
 use crate::data;
 
 /// Where the trajectories come from.
@@ -92,6 +93,10 @@ pub struct Args {
     /// any order) into `--out`, giving the file of the unsharded run.
     #[arg(long, num_args = 1.., requires = "out")]
     merge: Vec<PathBuf>,
+    /// Rerun output: the collected sequences are logged from the written
+    /// file once collection is done (under `sequence/<id>/`).
+    #[command(flatten)]
+    viz: VizArgs,
 }
 
 fn fmt_duration(d: Duration) -> String {
@@ -189,6 +194,13 @@ impl Args {
             self.shard,
             out.display()
         );
+        // Fail on a bad --rrd / --connect before the collection runs.
+        let viz = self.viz.recorder(&format!(
+            "l2m-collect-{}",
+            out.file_stem()
+                .map(|n| n.to_string_lossy().to_string())
+                .unwrap_or_default()
+        ))?;
         let mut last = Instant::now() - Duration::from_secs(10);
         let summary = collect(&scenes, episodes.as_ref(), &cfg, &opts, &out, &mut |p| {
             if p.done == p.total || last.elapsed() >= Duration::from_secs(1) {
@@ -227,6 +239,12 @@ impl Args {
             summary.replay_collisions,
             fmt_duration(t0.elapsed())
         );
+        if viz.is_enabled() {
+            let frames = l2m_viz::dataset::log_dataset(&out, &viz, &cfg.render_camera())
+                .with_context(|| format!("logging {} to rerun", out.display()))?;
+            viz.flush()?;
+            eprintln!("[viz] logged {frames} frames of {}", out.display());
+        }
         Ok(())
     }
 }

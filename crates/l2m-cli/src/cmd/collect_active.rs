@@ -22,10 +22,12 @@ use l2m_core::{Environment, GoalCategory, Pose2, Rng, wrap_angle};
 use l2m_projection::occupancy_crop;
 use l2m_record::{DatasetMeta, DatasetWriter, FrameSample, Shard};
 use l2m_runner::Agent;
+use l2m_viz::{EpisodeHeader, GroundTruth, Recorder, StepObserver};
 use l2m_world::env::SimEnv;
 use l2m_world::sets::Split;
 
 use crate::cmd::eval::{ModelArgs, load_source};
+use crate::cmd::viz::{VizArgs, gt_semantic_in_map};
 use crate::data;
 
 /// Collect active-training sequences with the offline ensemble.
@@ -67,6 +69,8 @@ pub struct Args {
     /// Preset name recorded in the file.
     #[arg(long, default_value = "small")]
     preset: String,
+    #[command(flatten)]
+    viz: VizArgs,
 }
 
 /// One planned sequence: a scene and a start pose.
@@ -196,6 +200,12 @@ impl Args {
             plan.len(),
             self.shard
         );
+        let viz = self.viz.recorder(&format!(
+            "l2m-collect-active-{}",
+            out.file_stem()
+                .map(|n| n.to_string_lossy().to_string())
+                .unwrap_or_default()
+        ))?;
         let mut writer = DatasetWriter::create(&out, meta)?;
         let mut source = Some(load_source(&models)?);
         let agent_cfg = MapAgentConfig {
@@ -223,8 +233,10 @@ impl Args {
                 env = Some((start.scene, e));
             }
             let e = &mut env.as_mut().expect("set above").1;
-            let frames = active_sequence(e, &mut agent, sd, &cfg, &grid, *id, start, self.seed)
-                .with_context(|| format!("active sequence {id} in {}", sd.scene.name))?;
+            let frames = active_sequence(
+                e, &mut agent, sd, &cfg, &grid, *id, start, self.seed, &viz,
+            )
+            .with_context(|| format!("active sequence {id} in {}", sd.scene.name))?;
             writer.write_sequence(&frames)?;
             let done = n + 1;
             if done % 10 == 0 || done == mine.len() {
@@ -237,6 +249,7 @@ impl Args {
             }
         }
         let info = writer.finish()?;
+        viz.flush()?;
         eprintln!(
             "[collect-active] wrote {} ({} sequences) in {:.1} s",
             out.display(),
@@ -258,13 +271,46 @@ fn active_sequence(
     id: u64,
     start: &Start,
     seed: u64,
+    viz: &Recorder,
 ) -> Result<Vec<FrameSample>> {
     let camera = cfg.render_camera();
     let mut obs = env.reset(start.pose)?;
     agent.reset(&obs, start.category, Rng::derive(seed, id).next_u64());
+    let mut observer = StepObserver::disabled();
+    if viz.is_enabled() {
+        let seq = format!("seq_{id}");
+        let map = agent.map().context("the agent has no map after reset")?;
+        let header = EpisodeHeader {
+            episode_id: seq.clone(),
+            scene: sd.scene.name.clone(),
+            target: start.category.semantic().name().to_string(),
+            target_index: start.category.semantic().index(),
+            camera,
+            start: obs.pose,
+            map_size: map.size(),
+            map_cell: map.config().cell,
+            method: "collect-active".into(),
+            gt_view_points: Vec::new(),
+        };
+        let gt = GroundTruth {
+            semantic: viz.options().ground_truth.then(|| {
+                gt_semantic_in_map(
+                    &l2m_world::topdown::topdown_maps(&sd.scene, &Default::default()),
+                    map.frame(),
+                )
+            }),
+            view_points: Vec::new(),
+        };
+        observer = StepObserver::new(viz.episode(&seq), None, None);
+        observer.begin(&header, &gt)?;
+    }
     let mut frames = Vec::with_capacity(cfg.steps_per_sequence);
     for step in 0..cfg.steps_per_sequence {
         let action = agent.act(&obs);
+        observer.after_act(&obs, action, agent);
+        if let Some(e) = observer.take_error() {
+            bail!("visualising step {step}: {e}");
+        }
         let stats = agent.stats();
         if let Some(e) = stats.first_error {
             bail!("agent step {step}: {e}");

@@ -28,6 +28,7 @@ use l2m_world::episodes::{EpisodeSet, EpisodeTask};
 use l2m_world::nav::{NAV_CELL, NavGrid, SceneOracle};
 use l2m_world::sets::{Split, generate_scene, parse_scene_name};
 
+use crate::cmd::viz::{EpisodeHooks, VizArgs};
 use crate::data;
 
 /// The goal policy.
@@ -201,6 +202,18 @@ pub struct Args {
     /// Actions per episode, STOP included.
     #[arg(long, default_value_t = 500)]
     max_steps: usize,
+    #[command(flatten)]
+    viz: VizArgs,
+    /// Write one episode recording per episode into DIR
+    /// (`<index:04>_<episode id>.mcap`, profile `l2m.episode`): observations,
+    /// actions, poses, goals, stop decisions, map snapshots and the episode
+    /// record (docs/formats.md).
+    #[arg(long, value_name = "DIR")]
+    record: Option<PathBuf>,
+    /// Map snapshots in the recordings every N steps from step 0, and at the
+    /// final step (0: only the final step).
+    #[arg(long, default_value_t = 10)]
+    snapshot_interval: u32,
 }
 
 /// A scene with its navigable grid (built once, cloned per episode).
@@ -380,6 +393,18 @@ pub fn run_tasks(
     plan: &EvalPlan,
     progress: impl Fn(usize, usize, &Result<EpisodeRecord, RunError>) + Sync,
 ) -> Vec<Result<EpisodeRecord, RunError>> {
+    run_tasks_with(tasks, scenes, plan, &EpisodeHooks::none(), progress)
+}
+
+/// [`run_tasks`] with the episodes' steps going to `hooks` (rerun
+/// recording, episode recordings).
+pub fn run_tasks_with(
+    tasks: &[EpisodeTask],
+    scenes: &BTreeMap<String, SceneData>,
+    plan: &EvalPlan,
+    hooks: &EpisodeHooks,
+    progress: impl Fn(usize, usize, &Result<EpisodeRecord, RunError>) + Sync,
+) -> Vec<Result<EpisodeRecord, RunError>> {
     let body = AgentConfig::default();
     let camera: CameraIntrinsics = body.camera();
     let specs: Vec<EpisodeSpec> = tasks
@@ -393,15 +418,18 @@ pub fn run_tasks(
             geodesic_distance: t.geodesic_distance,
         })
         .collect();
-    let by_id: HashMap<&str, &EpisodeTask> =
-        tasks.iter().map(|t| (t.episode_id.as_str(), t)).collect();
+    let by_id: HashMap<&str, (usize, &EpisodeTask)> = tasks
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (t.episode_id.as_str(), (i, t)))
+        .collect();
     let render_threads = if plan.threads > 1 { 1 } else { 0 };
     let build = |spec: &EpisodeSpec| -> Result<EpisodeParts<'static>, RunError> {
         let setup = |message: String| RunError::Setup {
             id: spec.id.clone(),
             message,
         };
-        let task = by_id
+        let &(index, task) = by_id
             .get(spec.id.as_str())
             .ok_or_else(|| setup("no such task".into()))?;
         let sd = scenes
@@ -424,13 +452,29 @@ pub fn run_tasks(
         };
         let agent = SensorMapAgent::with_source(plan.agent.clone(), camera, agent_oracle, source)
             .map_err(|e| setup(e.to_string()))?;
+        let agent: Box<dyn l2m_runner::Agent> = if hooks.is_active() {
+            Box::new(hooks.wrap(
+                index,
+                &task.episode_id,
+                &sd.scene,
+                &task.view_points,
+                oracle.clone(),
+                agent,
+                camera,
+            ))
+        } else {
+            Box::new(agent)
+        };
         Ok(EpisodeParts {
             env: Box::new(env),
             oracle: Box::new(SharedOracle(oracle)),
-            agent: Box::new(agent),
+            agent,
         })
     };
-    run_episodes(&specs, &plan.run, plan.threads, build, progress)
+    run_episodes(&specs, &plan.run, plan.threads, build, |done, total, r| {
+        hooks.finish(r);
+        progress(done, total, r);
+    })
 }
 
 /// Loads the segmenter and ensemble of `m` on the CPU backend.
@@ -562,10 +606,22 @@ impl Args {
             PathBuf::from(name)
         });
         std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+        let recording_id = format!(
+            "l2m-eval-{}",
+            out.file_name()
+                .map(|n| n.to_string_lossy().to_string())
+                .unwrap_or_default()
+        );
+        let hooks = EpisodeHooks::new(
+            self.viz.recorder(&recording_id)?,
+            self.record.clone(),
+            self.snapshot_interval,
+            method.clone(),
+        )?;
 
         let t_run = Instant::now();
         let successes = AtomicUsize::new(0);
-        let results = run_tasks(&tasks, &scenes, &plan, |done, total, r| {
+        let results = run_tasks_with(&tasks, &scenes, &plan, &hooks, |done, total, r| {
             if matches!(r, Ok(rec) if rec.success) {
                 successes.fetch_add(1, Ordering::Relaxed);
             }
@@ -602,6 +658,15 @@ impl Args {
         std::fs::write(&md_path, &md).with_context(|| format!("writing {}", md_path.display()))?;
         println!("{md}");
         eprintln!("[eval] wrote {} and {}", jsonl.display(), md_path.display());
+        let recorded = hooks.close()?;
+        if let Some(dir) = &self.record {
+            eprintln!(
+                "[eval] wrote {} episode recordings into {} (map snapshots every {} steps)",
+                recorded.len(),
+                dir.display(),
+                self.snapshot_interval
+            );
+        }
         if !failures.is_empty() {
             for f in &failures {
                 eprintln!("[eval] failed: {f}");

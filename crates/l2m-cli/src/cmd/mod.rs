@@ -14,3 +14,4 @@ pub mod scenes;
 pub mod seg_eval;
 pub mod tables;
 pub mod train;
+pub mod viz;
