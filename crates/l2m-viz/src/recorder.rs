@@ -135,7 +135,7 @@ pub struct MemoryLog {
 /// What a recording holds at one entity path.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct EntityInfo {
-    /// `Archetype:component` identifiers logged there.
+    /// Component identifiers logged there (`Image:buffer`, ...).
     pub components: BTreeSet<String>,
     /// The `step` values it was logged at.
     pub steps: BTreeSet<i64>,
@@ -164,12 +164,7 @@ impl MemoryLog {
             })?;
             let e = out.entry(chunk.entity_path().to_string()).or_default();
             for d in chunk.component_descriptors() {
-                let arch = d.archetype.map(|a| a.short_name().to_string());
-                e.components.insert(format!(
-                    "{}:{}",
-                    arch.unwrap_or_default(),
-                    d.component.as_str()
-                ));
+                e.components.insert(d.component.to_string());
             }
             if chunk.is_static() {
                 e.is_static = true;

@@ -113,6 +113,7 @@ fn fmt_duration(d: Duration) -> String {
 impl Args {
     pub fn run(self) -> Result<()> {
         let t0 = Instant::now();
+        self.viz.check()?;
         if !self.merge.is_empty() {
             let out = self.out.as_ref().expect("clap requires --out with --merge");
             let info = l2m_record::merge_shards(&self.merge, out).with_context(|| {

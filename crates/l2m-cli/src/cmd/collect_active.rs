@@ -84,6 +84,7 @@ struct Start {
 impl Args {
     pub fn run(self) -> Result<()> {
         let t0 = Instant::now();
+        self.viz.check()?;
         if self.steps == 0 {
             bail!("--steps must be at least 1");
         }

@@ -519,6 +519,7 @@ fn fmt_duration(s: f64) -> String {
 impl Args {
     pub fn run(self) -> Result<()> {
         let t0 = Instant::now();
+        self.viz.check()?;
         let threads = resolve_threads(self.threads);
         let (tasks, total) = load_tasks(self.episodes.as_deref(), self.limit)?;
         let body = AgentConfig::default();

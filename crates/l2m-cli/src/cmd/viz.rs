@@ -45,6 +45,14 @@ pub struct VizArgs {
 }
 
 impl VizArgs {
+    /// Refuses contradictory options before any work is done.
+    pub fn check(&self) -> Result<()> {
+        if self.rrd.is_some() && self.connect.is_some() {
+            bail!("give --rrd FILE or --connect [ADDR], not both");
+        }
+        Ok(())
+    }
+
     /// The recorder these options ask for (disabled without --rrd and
     /// --connect); `id` names the recording.
     pub fn recorder(&self, id: &str) -> Result<Recorder> {
