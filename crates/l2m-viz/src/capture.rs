@@ -3,7 +3,7 @@
 //! listens (a rerun recording or an episode recording's snapshot).
 
 use l2m_agent::StepSnapshot;
-use l2m_core::NUM_SEMANTIC;
+use l2m_core::classes::NUM_SEMANTIC;
 use l2m_record::Array;
 
 use crate::frame::{MapSet, StepExtra, maps};

@@ -10,8 +10,10 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 use std::time::Duration;
 
-use l2m_core::classes::{OCCUPANCY_PALETTE, SEMANTIC_PALETTE, semantic_names};
-use l2m_core::{NUM_OCCUPANCY, NUM_SEMANTIC, OccupancyClass};
+use l2m_core::classes::{
+    NUM_OCCUPANCY, NUM_SEMANTIC, OCCUPANCY_PALETTE, SEMANTIC_PALETTE, semantic_names,
+};
+use l2m_core::{Action, OccupancyClass};
 use l2m_record::Array;
 use re_sdk::{RecordingStream, RecordingStreamBuilder};
 use re_sdk_types::archetypes::{
@@ -356,6 +358,16 @@ impl EpisodeInner {
     }
 }
 
+/// The reference name of an action (`MOVE_FORWARD`, ...).
+fn action_name(a: Action) -> &'static str {
+    match a {
+        Action::Stop => "STOP",
+        Action::MoveForward => "MOVE_FORWARD",
+        Action::TurnLeft => "TURN_LEFT",
+        Action::TurnRight => "TURN_RIGHT",
+    }
+}
+
 /// Map cell `[row, col]` to 2-D view coordinates (x = column, y = row, at
 /// the cell centre).
 fn cell_xy(c: [usize; 2]) -> [f32; 2] {
@@ -615,7 +627,7 @@ impl EpisodeViz {
                 .with_draw_order(25.0),
         )?;
         if let Some(a) = r.action {
-            i.log(paths::ACTION, &TextLog::new(a.name()))?;
+            i.log(paths::ACTION, &TextLog::new(action_name(a)))?;
         }
         if r.stop {
             i.log(

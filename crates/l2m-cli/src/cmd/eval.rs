@@ -440,8 +440,10 @@ pub fn run_tasks_with(
             task.view_points.clone(),
             &body,
         ));
-        let mut env =
-            SimEnv::new(sd.scene.clone(), camera, body).with_semantic(plan.models.is_none());
+        // The semantic sensor feeds the sensor maps, and the ground-truth
+        // image labels of the visualisation (learned agents ignore it).
+        let mut env = SimEnv::new(sd.scene.clone(), camera, body)
+            .with_semantic(plan.models.is_none() || hooks.ground_truth());
         env.set_render_threads(render_threads);
         let agent_oracle: Option<ArcOracle> = plan.gt_path.then(|| oracle.clone() as ArcOracle);
         let source: Box<dyn SemanticSource> = match &plan.models {
@@ -615,6 +617,7 @@ impl Args {
         );
         let hooks = EpisodeHooks::new(
             self.viz.recorder(&recording_id)?,
+            self.viz.ground_truth,
             self.record.clone(),
             self.snapshot_interval,
             method.clone(),

@@ -125,6 +125,7 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 /// recording and the per-episode MCAP recordings.
 pub struct EpisodeHooks {
     viz: Recorder,
+    ground_truth: bool,
     record_dir: Option<PathBuf>,
     snapshot_interval: u32,
     method: String,
@@ -136,6 +137,7 @@ impl EpisodeHooks {
     pub fn none() -> Self {
         Self {
             viz: Recorder::disabled(),
+            ground_truth: false,
             record_dir: None,
             snapshot_interval: 0,
             method: String::new(),
@@ -144,9 +146,11 @@ impl EpisodeHooks {
     }
 
     /// Hooks writing into `viz` and, with `record_dir`, one MCAP file per
-    /// episode with map snapshots every `snapshot_interval` steps.
+    /// episode with map snapshots every `snapshot_interval` steps; with
+    /// `ground_truth`, both carry the ground truth.
     pub fn new(
         viz: Recorder,
+        ground_truth: bool,
         record_dir: Option<PathBuf>,
         snapshot_interval: u32,
         method: String,
@@ -156,6 +160,7 @@ impl EpisodeHooks {
         }
         Ok(Self {
             viz,
+            ground_truth,
             record_dir,
             snapshot_interval,
             method,
@@ -166,6 +171,11 @@ impl EpisodeHooks {
     /// True if anything is recorded.
     pub fn is_active(&self) -> bool {
         self.viz.is_enabled() || self.record_dir.is_some()
+    }
+
+    /// True if ground truth is shown beside the predictions.
+    pub fn ground_truth(&self) -> bool {
+        self.ground_truth && self.is_active()
     }
 
     /// The MCAP file of episode `index` (`<index:04>_<id>.mcap`).
@@ -195,7 +205,7 @@ impl EpisodeHooks {
         agent: SensorMapAgent<'static>,
         camera: CameraIntrinsics,
     ) -> ObservedAgent {
-        let gt = self.viz.options().ground_truth;
+        let gt = self.ground_truth;
         ObservedAgent {
             inner: agent,
             observer: StepObserver::disabled(),
