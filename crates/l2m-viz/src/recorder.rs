@@ -171,7 +171,8 @@ impl MemoryLog {
             if chunk.is_static() {
                 e.is_static = true;
             }
-            if let Some(col) = chunk.timelines().get(&STEP_TIMELINE.into()) {
+            let step = re_sdk::TimelineName::from_static_str(STEP_TIMELINE);
+            if let Some(col) = chunk.timelines().get(&step) {
                 e.steps.extend(col.times_raw().iter().copied());
             }
         }

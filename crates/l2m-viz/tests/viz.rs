@@ -340,3 +340,65 @@ fn bad_recordings_are_refused_with_the_file_named() {
     assert!(e.contains("bare.mcap") && e.contains("snapshot"), "{e}");
     assert!(replay_to_rerun(&bare, &rec).is_ok());
 }
+
+#[test]
+fn collected_datasets_are_logged_per_sequence() {
+    use l2m_record::{DatasetMeta, DatasetWriter, FrameSample, Shard};
+    let dir = scratch("dataset");
+    let path = dir.join("data.mcap");
+    let meta = DatasetMeta {
+        preset: "test".into(),
+        seed: 1,
+        shard: Shard::FULL,
+        steps_per_sequence: 2,
+        params: serde_json::Value::Null,
+    };
+    let mut w = DatasetWriter::create(&path, meta).unwrap();
+    let g = 4;
+    let frame = |step: u32| FrameSample {
+        sequence_id: 5,
+        step,
+        scene_id: "train_000".into(),
+        pose: Pose2::new(step as f32, 0.0, 0.0),
+        rgb: Image::new(6, 6, 3, 50),
+        depth: Image::new(6, 6, 1, 2.0),
+        labels: Image::new(6, 6, 1, 3),
+        occ_single: Array::filled(vec![3, g, g], 0.3),
+        occ_accum: Array::filled(vec![3, g, g], 0.3),
+        gt_occ: Array::filled(vec![1, g, g], 2),
+        gt_sem: Array::filled(vec![1, g, g], 7),
+        segm_proj: None,
+    };
+    w.write_sequence(&[frame(0), frame(1)]).unwrap();
+    w.finish().unwrap();
+    let (rec, log) = Recorder::memory("data", VizOptions::default()).unwrap();
+    let n = l2m_viz::dataset::log_dataset(&path, &rec, &CameraIntrinsics::default()).unwrap();
+    assert_eq!(n, 2);
+    let ents = log.entities().unwrap();
+    for rel in [
+        "camera/rgb",
+        "camera/depth",
+        "camera/labels",
+        "ego/occupancy_input",
+        "ego/gt_occupancy",
+        "ego/gt_semantic",
+    ] {
+        let e = &ents[&format!("/sequence/5/{rel}")];
+        assert_eq!(e.steps, BTreeSet::from([0, 1]), "{rel}");
+    }
+    assert!(
+        ents["/sequence/5/camera"]
+            .components
+            .contains("Pinhole:image_from_camera")
+    );
+    // Disabled: nothing read, nothing logged.
+    assert_eq!(
+        l2m_viz::dataset::log_dataset(
+            &dir.join("missing.mcap"),
+            &Recorder::disabled(),
+            &CameraIntrinsics::default()
+        )
+        .unwrap(),
+        0
+    );
+}
