@@ -40,7 +40,10 @@ fn s(p: &Path) -> &str {
 /// `Ok` if `python3` imports `module` (at `version`, if given).
 fn python_has(module: &str, version: Option<&str>) -> Result<(), String> {
     let o = Command::new("python3")
-        .args(["-c", &format!("import {module}; print({module}.__version__)")])
+        .args([
+            "-c",
+            &format!("import {module}; print({module}.__version__)"),
+        ])
         .output()
         .map_err(|e| format!("cannot run python3: {e}"))?;
     let v = String::from_utf8_lossy(&o.stdout).trim().to_string();
@@ -64,7 +67,11 @@ fn python_check(module: &str, version: Option<&str>, env: &str) -> bool {
 }
 
 fn python_json(script: &Path, file: &Path) -> serde_json::Value {
-    let o = Command::new("python3").arg(script).arg(file).output().unwrap();
+    let o = Command::new("python3")
+        .arg(script)
+        .arg(file)
+        .output()
+        .unwrap();
     assert!(
         o.status.success(),
         "{} failed on {}: {}",
@@ -122,7 +129,10 @@ fn eval_records_and_replays_an_episode() {
     assert_eq!(files.len(), 1, "{files:?}");
     let mcap = files[0].clone();
     let name = mcap.file_name().unwrap().to_str().unwrap().to_string();
-    assert!(name.starts_with("0000_") && name.ends_with(".mcap"), "{name}");
+    assert!(
+        name.starts_with("0000_") && name.ends_with(".mcap"),
+        "{name}"
+    );
     let reader = EpisodeReader::open(&mcap).unwrap();
     let info = reader.info();
     assert_eq!(info.meta.snapshot_interval, 3);
@@ -214,7 +224,10 @@ fn replay_refuses_bad_input_with_the_file_named() {
     let o = l2m(&["replay", s(&missing), "--rrd", s(&dir.join("x.rrd"))]);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("nope.mcap") && err.contains("eval --record"), "{err}");
+    assert!(
+        err.contains("nope.mcap") && err.contains("eval --record"),
+        "{err}"
+    );
 
     let junk = dir.join("junk.mcap");
     std::fs::write(&junk, b"not an mcap file").unwrap();

@@ -10,8 +10,7 @@ use std::path::Path;
 use l2m_core::CameraIntrinsics;
 use l2m_record::{Array, DatasetReader};
 use re_sdk_types::archetypes::{
-    AnnotationContext, DepthImage, Image, Pinhole, SegmentationImage, Transform3D,
-    ViewCoordinates,
+    AnnotationContext, DepthImage, Image, Pinhole, SegmentationImage, Transform3D, ViewCoordinates,
 };
 use re_sdk_types::components::ImageFormat;
 use re_sdk_types::datatypes::{ChannelDatatype, ClassDescriptionMapElem, Rgba32};

@@ -149,21 +149,20 @@ impl MemoryLog {
     /// Flushes the recording and summarises every message received so far,
     /// by entity path (`/episode/val_0/camera/rgb`, ...).
     pub fn entities(&self) -> Result<BTreeMap<String, EntityInfo>> {
-        self.rec
-            .flush_blocking()
-            .map_err(|e| VizError::Flush {
-                target: "memory".into(),
-                message: e.to_string(),
-            })?;
+        self.rec.flush_blocking().map_err(|e| VizError::Flush {
+            target: "memory".into(),
+            message: e.to_string(),
+        })?;
         let mut out: BTreeMap<String, EntityInfo> = BTreeMap::new();
         for msg in self.storage.take() {
             let re_sdk::log::LogMsg::ArrowMsg(_, arrow) = msg else {
                 continue;
             };
-            let chunk = re_sdk::log::Chunk::from_arrow_msg(&arrow).map_err(|e| VizError::Flush {
-                target: "memory".into(),
-                message: format!("undecodable chunk: {e}"),
-            })?;
+            let chunk =
+                re_sdk::log::Chunk::from_arrow_msg(&arrow).map_err(|e| VizError::Flush {
+                    target: "memory".into(),
+                    message: format!("undecodable chunk: {e}"),
+                })?;
             let e = out.entry(chunk.entity_path().to_string()).or_default();
             for d in chunk.component_descriptors() {
                 e.components.insert(d.component.to_string());
@@ -201,12 +200,13 @@ impl Recorder {
             }
             Sink::Connect(addr) => {
                 let url = Sink::connect_url(addr.as_deref());
-                let rec = builder
-                    .connect_grpc_opts(url.clone())
-                    .map_err(|source| VizError::Sink {
-                        target: url.clone(),
-                        source,
-                    })?;
+                let rec =
+                    builder
+                        .connect_grpc_opts(url.clone())
+                        .map_err(|source| VizError::Sink {
+                            target: url.clone(),
+                            source,
+                        })?;
                 (rec, url)
             }
         };
@@ -257,9 +257,7 @@ impl Recorder {
             })
             .collect();
         // Logging only fails on serialisation of these fixed values.
-        let _ = inner
-            .rec
-            .log_static("/", &AnnotationContext::new(classes));
+        let _ = inner.rec.log_static("/", &AnnotationContext::new(classes));
     }
 
     /// The underlying stream, for loggers of other data (datasets).
@@ -355,7 +353,9 @@ impl EpisodeInner {
     }
 
     fn log_static(&self, rel: &str, a: &impl re_sdk::AsComponents) -> Result<()> {
-        self.rec.log_static(self.path(rel), a).map_err(|e| self.err(e))
+        self.rec
+            .log_static(self.path(rel), a)
+            .map_err(|e| self.err(e))
     }
 }
 
@@ -667,10 +667,7 @@ mod tests {
             Sink::connect_url(Some("10.0.0.2:9000")),
             "rerun+http://10.0.0.2:9000/proxy"
         );
-        assert_eq!(
-            Sink::connect_url(None),
-            "rerun+http://127.0.0.1:9876/proxy"
-        );
+        assert_eq!(Sink::connect_url(None), "rerun+http://127.0.0.1:9876/proxy");
         assert!(NUM_OCCUPANCY == 3);
     }
 }

@@ -136,7 +136,11 @@ fn recorder_writes_every_entity_of_a_step() {
     // contexts, the ground truth.
     let root = &ents["/"];
     assert!(root.is_static && root.components.contains("AnnotationContext:context"));
-    assert!(ents[&p("camera")].components.contains("Pinhole:image_from_camera"));
+    assert!(
+        ents[&p("camera")]
+            .components
+            .contains("Pinhole:image_from_camera")
+    );
     assert!(
         ents["/episode/val_7"]
             .components
@@ -215,7 +219,12 @@ fn replay_reproduces_the_live_entities_and_draws_the_strip() {
     let mcap = dir.join("ep.mcap");
     let (live, live_log) = Recorder::memory("live", GT).unwrap();
     let steps = 6;
-    observed_episode(steps, live.episode("val_test"), Some((mcap.clone(), 1)), true);
+    observed_episode(
+        steps,
+        live.episode("val_test"),
+        Some((mcap.clone(), 1)),
+        true,
+    );
     let live_ents = live_log.entities().unwrap();
     assert!(live_ents.contains_key("/episode/val_test/map/semantic"));
     assert!(live_ents.contains_key("/episode/val_test/gt/semantic"));
@@ -310,8 +319,13 @@ fn bad_recordings_are_refused_with_the_file_named() {
         stop: false,
         extra: serde_json::Value::Null,
     };
-    r.record_step(&step, &Image::new(2, 2, 3, 0), &Image::new(2, 2, 1, 1.0), None)
-        .unwrap();
+    r.record_step(
+        &step,
+        &Image::new(2, 2, 3, 0),
+        &Image::new(2, 2, 1, 1.0),
+        None,
+    )
+    .unwrap();
     r.finish(&serde_json::Value::Null).unwrap();
     let e = replay_to_rerun(&foreign, &rec).unwrap_err().to_string();
     assert!(e.contains("foreign.mcap") && e.contains("params"), "{e}");
@@ -331,8 +345,13 @@ fn bad_recordings_are_refused_with_the_file_named() {
         },
     )
     .unwrap();
-    r.record_step(&step, &Image::new(2, 2, 3, 0), &Image::new(2, 2, 1, 1.0), None)
-        .unwrap();
+    r.record_step(
+        &step,
+        &Image::new(2, 2, 3, 0),
+        &Image::new(2, 2, 1, 1.0),
+        None,
+    )
+    .unwrap();
     r.finish(&serde_json::Value::Null).unwrap();
     let e = write_strip(&bare, &dir, StripOptions::default())
         .unwrap_err()

@@ -234,10 +234,9 @@ impl Args {
                 env = Some((start.scene, e));
             }
             let e = &mut env.as_mut().expect("set above").1;
-            let frames = active_sequence(
-                e, &mut agent, sd, &cfg, &grid, *id, start, self.seed, &viz,
-            )
-            .with_context(|| format!("active sequence {id} in {}", sd.scene.name))?;
+            let frames =
+                active_sequence(e, &mut agent, sd, &cfg, &grid, *id, start, self.seed, &viz)
+                    .with_context(|| format!("active sequence {id} in {}", sd.scene.name))?;
             writer.write_sequence(&frames)?;
             let done = n + 1;
             if done % 10 == 0 || done == mine.len() {

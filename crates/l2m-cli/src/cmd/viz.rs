@@ -20,8 +20,7 @@ use l2m_core::{Action, CameraIntrinsics, GoalCategory, Observation, StepOutcome}
 use l2m_record::{Array, EpisodeMeta, EpisodeRecorder};
 use l2m_runner::{Agent, EpisodeRecord, RunError};
 use l2m_viz::{
-    EpisodeHeader, EpisodeViz, GroundTruth, Recorder, Sink, StepObserver, StripOptions,
-    VizOptions,
+    EpisodeHeader, EpisodeViz, GroundTruth, Recorder, Sink, StepObserver, StripOptions, VizOptions,
 };
 use l2m_world::Scene;
 use l2m_world::topdown::{TopDownConfig, TopDownMaps, topdown_maps};
@@ -325,10 +324,7 @@ impl Agent for ObservedAgent {
             },
         };
         let gt = GroundTruth {
-            semantic: self
-                .topdown
-                .as_ref()
-                .map(|t| gt_semantic_in_map(t, &frame)),
+            semantic: self.topdown.as_ref().map(|t| gt_semantic_in_map(t, &frame)),
             view_points: header.gt_view_points.clone(),
         };
         let mcap = match &self.record {
