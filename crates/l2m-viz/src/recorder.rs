@@ -10,9 +10,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 use std::time::Duration;
 
-use l2m_core::classes::{
-    NUM_OCCUPANCY, NUM_SEMANTIC, OCCUPANCY_PALETTE, SEMANTIC_PALETTE, semantic_names,
-};
+use l2m_core::classes::{NUM_SEMANTIC, OCCUPANCY_PALETTE, SEMANTIC_PALETTE, semantic_names};
 use l2m_core::{Action, OccupancyClass};
 use l2m_record::Array;
 use re_sdk::{RecordingStream, RecordingStreamBuilder};
@@ -668,6 +666,5 @@ mod tests {
             "rerun+http://10.0.0.2:9000/proxy"
         );
         assert_eq!(Sink::connect_url(None), "rerun+http://127.0.0.1:9876/proxy");
-        assert!(NUM_OCCUPANCY == 3);
     }
 }

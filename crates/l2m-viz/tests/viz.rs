@@ -194,10 +194,7 @@ fn disabled_recorder_holds_nothing() {
     assert!(!viz.is_enabled());
     viz.begin(&header(4), &GroundTruth::default()).unwrap();
     rec.flush().unwrap();
-    assert_eq!(
-        std::mem::size_of_val(&Recorder::disabled()),
-        std::mem::size_of::<Recorder>()
-    );
+    assert_eq!(rec.options(), VizOptions::default());
 }
 
 fn summary(
