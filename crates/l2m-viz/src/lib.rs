@@ -40,7 +40,7 @@ pub use frame::{EpisodeHeader, GroundTruth, MapSet, StepExtra, VizStep, maps};
 pub use observer::StepObserver;
 pub use recorder::{
     APPLICATION_ID, EntityInfo, EpisodeViz, MemoryLog, Recorder, STEP_TIMELINE, Sink, VizOptions,
-    episode_prefix, paths,
+    episode_prefix, paths, safe_id,
 };
 pub use replay::{Replayed, replay_to_rerun};
 pub use strip::{StripOptions, write_strip};

@@ -303,10 +303,10 @@ impl Recorder {
     }
 }
 
-/// `episode/<id>` with the id made safe for an entity path.
-pub fn episode_prefix(id: &str) -> String {
-    let safe: String = id
-        .chars()
+/// `id` with every character other than ASCII letters, digits, `_` and `-`
+/// replaced by `_`: safe in an entity path and in a file name.
+pub fn safe_id(id: &str) -> String {
+    id.chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
                 c
@@ -314,8 +314,12 @@ pub fn episode_prefix(id: &str) -> String {
                 '_'
             }
         })
-        .collect();
-    format!("episode/{safe}")
+        .collect()
+}
+
+/// `episode/<id>` with the id made safe for an entity path ([`safe_id`]).
+pub fn episode_prefix(id: &str) -> String {
+    format!("episode/{}", safe_id(id))
 }
 
 /// One episode's visualiser; see [`Recorder::episode`].

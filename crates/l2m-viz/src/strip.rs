@@ -445,18 +445,10 @@ pub fn write_strip(path: &Path, dir: &Path, opts: StripOptions) -> Result<PathBu
         path: dir.to_path_buf(),
         detail: format!("cannot create the folder: {e}"),
     })?;
-    let safe: String = header
-        .episode_id
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
-    let file = dir.join(format!("{safe}.png"));
+    let file = dir.join(format!(
+        "{}.png",
+        crate::recorder::safe_id(&header.episode_id)
+    ));
     out.write_png(&file)?;
     Ok(file)
 }

@@ -179,17 +179,7 @@ impl EpisodeHooks {
 
     /// The MCAP file of episode `index` (`<index:04>_<id>.mcap`).
     pub fn record_path(dir: &Path, index: usize, id: &str) -> PathBuf {
-        let safe: String = id
-            .chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect();
-        dir.join(format!("{index:04}_{safe}.mcap"))
+        dir.join(format!("{index:04}_{}.mcap", l2m_viz::safe_id(id)))
     }
 
     /// Wraps the agent of episode `index` so that its steps are recorded.
