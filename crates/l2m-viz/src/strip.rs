@@ -472,7 +472,8 @@ mod tests {
         e[60 * n + 55] = 1.0;
         let a = Array::new(vec![1, n, n], e).unwrap();
         let w = window_of(Some(&a), &[], n);
-        assert_eq!(w.side, 20 + 16);
+        // Rows 40..=60 span 21 cells, columns 50..=55 six: side 21 + 16.
+        assert_eq!(w.side, 21 + 16);
         assert!(w.r0 <= 40 && w.r0 + w.side > 60);
         assert!(w.c0 <= 50 && w.c0 + w.side > 55);
         let all = window_of(None, &[], n);
