@@ -35,7 +35,7 @@ pub use goals::{Frontier, FrontierConfig, GoalScheduler, RandomActions, RandomWa
 pub use navigator::{NavStats, Navigator};
 pub use oracle::{GtPath, OracleStop};
 pub use planner::{GridPlanner, PlanError, PlannerConfig};
-pub use stop::{StopMode, StopRule};
+pub use stop::{BENCHMARK_STOP_DISTANCE_M, StopMode, StopRule};
 pub use uncertainty::{
     Candidates, ParseNameError, Strategy, UncertaintyGoal, UncertaintyGoalConfig,
 };

@@ -38,7 +38,27 @@ impl Default for StopRule {
     }
 }
 
+/// The stop distance (metres) that `l2m eval`, `tables` and the main job use
+/// on this benchmark, where the reference code uses 0.5 m
+/// ([`StopRule::default`]). A goal's view points lie up to 1.0 m from the
+/// object, and the agent's camera (1.25 m up, 90° field of view) loses a
+/// chair seat from view inside about 0.8 m, after which the single-frame
+/// predictions wear the target's probability down in the cells nearest the
+/// agent: with 0.5 m an agent standing at a view point beside a chair it
+/// mapped at p > 0.9 never stops (docs/results.md). 1.0 m is the success
+/// radius, so a stop on a true target cell is a success.
+pub const BENCHMARK_STOP_DISTANCE_M: f32 = 1.0;
+
 impl StopRule {
+    /// The reference rule with this benchmark's distance
+    /// ([`BENCHMARK_STOP_DISTANCE_M`]).
+    pub fn benchmark() -> Self {
+        Self {
+            distance_m: BENCHMARK_STOP_DISTANCE_M,
+            ..Self::default()
+        }
+    }
+
     /// The decision on the map view's semantic layer (`false` without one).
     /// `path` is the planned path (cells) for [`StopMode::Paper`].
     pub fn should_stop(&self, map: &MapView, target: SemanticClass, path: &[Cell]) -> bool {
@@ -125,6 +145,21 @@ mod tests {
         // Exactly 0.5 m (a 3-4-5 offset at 0.1 m cells) stops: the code uses <=.
         let ch = channel_with(11, 11, &[((2, 9), 0.9)]);
         assert!(rule.should_stop_on(&ch, 11, 11, 0.1, (5, 5), &[]));
+    }
+
+    #[test]
+    fn benchmark_rule_reaches_one_metre() {
+        let rule = StopRule::benchmark();
+        assert_eq!(rule.threshold, 0.75);
+        assert_eq!(rule.mode, StopMode::Code);
+        // A target cell 10 cells (1.0 m) away stops; 11 cells does not.
+        let ch = channel_with(23, 23, &[((11, 21), 0.9)]);
+        assert!(rule.should_stop_on(&ch, 23, 23, 0.1, (11, 11), &[]));
+        let ch = channel_with(23, 23, &[((11, 22), 0.9)]);
+        assert!(!rule.should_stop_on(&ch, 23, 23, 0.1, (11, 11), &[]));
+        // ... which the reference rule does not.
+        let ch = channel_with(23, 23, &[((11, 21), 0.9)]);
+        assert!(!StopRule::default().should_stop_on(&ch, 23, 23, 0.1, (11, 11), &[]));
     }
 
     #[test]

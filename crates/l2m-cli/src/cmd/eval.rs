@@ -187,6 +187,15 @@ pub struct Args {
     /// replaces the agent's own stop rule.
     #[arg(long)]
     oracle_stop: bool,
+    /// The stop rule's distance (metres): the agent stops when a cell whose
+    /// target probability reaches the threshold lies within it. The default
+    /// is this benchmark's 1.0 m (`l2m_policy::BENCHMARK_STOP_DISTANCE_M`);
+    /// the reference code uses 0.5 m.
+    #[arg(long, default_value_t = l2m_policy::BENCHMARK_STOP_DISTANCE_M)]
+    stop_distance: f32,
+    /// The stop rule's target-probability threshold (reference 0.75).
+    #[arg(long, default_value_t = l2m_policy::StopRule::default().threshold)]
+    stop_threshold: f32,
     /// Follow the true shortest path to each chosen goal (oracle).
     #[arg(long)]
     gt_path: bool,
@@ -506,6 +515,9 @@ pub fn agent_config(policy: Policy, map: MapKind) -> MapAgentConfig {
         MapKind::SensorSingle => SemanticMode::SingleView,
         MapKind::Sensor | MapKind::Learned => SemanticMode::MultiView,
     };
+    if let Some(stop) = agent.stop.as_mut() {
+        stop.distance_m = l2m_policy::BENCHMARK_STOP_DISTANCE_M;
+    }
     agent
 }
 
@@ -566,6 +578,22 @@ impl Args {
         let mut agent = agent_config(self.policy, map);
         if self.gt_path {
             agent.local = l2m_agent::LocalKind::GtPath;
+        }
+        if !(self.stop_distance.is_finite() && self.stop_distance > 0.0) {
+            bail!(
+                "--stop-distance {}: expected a positive distance in metres",
+                self.stop_distance
+            );
+        }
+        if !(self.stop_threshold > 0.0 && self.stop_threshold <= 1.0) {
+            bail!(
+                "--stop-threshold {}: expected a probability in (0, 1]",
+                self.stop_threshold
+            );
+        }
+        if let Some(stop) = agent.stop.as_mut() {
+            stop.distance_m = self.stop_distance;
+            stop.threshold = self.stop_threshold;
         }
         if self.oracle_stop {
             // OracleStop replaces the agent's own stop decision (the error
