@@ -23,8 +23,13 @@ pub enum Preset {
     /// Segmenter: batches of 8 sequences × every 5th frame (16 frames from
     /// 8 rooms: with one sequence per batch, batch-norm statistics were a
     /// single room's and the validation loss swung by 2× between epochs),
-    /// 8 epochs over those frames, keeping the epoch with the lowest
-    /// validation loss. Predictor: batches of 2 sequences, 2 epochs. Every
+    /// 30 epochs over those frames (2 520 steps, about 22 min at 30
+    /// samples/s on 2 cores), keeping the epoch with the lowest validation
+    /// loss: after 8 epochs it still confused bed with sofa and cushion
+    /// with chair and never output toilet, counter or tv_monitor (9-class
+    /// pixel IoU 29.9 %); 30 epochs give 74.6 % (docs/results.md).
+    /// Predictor: a 27-channel segmentation squeeze, a class-weighted
+    /// semantic loss (floor 0.05), batches of 2 sequences, 6 epochs. Every
     /// collected sequence (the pipeline collects 12 per training house, 672
     /// in all). It gives up capacity
     /// (about 1/64 of the parameters), data (a few thousand frames instead
@@ -92,7 +97,7 @@ impl Preset {
                 members: 4,
                 segmenter_batch_sequences: 8,
                 segmenter_frame_stride: 5,
-                segmenter_epochs: 8,
+                segmenter_epochs: 30,
                 segmenter_select_best: true,
                 balanced_semantic_loss: true,
                 semantic_weight_floor: 0.05,

@@ -32,6 +32,14 @@ pub struct Args {
     /// Worker threads of the L2M run (0: one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
+    /// Rerun recording of the L2M run's first episode (camera, segmentation,
+    /// egocentric and global maps, uncertainty, goal and path per step;
+    /// open it with `rerun FILE`). Default: `<out>/first_episode.rrd`.
+    #[arg(long, value_name = "FILE")]
+    rrd: Option<PathBuf>,
+    /// Do not write the rerun recording.
+    #[arg(long, conflicts_with = "rrd")]
+    no_rrd: bool,
 }
 
 impl Args {
@@ -143,7 +151,7 @@ impl Args {
     fn run_l2m(&self) -> Result<String> {
         use crate::cmd::eval::{
             EvalPlan, MapKind, ModelArgs, Policy, agent_config, load_source, load_tasks,
-            method_name, resolve_scenes, resolve_threads, run_tasks, scene_data,
+            method_name, resolve_scenes, resolve_threads, run_tasks_with, scene_data,
         };
         let t0 = Instant::now();
         let name = if data::bundled_ensemble_dir("active")
@@ -186,7 +194,25 @@ impl Args {
             threads,
             models: Some(models),
         };
-        let results = run_tasks(&tasks, &scenes, &plan, |done, total, r| {
+        let rrd = (!self.no_rrd).then(|| {
+            self.rrd
+                .clone()
+                .unwrap_or_else(|| self.out.join("first_episode.rrd"))
+        });
+        let viz = crate::cmd::viz::VizArgs {
+            rrd: rrd.clone(),
+            connect: None,
+            ground_truth: true,
+        };
+        let hooks = crate::cmd::viz::EpisodeHooks::new(
+            viz.recorder("l2m-demo")?,
+            true,
+            None,
+            0,
+            method.clone(),
+        )?
+        .first_episodes(1);
+        let results = run_tasks_with(&tasks, &scenes, &plan, &hooks, |done, total, r| {
             if let Ok(rec) = r {
                 eprintln!(
                     "  [{done}/{total}] {} {}: {} in {} steps",
@@ -197,6 +223,7 @@ impl Args {
                 );
             }
         });
+        hooks.close()?;
         let records = results.into_iter().collect::<Result<Vec<_>, _>>()?;
         let jsonl = self.out.join("episodes.jsonl");
         l2m_runner::write_jsonl(&jsonl, &records)?;
@@ -207,6 +234,13 @@ impl Args {
             t0.elapsed().as_secs_f64(),
             jsonl.display()
         ));
+        if let (Some(f), Some(first)) = (&rrd, records.first()) {
+            md.push_str(&format!(
+                "rerun recording of episode {} (with ground truth): `rerun {}`\n",
+                first.id,
+                f.display()
+            ));
+        }
         Ok(md)
     }
 }

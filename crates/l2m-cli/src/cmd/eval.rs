@@ -452,7 +452,7 @@ pub fn run_tasks_with(
         // The semantic sensor feeds the sensor maps, and the ground-truth
         // image labels of the visualisation (learned agents ignore it).
         let mut env = SimEnv::new(sd.scene.clone(), camera, body)
-            .with_semantic(plan.models.is_none() || hooks.ground_truth());
+            .with_semantic(plan.models.is_none() || (hooks.ground_truth() && hooks.records(index)));
         env.set_render_threads(render_threads);
         let agent_oracle: Option<ArcOracle> = plan.gt_path.then(|| oracle.clone() as ArcOracle);
         let source: Box<dyn SemanticSource> = match &plan.models {
@@ -463,7 +463,7 @@ pub fn run_tasks_with(
         };
         let agent = SensorMapAgent::with_source(plan.agent.clone(), camera, agent_oracle, source)
             .map_err(|e| setup(e.to_string()))?;
-        let agent: Box<dyn l2m_runner::Agent> = if hooks.is_active() {
+        let agent: Box<dyn l2m_runner::Agent> = if hooks.records(index) {
             Box::new(hooks.wrap(
                 index,
                 &task.episode_id,

@@ -128,6 +128,7 @@ pub struct EpisodeHooks {
     record_dir: Option<PathBuf>,
     snapshot_interval: u32,
     method: String,
+    first: Option<usize>,
     shared: Arc<Shared>,
 }
 
@@ -140,6 +141,7 @@ impl EpisodeHooks {
             record_dir: None,
             snapshot_interval: 0,
             method: String::new(),
+            first: None,
             shared: Arc::default(),
         }
     }
@@ -163,13 +165,26 @@ impl EpisodeHooks {
             record_dir,
             snapshot_interval,
             method,
+            first: None,
             shared: Arc::default(),
         })
+    }
+
+    /// Records only the episodes of index below `n` (the first `n` of the
+    /// run); the others run unobserved.
+    pub fn first_episodes(mut self, n: usize) -> Self {
+        self.first = Some(n);
+        self
     }
 
     /// True if anything is recorded.
     pub fn is_active(&self) -> bool {
         self.viz.is_enabled() || self.record_dir.is_some()
+    }
+
+    /// True if episode `index` is recorded.
+    pub fn records(&self, index: usize) -> bool {
+        self.is_active() && self.first.is_none_or(|n| index < n)
     }
 
     /// True if ground truth is shown beside the predictions.
