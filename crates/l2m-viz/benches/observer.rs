@@ -137,14 +137,9 @@ fn main() {
     let scene = generate_scene(Split::Val, 0);
     let body = AgentConfig::default();
     let nav = NavGrid::build(&scene, &body, NAV_CELL);
-    let comp = nav
-        .largest_component()
-        .expect("the house has a navigable floor");
     let cell = nav
-        .navigable_cells()
-        .filter(|&c| nav.component(c) == Some(comp))
-        .nth(nav.component_sizes()[comp as usize] / 2)
-        .expect("a start cell");
+        .middle_cell_of_largest_component()
+        .expect("the house has a navigable floor");
     let p = nav.cell_center(cell);
     let start = Pose2::new(p.x, p.y, 0.0);
     let mut env = SimEnv::new(scene, body.camera(), body).with_semantic(true);

@@ -289,6 +289,16 @@ impl NavGrid {
             .map(|(i, _)| i as u32)
     }
 
+    /// The middle cell (in row-major order) of the largest component: a
+    /// deterministic start pose for benchmarks and demos, well inside the
+    /// house's main floor. `None` without navigable cells.
+    pub fn middle_cell_of_largest_component(&self) -> Option<(usize, usize)> {
+        let comp = self.largest_component()?;
+        self.navigable_cells()
+            .filter(|&c| self.component(c) == Some(comp))
+            .nth(self.component_sizes[comp as usize] / 2)
+    }
+
     /// All navigable cells, row-major.
     pub fn navigable_cells(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
         let cols = self.spec.cols;
