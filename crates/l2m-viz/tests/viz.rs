@@ -306,24 +306,28 @@ fn bad_recordings_are_refused_with_the_file_named() {
     assert!(e.contains("text.mcap"), "{e}");
 
     // An episode file whose params are not an eval header.
-    let foreign = dir.join("foreign.mcap");
-    let mut r = EpisodeRecorder::create(&foreign, EpisodeMeta::new(0, 1)).unwrap();
-    let step = StepRecord {
-        step: 0,
-        pose: Pose2::new(0.0, 0.0, 0.0),
-        action: None,
-        goal_cell: None,
-        stop: false,
-        extra: serde_json::Value::Null,
+    // A finished recording of one 2 x 2 step with no map snapshot.
+    let one_step_file = |path: &std::path::Path, meta: EpisodeMeta| {
+        let mut r = EpisodeRecorder::create(path, meta).unwrap();
+        let step = StepRecord {
+            step: 0,
+            pose: Pose2::new(0.0, 0.0, 0.0),
+            action: None,
+            goal_cell: None,
+            stop: false,
+            extra: serde_json::Value::Null,
+        };
+        r.record_step(
+            &step,
+            &Image::new(2, 2, 3, 0),
+            &Image::new(2, 2, 1, 1.0),
+            None,
+        )
+        .unwrap();
+        r.finish(&serde_json::Value::Null).unwrap();
     };
-    r.record_step(
-        &step,
-        &Image::new(2, 2, 3, 0),
-        &Image::new(2, 2, 1, 1.0),
-        None,
-    )
-    .unwrap();
-    r.finish(&serde_json::Value::Null).unwrap();
+    let foreign = dir.join("foreign.mcap");
+    one_step_file(&foreign, EpisodeMeta::new(0, 1));
     let e = replay_to_rerun(&foreign, &rec).unwrap_err().to_string();
     assert!(e.contains("foreign.mcap") && e.contains("params"), "{e}");
     let e = write_strip(&foreign, &dir, StripOptions::default())
@@ -333,23 +337,14 @@ fn bad_recordings_are_refused_with_the_file_named() {
 
     // A recording without snapshots has no strip to draw.
     let bare = dir.join("bare.mcap");
-    let mut r = EpisodeRecorder::create(
+    one_step_file(
         &bare,
         EpisodeMeta {
             episode_index: 0,
             snapshot_interval: 0,
             params: header(4).to_json(),
         },
-    )
-    .unwrap();
-    r.record_step(
-        &step,
-        &Image::new(2, 2, 3, 0),
-        &Image::new(2, 2, 1, 1.0),
-        None,
-    )
-    .unwrap();
-    r.finish(&serde_json::Value::Null).unwrap();
+    );
     let e = write_strip(&bare, &dir, StripOptions::default())
         .unwrap_err()
         .to_string();
