@@ -481,6 +481,7 @@ impl EpisodeState {
             semantic: Some(semantic),
             uncertainty: self.has_variance.then(|| self.map.uncertainty()),
             explored: &self.known,
+            coverage: self.has_variance.then(|| self.map.uncertainty_counts()),
             agent_cell,
             agent_yaw_in_map: yaw_in_map,
         }
@@ -935,6 +936,7 @@ impl Agent for SensorMapAgent<'_> {
                 semantic: Some(semantic),
                 uncertainty: st.has_variance.then(|| st.map.uncertainty()),
                 explored: &st.known,
+                coverage: st.has_variance.then(|| st.map.uncertainty_counts()),
                 agent_cell,
                 agent_yaw_in_map: yaw_in_map,
             }

@@ -13,8 +13,13 @@
 //!
 //! # Candidates
 //!
-//! By default ([`Candidates::Unexplored`]) only cells not yet explored by
-//! depth compete and explored cells are *excluded* (quirk Q4 fixed). The
+//! By default ([`Candidates::Predicted`]) only cells not yet explored by
+//! depth that the map predictor has covered compete; explored cells are
+//! *excluded* (quirk Q4 fixed), and without a learned map (no
+//! [`MapView::coverage`]) every unexplored cell competes
+//! ([`Candidates::Unexplored`]). Under the latter, cells no prediction has
+//! reached sit at the prior and tie, and the raster-order tie rule sends the
+//! agent to the map's corner (see [`Candidates::Predicted`]). The
 //! published code instead multiplies the score by `1 - explored`
 //! ([`Candidates::UnexploredZeroed`]): with LowerBound or Mixed every
 //! candidate can score below 0, and the goal becomes the first explored cell
@@ -131,8 +136,23 @@ impl FromStr for Strategy {
 /// Which cells may become the goal.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum Candidates {
-    /// Cells not explored by depth; explored cells are excluded (Q4 fixed).
+    /// Cells not explored by depth that the map predictor has covered
+    /// (hallucinated) at least once, [`MapView::coverage`]; explored cells
+    /// are excluded. This is the paper's "observed or hallucinated" regions
+    /// (D6) without the observed ones: a goal lies beyond what the agent has
+    /// seen but inside what it has predicted. Without a coverage layer (no
+    /// learned map), or when no such cell is left, it is [`Self::Unexplored`].
+    ///
+    /// Why it is the default: under [`Self::Unexplored`] a cell no
+    /// prediction has reached keeps the prior `1/27` and no uncertainty, so
+    /// once the predictions rule the target out nearby, the thousands of
+    /// never-predicted cells tie at the prior, win, and the first in raster
+    /// order is the map's corner, cell `(0, 0)`: the agent walks toward the
+    /// top-left of its map until walls stop it, then scans the top row one
+    /// rejected disk at a time (seen in recorded validation episodes).
     #[default]
+    Predicted,
+    /// Cells not explored by depth; explored cells are excluded (Q4 fixed).
     Unexplored,
     /// The published code: every cell competes, explored ones score 0 (Q4).
     UnexploredZeroed,
@@ -142,15 +162,18 @@ pub enum Candidates {
 
 impl Candidates {
     /// Every option.
-    pub const ALL: [Candidates; 3] = [
+    pub const ALL: [Candidates; 4] = [
+        Candidates::Predicted,
         Candidates::Unexplored,
         Candidates::UnexploredZeroed,
         Candidates::All,
     ];
 
-    /// The command-line name: `unexplored`, `unexplored-zeroed`, `all`.
+    /// The command-line name: `predicted`, `unexplored`,
+    /// `unexplored-zeroed`, `all`.
     pub fn name(self) -> &'static str {
         match self {
+            Candidates::Predicted => "predicted",
             Candidates::Unexplored => "unexplored",
             Candidates::UnexploredZeroed => "unexplored-zeroed",
             Candidates::All => "all",
@@ -174,7 +197,7 @@ impl FromStr for Candidates {
             .ok_or_else(|| ParseNameError {
                 what: "goal candidates",
                 name: s.to_string(),
-                expected: "unexplored, unexplored-zeroed, all",
+                expected: "predicted, unexplored, unexplored-zeroed, all",
             })
     }
 }
@@ -216,14 +239,14 @@ pub struct UncertaintyGoalConfig {
 }
 
 impl Default for UncertaintyGoalConfig {
-    /// UpperBound over unexplored cells.
+    /// UpperBound over predicted, unexplored cells.
     fn default() -> Self {
         Self::for_strategy(Strategy::default())
     }
 }
 
 impl UncertaintyGoalConfig {
-    /// The settings of a published strategy, unexplored candidates.
+    /// The settings of a published strategy, the default candidates.
     pub fn for_strategy(strategy: Strategy) -> Self {
         let (a1, a2) = strategy.params();
         Self {
@@ -264,7 +287,7 @@ impl UncertaintyGoal {
         }
     }
 
-    /// A published strategy over unexplored cells.
+    /// A published strategy over the default candidates.
     pub fn from_strategy(strategy: Strategy) -> Self {
         Self::new(UncertaintyGoalConfig::for_strategy(strategy))
     }
@@ -287,8 +310,10 @@ impl UncertaintyGoal {
     /// The candidate score of every cell (`rows x cols`, row-major) for
     /// `target`: the formula's value, 0 for explored cells under
     /// [`Candidates::UnexploredZeroed`], and `-inf` for cells that cannot be
-    /// chosen (explored under [`Candidates::Unexplored`], or near a rejected
-    /// or reached goal). `None` if the view is inconsistent or has no
+    /// chosen (explored under [`Candidates::Unexplored`] and
+    /// [`Candidates::Predicted`], never predicted under the latter while any
+    /// predicted candidate is left, or near a rejected or reached goal).
+    /// `None` if the view is inconsistent or has no
     /// semantic layer.
     pub fn scores(&self, map: &MapView, target: SemanticClass) -> Option<Vec<f32>> {
         map.validate().ok()?;
@@ -299,6 +324,13 @@ impl UncertaintyGoal {
             .map(|u| &u[target.index() * hw..(target.index() + 1) * hw]);
         let blocked = self.rejected_mask(map);
         let (a1, a2) = (self.cfg.a1, self.cfg.a2);
+        let predicted = match (self.cfg.candidates, map.coverage) {
+            (Candidates::Predicted, Some(cov)) => {
+                let open = |i: usize| !blocked[i] && !map.explored[i] && cov[i] > 0;
+                (0..hw).any(open).then_some(cov)
+            }
+            _ => None,
+        };
         let out = (0..hw)
             .map(|i| {
                 if blocked[i] {
@@ -306,6 +338,10 @@ impl UncertaintyGoal {
                 }
                 let explored = map.explored[i];
                 match self.cfg.candidates {
+                    Candidates::Predicted if explored => return f32::NEG_INFINITY,
+                    Candidates::Predicted if predicted.is_some_and(|c| c[i] == 0) => {
+                        return f32::NEG_INFINITY;
+                    }
                     Candidates::Unexplored if explored => return f32::NEG_INFINITY,
                     Candidates::UnexploredZeroed if explored => return 0.0,
                     _ => {}
@@ -396,6 +432,7 @@ mod tests {
         sem: Vec<f32>,
         var: Vec<f32>,
         explored: Vec<bool>,
+        coverage: Option<Vec<u32>>,
     }
 
     impl Owned {
@@ -408,6 +445,7 @@ mod tests {
                 sem: vec![0.0; NUM_SEMANTIC * hw],
                 var: vec![0.0; NUM_SEMANTIC * hw],
                 explored: vec![false; hw],
+                coverage: None,
             }
         }
 
@@ -430,6 +468,7 @@ mod tests {
                 semantic: Some(&self.sem),
                 uncertainty: Some(&self.var),
                 explored: &self.explored,
+                coverage: self.coverage.as_deref(),
                 agent_cell: (0, 0),
                 agent_yaw_in_map: 0.0,
             }
@@ -515,6 +554,60 @@ mod tests {
             let got = UncertaintyGoal::from_strategy(s).select(&view, TARGET, 0);
             assert_eq!(got, Some((0, 1)), "{s}");
         }
+    }
+
+    #[test]
+    fn predicted_candidates_ignore_the_never_predicted_prior() {
+        // 4 x 12 cells, all unexplored. Columns 0-2 were never predicted:
+        // the prior 1/27 and no variance. Columns 3-5 were predicted: the
+        // target is unlikely there (mu 0.01, sigma 0.05, UpperBound score
+        // 0.015), except (2, 4) with mu 0.02 (score 0.025), still below the
+        // prior.
+        let prior = 1.0 / 27.0;
+        let mut m = Owned::new(4, 12);
+        let mut cov = vec![0u32; 48];
+        for r in 0..4 {
+            for c in 0..12 {
+                if c < 3 {
+                    m.set(TARGET, (r, c), prior, 0.0);
+                } else {
+                    m.set(TARGET, (r, c), 0.01, 0.05);
+                    cov[r * 12 + c] = 2;
+                }
+            }
+        }
+        m.set(TARGET, (2, 4), 0.02, 0.05);
+        let ub = UncertaintyGoalConfig::for_strategy(Strategy::UpperBound);
+        assert_eq!(ub.candidates, Candidates::Predicted);
+        let pick = |m: &Owned, cand: Candidates| {
+            let mut cfg = ub;
+            cfg.candidates = cand;
+            UncertaintyGoal::new(cfg).select(&m.view(), TARGET, 0)
+        };
+        // Without coverage, Predicted is Unexplored: the prior ties and the
+        // map's corner wins.
+        assert_eq!(pick(&m, Candidates::Predicted), Some((0, 0)));
+        m.coverage = Some(cov.clone());
+        assert_eq!(pick(&m, Candidates::Predicted), Some((2, 4)));
+        assert_eq!(pick(&m, Candidates::Unexplored), Some((0, 0)));
+        // A rejected goal's disk is skipped within the predicted cells.
+        let mut g = UncertaintyGoal::new(ub);
+        g.reject((2, 4));
+        let next = g.select(&m.view(), TARGET, 0).unwrap();
+        assert!(next.1 >= 3 && cell_distance(next, (2, 4)) > 3.0, "{next:?}");
+        // Every predicted cell explored: back to every unexplored cell.
+        for r in 0..4 {
+            for c in 3..12 {
+                m.explore((r, c));
+            }
+        }
+        assert_eq!(pick(&m, Candidates::Predicted), Some((0, 0)));
+        // A coverage layer of the wrong size is an inconsistent view.
+        m.coverage = Some(vec![1; 47]);
+        let err = m.view().validate().unwrap_err().to_string();
+        assert!(err.contains("`coverage` has 47 values"), "{err}");
+        assert_eq!(pick(&m, Candidates::Predicted), None);
+        assert_eq!("predicted".parse::<Candidates>(), Ok(Candidates::Predicted));
     }
 
     #[test]

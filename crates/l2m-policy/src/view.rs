@@ -87,6 +87,10 @@ pub struct MapView<'a> {
     pub uncertainty: Option<&'a [f32]>,
     /// Explored mask (`max_k P_k > 0.5`), `H x W`.
     pub explored: &'a [bool],
+    /// How many map-predictor crops have covered each cell, `H x W`, if the
+    /// agent holds a learned map: a cell with a count above 0 has been
+    /// predicted ("hallucinated") at least once.
+    pub coverage: Option<&'a [u32]>,
     /// The agent's cell.
     pub agent_cell: Cell,
     /// The agent's heading in the map frame, radians (`yaw - start_yaw`).
@@ -127,6 +131,9 @@ impl<'a> MapView<'a> {
             check("uncertainty", u.len(), NUM_SEMANTIC)?;
         }
         check("explored", self.explored.len(), 1)?;
+        if let Some(c) = self.coverage {
+            check("coverage", c.len(), 1)?;
+        }
         let (row, col) = self.agent_cell;
         if row >= rows || col >= cols {
             return Err(MapError::AgentOutside {
@@ -248,6 +255,7 @@ mod tests {
             semantic: None,
             uncertainty: None,
             explored: &explored,
+            coverage: None,
             agent_cell: (1, 1),
             agent_yaw_in_map: 0.0,
         };

@@ -226,6 +226,7 @@ fn gt_path_follows_the_oracle_toward_the_world_point_of_the_goal_cell() {
         semantic: None,
         uncertainty: None,
         explored: &explored,
+        coverage: None,
         agent_cell: (191, 191),
         agent_yaw_in_map: 0.0,
     };

@@ -196,6 +196,12 @@ pub struct Args {
     /// The stop rule's target-probability threshold (reference 0.75).
     #[arg(long, default_value_t = l2m_policy::StopRule::default().threshold)]
     stop_threshold: f32,
+    /// Which cells the four L2M policies may choose as goals: `predicted`
+    /// (default: unexplored cells the map predictor has covered),
+    /// `unexplored` (every cell not explored by depth), `unexplored-zeroed`
+    /// (the published code: explored cells score 0) or `all`.
+    #[arg(long, default_value_t = l2m_policy::Candidates::default())]
+    candidates: l2m_policy::Candidates,
     /// Follow the true shortest path to each chosen goal (oracle).
     #[arg(long)]
     gt_path: bool,
@@ -578,6 +584,9 @@ impl Args {
         let mut agent = agent_config(self.policy, map);
         if self.gt_path {
             agent.local = l2m_agent::LocalKind::GtPath;
+        }
+        if let GoalKind::Uncertainty(cfg) = &mut agent.goal {
+            cfg.candidates = self.candidates;
         }
         if !(self.stop_distance.is_finite() && self.stop_distance > 0.0) {
             bail!(

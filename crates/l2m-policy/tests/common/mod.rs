@@ -90,6 +90,7 @@ impl OwnedMap {
             semantic: Some(&self.sem),
             uncertainty: None,
             explored: &self.explored,
+            coverage: None,
             agent_cell: agent,
             agent_yaw_in_map: yaw,
         }
