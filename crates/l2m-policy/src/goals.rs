@@ -3,10 +3,7 @@
 
 use l2m_core::{Action, OccupancyClass, Pose2, Rng, SemanticClass, StepOutcome};
 
-use crate::planner::{
-    PlanError, clear_block, disk_offsets, distance_field, metres_to_cells, obstacle_mask,
-    traversable_map,
-};
+use crate::planner::{PlanError, agent_field, disk_offsets, metres_to_cells, obstacle_mask};
 use crate::view::{Cell, MapView, cell_distance};
 use crate::{GoalPolicy, LocalPolicy};
 
@@ -269,16 +266,7 @@ impl Frontier {
 
     /// The geodesic field from the agent (cells) over the traversable map.
     fn agent_field(&self, map: &MapView) -> Vec<f32> {
-        let radius = metres_to_cells(self.cfg.agent_radius_m, map.cell_size);
-        let mut trav = traversable_map(map, self.cfg.occupied_threshold, radius, None, None);
-        clear_block(&mut trav, map.rows, map.cols, map.agent_cell, 1);
-        distance_field(
-            &trav,
-            map.rows,
-            map.cols,
-            &[map.index(map.agent_cell)],
-            None,
-        )
+        agent_field(map, self.cfg.occupied_threshold, self.cfg.agent_radius_m)
     }
 
     /// Least field value within the goal disk of `cell`, in cells.

@@ -214,6 +214,54 @@ pub fn clear_block(trav: &mut [bool], rows: usize, cols: usize, cell: Cell, h: u
     }
 }
 
+/// The geodesic field (cells) from the agent's cell over the traversable
+/// map of `map` (obstacles at `P_occupied > occupied_threshold` dilated by
+/// `agent_radius_m`, unknown cells free, the agent's 3 x 3 block cleared):
+/// what the frontier and the confidence-bound goals use to tell which goals
+/// the planner can reach.
+pub fn agent_field(map: &MapView, occupied_threshold: f32, agent_radius_m: f32) -> Vec<f32> {
+    let radius = metres_to_cells(agent_radius_m, map.cell_size);
+    let mut trav = traversable_map(map, occupied_threshold, radius, None, None);
+    clear_block(&mut trav, map.rows, map.cols, map.agent_cell, 1);
+    distance_field(
+        &trav,
+        map.rows,
+        map.cols,
+        &[map.index(map.agent_cell)],
+        None,
+    )
+}
+
+/// The cells whose goal disk (radius `goal_radius` cells) holds a cell of
+/// finite `field`: the goals the planner can reach, `rows x cols`.
+pub fn reachable_goals(field: &[f32], rows: usize, cols: usize, goal_radius: usize) -> Vec<bool> {
+    let mut out: Vec<bool> = field.iter().map(|d| d.is_finite()).collect();
+    let disk = disk_offsets(goal_radius);
+    let inside = |r: i64, c: i64| r >= 0 && c >= 0 && (r as usize) < rows && (c as usize) < cols;
+    for i in 0..rows * cols {
+        if !field[i].is_finite() {
+            continue;
+        }
+        let (r, c) = ((i / cols) as i64, (i % cols) as i64);
+        // Only the rim of the reached region widens it.
+        let rim = [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)]
+            .iter()
+            .any(|&(dr, dc)| {
+                inside(r + dr, c + dc)
+                    && !field[(r + dr) as usize * cols + (c + dc) as usize].is_finite()
+            });
+        if !rim {
+            continue;
+        }
+        for &(dr, dc) in &disk {
+            if inside(r + dr, c + dc) {
+                out[(r + dr) as usize * cols + (c + dc) as usize] = true;
+            }
+        }
+    }
+    out
+}
+
 /// Unreached cells of a [`distance_field`].
 pub const UNREACHED: f32 = f32::INFINITY;
 

@@ -28,11 +28,20 @@
 //!
 //! # Reachability
 //!
-//! The score knows nothing of reachability. The goal is almost always an
-//! unexplored cell, which the grid planner treats as free, so it is
-//! unreachable only when known obstacles wall it in (or, with
-//! [`Candidates::All`], when it lies inside an obstacle whose goal disk holds
-//! no free cell). Then the [`crate::Navigator`] passes the planner's
+//! The score knows nothing of reachability, so by default
+//! ([`UncertaintyGoalConfig::reachable_only`]) the goal is the best
+//! candidate the planner can reach: one whose goal disk touches the agent's
+//! geodesic field over the traversable map ([`crate::planner::agent_field`],
+//! the field the frontier policy uses). In recorded validation episodes an
+//! agent whose room the map had closed off (a doorway narrowed by collision
+//! marks) otherwise chose a new unreachable goal every step for the rest of
+//! the episode. Only when no candidate is reachable does it fall back to
+//! the best one regardless.
+//!
+//! A goal can still turn out unreachable: the unexplored cell the grid
+//! planner treats as free may be walled in by obstacles seen later (or, with
+//! [`Candidates::All`], lie inside an obstacle whose goal disk holds no free
+//! cell), or the planner's own map may differ. Then the [`crate::Navigator`] passes the planner's
 //! `GoalUnreachable` to [`GoalPolicy::reject`], and this policy excludes a
 //! disk of `reject_radius_m` around that goal for the rest of the episode and
 //! is asked again at once: the next best cell outside the disk. If that one
@@ -51,7 +60,7 @@ use std::str::FromStr;
 use l2m_core::SemanticClass;
 
 use crate::GoalPolicy;
-use crate::planner::{disk_offsets, metres_to_cells};
+use crate::planner::{agent_field, disk_offsets, metres_to_cells, reachable_goals};
 use crate::view::{Cell, MapView, cell_distance};
 
 /// A name that is not one of the accepted ones.
@@ -236,6 +245,16 @@ pub struct UncertaintyGoalConfig {
     /// place for the rest of the episode. Set it to `false` for the
     /// published behaviour.
     pub skip_reached: bool,
+    /// Choose only goals the planner can reach from the agent (true by
+    /// default; see the module documentation). `false` is the published
+    /// behaviour, where the score alone decides.
+    pub reachable_only: bool,
+    /// Obstacle threshold on `P_occupied` of the reachability test (the
+    /// planner's 0.5).
+    pub occupied_threshold: f32,
+    /// Obstacle dilation of the reachability test, metres (the planner's
+    /// 0.18 m).
+    pub agent_radius_m: f32,
 }
 
 impl Default for UncertaintyGoalConfig {
@@ -255,6 +274,9 @@ impl UncertaintyGoalConfig {
             candidates: Candidates::default(),
             reject_radius_m: 0.3,
             skip_reached: true,
+            reachable_only: true,
+            occupied_threshold: 0.5,
+            agent_radius_m: 0.18,
         }
     }
 }
@@ -371,18 +393,32 @@ impl UncertaintyGoal {
 
     /// The goal for `target`: the first cell of largest candidate score
     /// (NaN and `-inf` never win), or `None`.
+    ///
+    /// With [`UncertaintyGoalConfig::reachable_only`] only cells the planner
+    /// can reach compete, unless none of them is a candidate.
     pub fn best(&self, map: &MapView, target: SemanticClass) -> Option<Cell> {
         let scores = self.scores(map, target)?;
-        let mut best: Option<(usize, f32)> = None;
-        for (i, &s) in scores.iter().enumerate() {
-            if s == f32::NEG_INFINITY || s.is_nan() {
-                continue;
+        let argmax = |allowed: Option<&[bool]>| {
+            let mut best: Option<(usize, f32)> = None;
+            for (i, &s) in scores.iter().enumerate() {
+                if s == f32::NEG_INFINITY || s.is_nan() || allowed.is_some_and(|a| !a[i]) {
+                    continue;
+                }
+                if best.is_none_or(|(_, b)| s > b) {
+                    best = Some((i, s));
+                }
             }
-            if best.is_none_or(|(_, b)| s > b) {
-                best = Some((i, s));
+            best.map(|(i, _)| map.cell_of(i))
+        };
+        if self.cfg.reachable_only {
+            let field = agent_field(map, self.cfg.occupied_threshold, self.cfg.agent_radius_m);
+            let reachable =
+                reachable_goals(&field, map.rows, map.cols, self.radius_cells(map.cell_size));
+            if let Some(cell) = argmax(Some(&reachable)) {
+                return Some(cell);
             }
         }
-        best.map(|(i, _)| map.cell_of(i))
+        argmax(None)
     }
 }
 
@@ -418,6 +454,7 @@ impl GoalPolicy for UncertaintyGoal {
 mod tests {
     use super::*;
     use crate::StopRule;
+    use l2m_core::OccupancyClass;
     use l2m_core::classes::NUM_SEMANTIC;
 
     const TARGET: SemanticClass = SemanticClass::Chair;
@@ -608,6 +645,43 @@ mod tests {
         assert!(err.contains("`coverage` has 47 values"), "{err}");
         assert_eq!(pick(&m, Candidates::Predicted), None);
         assert_eq!("predicted".parse::<Candidates>(), Ok(Candidates::Predicted));
+    }
+
+    #[test]
+    fn walled_in_cells_lose_to_reachable_ones_unless_none_is_reachable() {
+        // 12 x 12 open cells; a wall ring (rows/cols 1..=7) encloses a
+        // pocket whose centre (4, 4) looks most like the target. The agent
+        // stands outside at (10, 10); a reachable cell (10, 2) scores less.
+        let mut m = Owned::new(12, 12);
+        let occ = OccupancyClass::Occupied.index() * 144;
+        for i in 1..=7 {
+            for (r, c) in [(1, i), (7, i), (i, 1), (i, 7)] {
+                m.occ[occ + r * 12 + c] = 1.0;
+            }
+        }
+        m.set(TARGET, (4, 4), 0.9, 0.0);
+        m.set(TARGET, (10, 2), 0.5, 0.0);
+        let mut view = m.view();
+        view.agent_cell = (10, 10);
+        let mut cfg = UncertaintyGoalConfig::for_strategy(Strategy::UpperBound);
+        assert!(cfg.reachable_only);
+        assert_eq!(UncertaintyGoal::new(cfg).best(&view, TARGET), Some((10, 2)));
+        cfg.reachable_only = false;
+        assert_eq!(UncertaintyGoal::new(cfg).best(&view, TARGET), Some((4, 4)));
+        // Every candidate walled in: the best one regardless.
+        let mut m2 = Owned::new(12, 12);
+        m2.occ.clone_from(&m.occ);
+        m2.explored.fill(true);
+        for r in 2..=6 {
+            for c in 2..=6 {
+                m2.explored[r * 12 + c] = false;
+            }
+        }
+        m2.set(TARGET, (5, 3), 0.4, 0.0);
+        let mut view = m2.view();
+        view.agent_cell = (10, 10);
+        cfg.reachable_only = true;
+        assert_eq!(UncertaintyGoal::new(cfg).best(&view, TARGET), Some((5, 3)));
     }
 
     #[test]

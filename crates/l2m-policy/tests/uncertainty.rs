@@ -113,25 +113,35 @@ fn an_unreachable_argmax_is_rejected_and_the_next_best_is_taken() {
             known.sem[t + r * known.cols + c] = 0.4;
         }
     }
-    let policy = UncertaintyGoal::from_strategy(Strategy::UpperBound);
-    let planner = GridPlanner::new(PlannerConfig::default());
-    let mut nav = Navigator::new(
-        Box::new(policy),
-        Box::new(planner),
-        Some(StopRule::default()),
-    );
-    let start = Sim::new((14, 3), 0.0);
-    nav.reset(&start.pose(known.cell), 1);
-    let view = known.view(start.cell(), start.yaw);
-    let action = nav.step(&view, TARGET, 0);
-    assert_ne!(action, Action::Stop, "p = 0.6 < 0.75 never stops");
-    // The first choice, (8, 10), was unreachable; the replacement is the
-    // first cell of the open pocket in raster order.
-    assert_eq!(nav.goal(), Some((8, 17)));
-    let stats = nav.stats();
+    let first_step = |reachable_only: bool| {
+        let mut cfg = UncertaintyGoalConfig::for_strategy(Strategy::UpperBound);
+        cfg.reachable_only = reachable_only;
+        let planner = GridPlanner::new(PlannerConfig::default());
+        let mut nav = Navigator::new(
+            Box::new(UncertaintyGoal::new(cfg)),
+            Box::new(planner),
+            Some(StopRule::default()),
+        );
+        let start = Sim::new((14, 3), 0.0);
+        nav.reset(&start.pose(known.cell), 1);
+        let view = known.view(start.cell(), start.yaw);
+        let action = nav.step(&view, TARGET, 0);
+        assert_ne!(action, Action::Stop, "p = 0.6 < 0.75 never stops");
+        (nav.goal(), nav.stats().clone())
+    };
+    // Published behaviour (score only): the first choice, (8, 10), was
+    // unreachable; the replacement is the first cell of the open pocket in
+    // raster order.
+    let (goal, stats) = first_step(false);
+    assert_eq!(goal, Some((8, 17)));
     assert_eq!(stats.plan_errors, 1, "{stats:?}");
     assert_eq!(stats.random_fallbacks, 0, "{stats:?}");
     assert_eq!(stats.selections, 2, "{stats:?}");
+    // Default: the walled-in pocket is never chosen.
+    let (goal, stats) = first_step(true);
+    assert_eq!(goal, Some((8, 17)));
+    assert_eq!(stats.plan_errors, 0, "{stats:?}");
+    assert_eq!(stats.selections, 1, "{stats:?}");
 }
 
 #[test]
