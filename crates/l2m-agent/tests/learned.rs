@@ -76,12 +76,17 @@ fn learned_source_fills_the_maps_and_the_snapshot() {
             .sum();
         assert!((s - 1.0).abs() < 1e-4, "cell {cell} sums to {s}");
     }
-    // UpperBound picked a goal among the unexplored cells.
+    // UpperBound picked a goal among the unexplored cells that a
+    // prediction has covered (the default candidates).
     let goal = snap.goal.expect("a goal was selected");
     let n = snap.map.size();
     assert!(
         !snap.explored[goal.0 * n + goal.1],
         "goal {goal:?} is unexplored"
+    );
+    assert!(
+        snap.map.uncertainty_counts()[goal.0 * n + goal.1] > 0,
+        "goal {goal:?} was predicted"
     );
 }
 
