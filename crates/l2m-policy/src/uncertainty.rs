@@ -32,11 +32,11 @@
 //! ([`UncertaintyGoalConfig::reachable_only`]) the goal is the best
 //! candidate the planner can reach: one whose goal disk touches the agent's
 //! geodesic field over the traversable map ([`crate::planner::agent_field`],
-//! the field the frontier policy uses). In recorded validation episodes an
-//! agent whose room the map had closed off (a doorway narrowed by collision
-//! marks) otherwise chose a new unreachable goal every step for the rest of
-//! the episode. Only when no candidate is reachable does it fall back to
-//! the best one regardless.
+//! the field the frontier policy uses). In recorded validation episodes the
+//! score-only policy spent stretches of up to 90 steps choosing a new
+//! unreachable goal every step, one rejected disk at a time. Only when no
+//! candidate is reachable (the agent's map has closed it in) does it fall
+//! back to the best one regardless, and the rejections below take over.
 //!
 //! A goal can still turn out unreachable: the unexplored cell the grid
 //! planner treats as free may be walled in by obstacles seen later (or, with

@@ -127,7 +127,7 @@ fn an_unreachable_argmax_is_rejected_and_the_next_best_is_taken() {
         let view = known.view(start.cell(), start.yaw);
         let action = nav.step(&view, TARGET, 0);
         assert_ne!(action, Action::Stop, "p = 0.6 < 0.75 never stops");
-        (nav.goal(), nav.stats().clone())
+        (nav.goal(), nav.stats())
     };
     // Published behaviour (score only): the first choice, (8, 10), was
     // unreachable; the replacement is the first cell of the open pocket in
