@@ -202,6 +202,13 @@ pub struct Args {
     /// (the published code: explored cells score 0) or `all`.
     #[arg(long, default_value_t = l2m_policy::Candidates::default())]
     candidates: l2m_policy::Candidates,
+    /// Frontier policy: head for the nearest reachable cell of target
+    /// probability >= 0.75 before any frontier (`true` or `false`). Default:
+    /// on for the sensor maps, off for the learned map, where frontiers
+    /// alone pick the goals as in the paper's L2M-Offline-FBE (with it on,
+    /// the method is named `... + TargetFirst`).
+    #[arg(long)]
+    frontier_target_first: Option<bool>,
     /// Follow the true shortest path to each chosen goal (oracle).
     #[arg(long)]
     gt_path: bool,
@@ -521,6 +528,10 @@ pub fn agent_config(policy: Policy, map: MapKind) -> MapAgentConfig {
         MapKind::SensorSingle => SemanticMode::SingleView,
         MapKind::Sensor | MapKind::Learned => SemanticMode::MultiView,
     };
+    // The paper's L2M-Offline-FBE: frontiers pick every goal and the map
+    // predictor only makes the stop decision. The classical frontier agent
+    // on the sensor maps also heads for a detected target first.
+    agent.frontier.target_first = map != MapKind::Learned;
     if let Some(stop) = agent.stop.as_mut() {
         stop.distance_m = l2m_policy::BENCHMARK_STOP_DISTANCE_M;
     }
@@ -588,6 +599,9 @@ impl Args {
         if let GoalKind::Uncertainty(cfg) = &mut agent.goal {
             cfg.candidates = self.candidates;
         }
+        if let Some(on) = self.frontier_target_first {
+            agent.frontier.target_first = on;
+        }
         if !(self.stop_distance.is_finite() && self.stop_distance > 0.0) {
             bail!(
                 "--stop-distance {}: expected a positive distance in metres",
@@ -623,19 +637,28 @@ impl Args {
         };
         plan.run.validate()?;
         let label = models.as_ref().map(|m| m.label.clone());
-        let method = method_name(
+        let mut method = method_name(
             self.policy,
             map,
             label.as_deref(),
             self.gt_path,
             self.oracle_stop,
         );
+        let target_first = self.policy == Policy::Frontier
+            && map == MapKind::Learned
+            && plan.agent.frontier.target_first;
+        if target_first {
+            method.push_str(" + TargetFirst");
+        }
         let out = self.out.clone().unwrap_or_else(|| {
             let mut name = format!("out/eval-{}", self.policy.name());
             match (&label, map) {
                 (Some(l), _) => name.push_str(&format!("-{}", l.to_lowercase())),
                 (None, MapKind::SensorSingle) => name.push_str("-sensor-single"),
                 _ => {}
+            }
+            if target_first {
+                name.push_str("-target-first");
             }
             if self.gt_path {
                 name.push_str("-gt-path");
@@ -732,6 +755,26 @@ mod tests {
         assert_eq!(spaced_indices(3, Some(5)), vec![0, 1, 2]);
         assert_eq!(spaced_indices(4, None), vec![0, 1, 2, 3]);
         assert_eq!(spaced_indices(220, Some(11)).len(), 11);
+    }
+
+    #[test]
+    fn learned_map_frontier_is_the_papers_fbe() {
+        // L2M-Offline-FBE: frontiers pick every goal, the predictor stops.
+        assert!(
+            !agent_config(Policy::Frontier, MapKind::Learned)
+                .frontier
+                .target_first
+        );
+        assert!(
+            agent_config(Policy::Frontier, MapKind::Sensor)
+                .frontier
+                .target_first
+        );
+        assert!(
+            agent_config(Policy::Frontier, MapKind::SensorSingle)
+                .frontier
+                .target_first
+        );
     }
 
     #[test]

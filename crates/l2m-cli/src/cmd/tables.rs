@@ -63,7 +63,8 @@ pub struct Args {
     #[arg(long)]
     no_map: bool,
     /// Only these runs (comma-separated keys: offline-ub, entropy-ub,
-    /// bald-ub, active-ub, random, offline-fbe, active-mean, active-lb,
+    /// bald-ub, active-ub, random, offline-fbe, offline-fbe-target,
+    /// active-mean, active-lb,
     /// active-mixed, hard-l2m, hard-gtpath, hard-oraclestop, hard-both);
     /// tables whose runs were all left out say so. Default: every run.
     #[arg(long, value_delimiter = ',')]
@@ -81,6 +82,8 @@ struct RunSpec {
     gt_path: bool,
     oracle_stop: bool,
     hard_only: bool,
+    /// Frontier runs: head for a detected target before frontiers.
+    target_first: bool,
 }
 
 fn spec(
@@ -105,6 +108,7 @@ fn spec(
         gt_path,
         oracle_stop,
         hard_only,
+        target_first: false,
     }
 }
 
@@ -157,6 +161,18 @@ fn runs() -> Vec<RunSpec> {
             false,
             false,
         ),
+        RunSpec {
+            target_first: true,
+            ..spec(
+                "offline-fbe-target",
+                "L2M-Offline-FBE + TargetFirst",
+                Frontier,
+                Some("offline"),
+                false,
+                false,
+                false,
+            )
+        },
         spec(
             "active-mean",
             "L2M-Active-Mean",
@@ -331,6 +347,9 @@ impl Args {
         }
         if r.oracle_stop {
             agent.stop = None;
+        }
+        if r.policy == Policy::Frontier {
+            agent.frontier.target_first = r.target_first;
         }
         let plan = EvalPlan {
             agent,
@@ -519,6 +538,7 @@ fn render(
             &[
                 "random",
                 "offline-fbe",
+                "offline-fbe-target",
                 "offline-ub",
                 "active-mean",
                 "active-lb",
@@ -538,7 +558,12 @@ fn render(
     let mut easy_hard = String::from(
         "| Method | Split (episodes) | SPL (%) | Soft SPL (%) | Success (%) | DTS (m) |\n|---|---|---|---|---|---|\n",
     );
-    for key in ["offline-fbe", "offline-ub", "active-ub"] {
+    for key in [
+        "offline-fbe",
+        "offline-fbe-target",
+        "offline-ub",
+        "active-ub",
+    ] {
         if let Some((r, recs)) = results.get(key) {
             for (d, g) in summarize(recs).by_difficulty {
                 let _ = writeln!(
@@ -600,6 +625,7 @@ fn render(
 const CHART_RUNS: &[(&str, (&str, [u8; 3]))] = &[
     ("random", ("grey", [150, 150, 150])),
     ("offline-fbe", ("orange", [230, 140, 30])),
+    ("offline-fbe-target", ("purple", [150, 70, 200])),
     ("offline-ub", ("blue", [60, 110, 220])),
     ("active-ub", ("green", [40, 170, 80])),
 ];
