@@ -463,28 +463,44 @@ pub struct StepSnapshot<'a> {
 }
 
 impl EpisodeState {
-    /// The map the planner and the frontier read.
-    fn nav_occupancy(&self) -> &GlobalMap {
-        self.nav_map.as_ref().unwrap_or(&self.map)
-    }
-
     fn view(&self, agent_cell: (usize, usize), yaw_in_map: f32) -> MapView<'_> {
-        let semantic = match &self.single {
-            Some(sv) => sv.layer.as_slice(),
-            None => self.map.semantic(),
-        };
-        MapView {
-            rows: self.map.size(),
-            cols: self.map.size(),
-            cell_size: self.map.config().cell,
-            occupancy: self.nav_occupancy().occupancy(),
-            semantic: Some(semantic),
-            uncertainty: self.has_variance.then(|| self.map.uncertainty()),
-            explored: &self.known,
-            coverage: self.has_variance.then(|| self.map.uncertainty_counts()),
+        episode_view(
+            &self.map,
+            self.nav_map.as_ref(),
+            self.single.as_ref(),
+            &self.known,
+            self.has_variance,
             agent_cell,
-            agent_yaw_in_map: yaw_in_map,
-        }
+            yaw_in_map,
+        )
+    }
+}
+
+/// The view the goal policy, stop rule and planner read: occupancy from the
+/// planner's map (`nav_map`, else `map`), the semantic layer the agent
+/// decides on (the single view, else `M`), and `V` with its coverage counts
+/// when the agent holds ensemble variance. A free function so that
+/// [`SensorMapAgent::act`] can build it while it borrows the navigator.
+fn episode_view<'a>(
+    map: &'a GlobalMap,
+    nav_map: Option<&'a GlobalMap>,
+    single: Option<&'a SingleView>,
+    known: &'a [bool],
+    has_variance: bool,
+    agent_cell: (usize, usize),
+    yaw_in_map: f32,
+) -> MapView<'a> {
+    MapView {
+        rows: map.size(),
+        cols: map.size(),
+        cell_size: map.config().cell,
+        occupancy: nav_map.unwrap_or(map).occupancy(),
+        semantic: Some(single.map_or_else(|| map.semantic(), |sv| sv.layer.as_slice())),
+        uncertainty: has_variance.then(|| map.uncertainty()),
+        explored: known,
+        coverage: has_variance.then(|| map.uncertainty_counts()),
+        agent_cell,
+        agent_yaw_in_map: yaw_in_map,
     }
 }
 
@@ -923,24 +939,15 @@ impl Agent for SensorMapAgent<'_> {
         st.last = Some((agent_cell, yaw_in_map));
         st.last_pose = pose;
         let (target, navigator) = (st.target, &mut st.navigator);
-        let view = {
-            let semantic = match &st.single {
-                Some(sv) => sv.layer.as_slice(),
-                None => st.map.semantic(),
-            };
-            MapView {
-                rows: st.map.size(),
-                cols: st.map.size(),
-                cell_size: st.map.config().cell,
-                occupancy: st.nav_map.as_ref().unwrap_or(&st.map).occupancy(),
-                semantic: Some(semantic),
-                uncertainty: st.has_variance.then(|| st.map.uncertainty()),
-                explored: &st.known,
-                coverage: st.has_variance.then(|| st.map.uncertainty_counts()),
-                agent_cell,
-                agent_yaw_in_map: yaw_in_map,
-            }
-        };
+        let view = episode_view(
+            &st.map,
+            st.nav_map.as_ref(),
+            st.single.as_ref(),
+            &st.known,
+            st.has_variance,
+            agent_cell,
+            yaw_in_map,
+        );
         let action = navigator.step(&view, target, step);
         if action == Action::Stop {
             self.stats.stopped_by_rule = true;

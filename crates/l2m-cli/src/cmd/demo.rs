@@ -182,6 +182,7 @@ impl Args {
             Some(&models.label),
             false,
             false,
+            false,
         );
         eprintln!(
             "running {method} on {} validation episodes ({threads} threads) ...",

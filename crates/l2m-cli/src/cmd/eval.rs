@@ -381,6 +381,7 @@ pub fn method_name(
     label: Option<&str>,
     gt_path: bool,
     oracle_stop: bool,
+    target_first: bool,
 ) -> String {
     let l2m = |tail: &str| format!("L2M-{}-{tail}", label.unwrap_or("Ensemble"));
     let mut s = match (policy, map) {
@@ -388,6 +389,7 @@ pub fn method_name(
         (Policy::LowerBound, MapKind::Learned) => l2m("LowerBound"),
         (Policy::Mixed, MapKind::Learned) => l2m("Mixed"),
         (Policy::Mean, MapKind::Learned) => l2m("Mean"),
+        (Policy::Frontier, MapKind::Learned) if target_first => l2m("FBE + TargetFirst"),
         (Policy::Frontier, MapKind::Learned) => l2m("FBE"),
         (Policy::Random, MapKind::Learned) => format!("Random Walk + {}", l2m("map")),
         (Policy::Random, _) => "Random Walk".to_string(),
@@ -637,19 +639,17 @@ impl Args {
         };
         plan.run.validate()?;
         let label = models.as_ref().map(|m| m.label.clone());
-        let mut method = method_name(
+        let target_first = self.policy == Policy::Frontier
+            && map == MapKind::Learned
+            && plan.agent.frontier.target_first;
+        let method = method_name(
             self.policy,
             map,
             label.as_deref(),
             self.gt_path,
             self.oracle_stop,
+            target_first,
         );
-        let target_first = self.policy == Policy::Frontier
-            && map == MapKind::Learned
-            && plan.agent.frontier.target_first;
-        if target_first {
-            method.push_str(" + TargetFirst");
-        }
         let out = self.out.clone().unwrap_or_else(|| {
             let mut name = format!("out/eval-{}", self.policy.name());
             match (&label, map) {
@@ -780,11 +780,18 @@ mod tests {
     #[test]
     fn method_names_follow_the_paper() {
         assert_eq!(
-            method_name(Policy::Frontier, MapKind::Sensor, None, false, true),
+            method_name(Policy::Frontier, MapKind::Sensor, None, false, true, false),
             "Frontier + Multi-view Sem. Sensor Proj. + OracleStop"
         );
         assert_eq!(
-            method_name(Policy::Random, MapKind::SensorSingle, None, false, false),
+            method_name(
+                Policy::Random,
+                MapKind::SensorSingle,
+                None,
+                false,
+                false,
+                false
+            ),
             "Random Walk + Sem. Sensor Proj."
         );
         assert_eq!(
@@ -792,6 +799,7 @@ mod tests {
                 Policy::UpperBound,
                 MapKind::Learned,
                 Some("Active"),
+                false,
                 false,
                 false
             ),
@@ -803,9 +811,21 @@ mod tests {
                 MapKind::Learned,
                 Some("Offline"),
                 false,
+                false,
                 false
             ),
             "L2M-Offline-FBE"
+        );
+        assert_eq!(
+            method_name(
+                Policy::Frontier,
+                MapKind::Learned,
+                Some("Offline"),
+                false,
+                false,
+                true
+            ),
+            "L2M-Offline-FBE + TargetFirst"
         );
         assert_eq!(
             method_name(
@@ -813,7 +833,8 @@ mod tests {
                 MapKind::Learned,
                 Some("Active"),
                 true,
-                true
+                true,
+                false
             ),
             "L2M-Active-UpperBound + GtPath + OracleStop"
         );
