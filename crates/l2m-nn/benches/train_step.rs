@@ -10,8 +10,10 @@
 //! each side over the repetitions and the ratio torch / ours (> 1: we are
 //! faster). The interpreter is `$L2M_TORCH_PYTHON` or `/usr/bin/python3`.
 //!
-//! Run: `cargo bench -p l2m-nn --bench train_step -- [widths…] [--reps N] [--torch] [--threaded-gemm]`
-//! (`--threaded-gemm` adds a run with batch splitting off).
+//! Run: `cargo bench -p l2m-nn --bench train_step -- [widths…] [--reps N] [--torch] [--threaded-gemm] [--gpu]`
+//! (`--threaded-gemm` adds a run with batch splitting off; `--gpu` adds the
+//! same step on the wgpu backend, 2 steps per repetition, naming the adapter,
+//! or says that no adapter exists).
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -93,6 +95,24 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let with_torch = args.iter().any(|a| a == "--torch");
     let threaded_too = args.iter().any(|a| a == "--threaded-gemm");
+    let gpu = if args.iter().any(|a| a == "--gpu") {
+        match l2m_nn::gpu_backend::GpuBackend::new() {
+            Ok(g) => {
+                let info = g.context().adapter_info();
+                println!(
+                    "wgpu adapter: {} ({:?}, {:?})",
+                    info.name, info.device_type, info.backend
+                );
+                Some(Arc::new(g))
+            }
+            Err(e) => {
+                println!("--gpu: no wgpu adapter ({e}); the GPU rows are not measured");
+                None
+            }
+        }
+    } else {
+        None
+    };
     let reps: usize = args
         .iter()
         .position(|a| a == "--reps")
@@ -135,19 +155,30 @@ fn main() {
         (0..b * s * s).map(|_| rng.below(27) as i64).collect(),
     )
     .unwrap();
-    let modes: &[bool] = if threaded_too {
-        &[true, false]
-    } else {
-        &[true]
-    };
+    // Our runs: CPU with batch splitting, CPU with threaded GEMMs only, wgpu.
+    #[derive(Clone, Copy, PartialEq, Debug)]
+    enum Mode {
+        Split,
+        Threaded,
+        Gpu,
+    }
+    let mut modes = vec![Mode::Split];
+    if threaded_too {
+        modes.push(Mode::Threaded);
+    }
+    if gpu.is_some() {
+        modes.push(Mode::Gpu);
+    }
     // (width, mode) -> our ms/step per repetition; width -> torch ms/step.
-    let mut ours: Vec<((f64, bool), Vec<f64>)> = Vec::new();
+    let mut ours: Vec<((f64, Mode), Vec<f64>)> = Vec::new();
     let mut torch: Vec<(f64, Vec<f64>)> = widths.iter().map(|&w| (w, Vec::new())).collect();
     for rep in 0..reps {
         for (wi, &w) in widths.iter().enumerate() {
-            for &sample_parallel in modes {
-                let be: Arc<dyn Backend> =
-                    Arc::new(CpuBackend::new().with_sample_parallel(sample_parallel));
+            for &mode in &modes {
+                let be: Arc<dyn Backend> = match (mode, &gpu) {
+                    (Mode::Gpu, Some(g)) => g.clone(),
+                    _ => Arc::new(CpuBackend::new().with_sample_parallel(mode == Mode::Split)),
+                };
                 let cfg = ModelConfig {
                     arch: Architecture::Hierarchical {
                         n_occ: 3,
@@ -166,7 +197,11 @@ fn main() {
                         .unwrap()
                 };
                 step(&mut model, &mut opt); // warm-up (scratch allocation)
-                let steps = if w >= 0.5 { 3 } else { 10 };
+                let steps = match mode {
+                    Mode::Gpu => 2,
+                    _ if w >= 0.5 => 3,
+                    _ => 10,
+                };
                 let (t0, c0) = (Instant::now(), cpu_seconds());
                 for _ in 0..steps {
                     step(&mut model, &mut opt);
@@ -175,19 +210,19 @@ fn main() {
                 let cpu = (cpu_seconds() - c0) / steps as f64;
                 println!(
                     "rep {rep}: hierarchical w={w} ({}): {:.1} ms/step, {:.2} samples/s (batch {b}, {s}x{s}), CPU {:.0} ms/step, peak RSS {:.0} MiB",
-                    if sample_parallel {
-                        "default: batch split across threads"
-                    } else {
-                        "threaded GEMMs only"
+                    match mode {
+                        Mode::Split => "default: batch split across threads",
+                        Mode::Threaded => "threaded GEMMs only",
+                        Mode::Gpu => "wgpu backend",
                     },
                     dt * 1e3,
                     b as f64 / dt,
                     cpu * 1e3,
                     peak_rss_mib()
                 );
-                match ours.iter_mut().find(|(k, _)| *k == (w, sample_parallel)) {
+                match ours.iter_mut().find(|(k, _)| *k == (w, mode)) {
                     Some((_, v)) => v.push(dt * 1e3),
-                    None => ours.push(((w, sample_parallel), vec![dt * 1e3])),
+                    None => ours.push(((w, mode), vec![dt * 1e3])),
                 }
             }
             if with_torch {
@@ -199,14 +234,14 @@ fn main() {
         }
     }
     println!("summary (median over {reps} repetitions):");
-    for ((w, sp), v) in &mut ours {
+    for ((w, mode), v) in &mut ours {
         let m = median(v);
         let t = torch
             .iter_mut()
             .find(|(tw, _)| tw == w)
             .map(|(_, tv)| median(tv))
             .filter(|t| t.is_finite());
-        match t.filter(|_| *sp) {
+        match t.filter(|_| *mode == Mode::Split) {
             Some(t) => println!(
                 "  w={w}: ours {m:.1} ms/step ({:.2} samples/s), torch {t:.1} ms/step ({:.2} samples/s), torch/ours {:.2}",
                 b as f64 * 1e3 / m,
@@ -215,7 +250,11 @@ fn main() {
             ),
             None => println!(
                 "  w={w}{}: ours {m:.1} ms/step ({:.2} samples/s)",
-                if *sp { "" } else { " (threaded GEMMs only)" },
+                match mode {
+                    Mode::Split => "",
+                    Mode::Threaded => " (threaded GEMMs only)",
+                    Mode::Gpu => " (wgpu backend)",
+                },
                 b as f64 * 1e3 / m
             ),
         }

@@ -3,6 +3,7 @@
 //! direct path for 1×1 stride-1 convolutions), and the im2col buffers are
 //! scratch memory kept in the backend and reused across calls and steps.
 
+pub mod alloc;
 pub mod gemm;
 mod implicit;
 
@@ -79,7 +80,11 @@ impl CpuBackend {
         }
     }
     /// A backend with empty scratch buffers (they grow on first use).
+    /// The first call also keeps freed memory in the process
+    /// ([`alloc::retain_freed_memory`]), so repeated training steps reuse
+    /// their buffers instead of page-faulting them in again.
     pub fn new() -> Self {
+        alloc::retain_freed_memory();
         Self {
             scratch: Mutex::new(Vec::new()),
             algo: ConvAlgo::Auto,
