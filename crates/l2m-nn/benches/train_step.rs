@@ -172,6 +172,9 @@ fn main() {
     // (width, mode) -> our ms/step per repetition; width -> torch ms/step.
     let mut ours: Vec<((f64, Mode), Vec<f64>)> = Vec::new();
     let mut torch: Vec<(f64, Vec<f64>)> = widths.iter().map(|&w| (w, Vec::new())).collect();
+    // Per width: torch/ours of each repetition's adjacent pair (less
+    // sensitive to a machine whose speed drifts than the ratio of medians).
+    let mut pair_ratios: Vec<Vec<f64>> = widths.iter().map(|_| Vec::new()).collect();
     for rep in 0..reps {
         for (wi, &w) in widths.iter().enumerate() {
             for &mode in &modes {
@@ -227,7 +230,17 @@ fn main() {
             }
             if with_torch {
                 match torch_step_ms(w, threads) {
-                    Some((ms, _)) => torch[wi].1.push(ms),
+                    Some((ms, _)) => {
+                        torch[wi].1.push(ms);
+                        // This repetition's pair: our split run just before.
+                        let last = ours
+                            .iter()
+                            .find(|(k, _)| *k == (w, Mode::Split))
+                            .and_then(|(_, v)| v.last().copied());
+                        if let Some(o) = last {
+                            pair_ratios[wi].push(ms / o);
+                        }
+                    }
                     None => println!("  (PyTorch reference did not run)"),
                 }
             }
@@ -242,12 +255,19 @@ fn main() {
             .map(|(_, tv)| median(tv))
             .filter(|t| t.is_finite());
         match t.filter(|_| *mode == Mode::Split) {
-            Some(t) => println!(
-                "  w={w}: ours {m:.1} ms/step ({:.2} samples/s), torch {t:.1} ms/step ({:.2} samples/s), torch/ours {:.2}",
-                b as f64 * 1e3 / m,
-                b as f64 * 1e3 / t,
-                t / m
-            ),
+            Some(t) => {
+                let wi = widths.iter().position(|x| x == w).unwrap_or(0);
+                let pr = &mut pair_ratios[wi];
+                let faster = pr.iter().filter(|&&r| r >= 1.0).count();
+                let n = pr.len();
+                println!(
+                    "  w={w}: ours {m:.1} ms/step ({:.2} samples/s), torch {t:.1} ms/step ({:.2} samples/s), torch/ours {:.2}; per repetition: median {:.2}, ours faster in {faster} of {n}",
+                    b as f64 * 1e3 / m,
+                    b as f64 * 1e3 / t,
+                    t / m,
+                    median(pr),
+                )
+            }
             None => println!(
                 "  w={w}{}: ours {m:.1} ms/step ({:.2} samples/s)",
                 match mode {
