@@ -76,17 +76,15 @@ fn learned_source_fills_the_maps_and_the_snapshot() {
             .sum();
         assert!((s - 1.0).abs() < 1e-4, "cell {cell} sums to {s}");
     }
-    // UpperBound picked a goal among the unexplored cells that a
-    // prediction has covered (the default candidates).
+    // UpperBound picked a goal among the cells observed or hallucinated
+    // (the default candidates): explored by depth or covered by a
+    // prediction, never a cell that is neither.
     let goal = snap.goal.expect("a goal was selected");
     let n = snap.map.size();
+    let i = goal.0 * n + goal.1;
     assert!(
-        !snap.explored[goal.0 * n + goal.1],
-        "goal {goal:?} is unexplored"
-    );
-    assert!(
-        snap.map.uncertainty_counts()[goal.0 * n + goal.1] > 0,
-        "goal {goal:?} was predicted"
+        snap.explored[i] || snap.map.uncertainty_counts()[i] > 0,
+        "goal {goal:?} was observed or predicted"
     );
 }
 

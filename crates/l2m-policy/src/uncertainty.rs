@@ -13,18 +13,20 @@
 //!
 //! # Candidates
 //!
-//! By default ([`Candidates::Predicted`]) only cells not yet explored by
-//! depth that the map predictor has covered compete; explored cells are
-//! *excluded* (quirk Q4 fixed), and without a learned map (no
-//! [`MapView::coverage`]) every unexplored cell competes
-//! ([`Candidates::Unexplored`]). Under the latter, cells no prediction has
+//! By default ([`Candidates::ObservedOrPredicted`]) the candidates are the
+//! paper's "map regions the agent has observed or hallucinated" (D6): the
+//! cells explored by depth and the unexplored cells the map predictor has
+//! covered ([`MapView::coverage`]); cells neither seen nor predicted are
+//! out, and without a learned map every cell competes ([`Candidates::All`]).
+//! [`Candidates::Predicted`] keeps only the unexplored part of that set and
+//! [`Candidates::Unexplored`] every unexplored cell (quirk Q4 fixed:
+//! explored cells *excluded*). Under the latter, cells no prediction has
 //! reached sit at the prior and tie, and the raster-order tie rule sends the
 //! agent to the map's corner (see [`Candidates::Predicted`]). The
-//! published code instead multiplies the score by `1 - explored`
+//! published code multiplies the score by `1 - explored`
 //! ([`Candidates::UnexploredZeroed`]): with LowerBound or Mixed every
 //! candidate can score below 0, and the goal becomes the first explored cell
-//! in raster order. [`Candidates::All`] lets every cell compete, the paper's
-//! "observed or hallucinated" regions (D6).
+//! in raster order.
 //!
 //! # Reachability
 //!
@@ -152,40 +154,58 @@ pub enum Candidates {
     /// seen but inside what it has predicted. Without a coverage layer (no
     /// learned map), or when no such cell is left, it is [`Self::Unexplored`].
     ///
-    /// Why it is the default: under [`Self::Unexplored`] a cell no
+    /// Why it replaced [`Self::Unexplored`]: under that rule a cell no
     /// prediction has reached keeps the prior `1/27` and no uncertainty, so
     /// once the predictions rule the target out nearby, the thousands of
     /// never-predicted cells tie at the prior, win, and the first in raster
     /// order is the map's corner, cell `(0, 0)`: the agent walks toward the
     /// top-left of its map until walls stop it, then scans the top row one
     /// rejected disk at a time (seen in recorded validation episodes).
-    #[default]
     Predicted,
     /// Cells not explored by depth; explored cells are excluded (Q4 fixed).
     Unexplored,
     /// The published code: every cell competes, explored ones score 0 (Q4).
     UnexploredZeroed,
-    /// Every cell competes with its own score (D6, the paper's wording).
+    /// Every cell competes with its own score.
     All,
+    /// The paper's "any map region the agent has observed or hallucinated"
+    /// (D6), literally: explored cells and the unexplored cells the map
+    /// predictor has covered compete with their own scores; only cells
+    /// neither seen nor predicted are out. Without a coverage layer (no
+    /// learned map), or when no such cell is left, it is [`Self::All`].
+    ///
+    /// Unlike [`Self::Predicted`], a target the agent has already seen stays
+    /// a candidate: under the unexplored rules its cells leave the
+    /// candidates the moment depth observes them, so an agent that saw the
+    /// target from 3 m away was sent on to unexplored cells elsewhere and
+    /// never came within the stop distance (most of the 500-step timeouts
+    /// of L2M-Active-UpperBound on the validation episodes).
+    ///
+    /// The default: on the 22 validation episodes of the tables it raised
+    /// L2M-Active-UpperBound from 8 successes ([`Self::Predicted`]) to 12.
+    #[default]
+    ObservedOrPredicted,
 }
 
 impl Candidates {
     /// Every option.
-    pub const ALL: [Candidates; 4] = [
+    pub const ALL: [Candidates; 5] = [
         Candidates::Predicted,
         Candidates::Unexplored,
         Candidates::UnexploredZeroed,
         Candidates::All,
+        Candidates::ObservedOrPredicted,
     ];
 
     /// The command-line name: `predicted`, `unexplored`,
-    /// `unexplored-zeroed`, `all`.
+    /// `unexplored-zeroed`, `all`, `observed-or-predicted`.
     pub fn name(self) -> &'static str {
         match self {
             Candidates::Predicted => "predicted",
             Candidates::Unexplored => "unexplored",
             Candidates::UnexploredZeroed => "unexplored-zeroed",
             Candidates::All => "all",
+            Candidates::ObservedOrPredicted => "observed-or-predicted",
         }
     }
 }
@@ -206,7 +226,7 @@ impl FromStr for Candidates {
             .ok_or_else(|| ParseNameError {
                 what: "goal candidates",
                 name: s.to_string(),
-                expected: "predicted, unexplored, unexplored-zeroed, all",
+                expected: "predicted, unexplored, unexplored-zeroed, all, observed-or-predicted",
             })
     }
 }
@@ -333,8 +353,9 @@ impl UncertaintyGoal {
     /// `target`: the formula's value, 0 for explored cells under
     /// [`Candidates::UnexploredZeroed`], and `-inf` for cells that cannot be
     /// chosen (explored under [`Candidates::Unexplored`] and
-    /// [`Candidates::Predicted`], never predicted under the latter while any
-    /// predicted candidate is left, or near a rejected or reached goal).
+    /// [`Candidates::Predicted`], unexplored and never predicted under the
+    /// latter and [`Candidates::ObservedOrPredicted`] while any of their
+    /// candidates is left, or near a rejected or reached goal).
     /// `None` if the view is inconsistent or has no
     /// semantic layer.
     pub fn scores(&self, map: &MapView, target: SemanticClass) -> Option<Vec<f32>> {
@@ -346,9 +367,14 @@ impl UncertaintyGoal {
             .map(|u| &u[target.index() * hw..(target.index() + 1) * hw]);
         let blocked = self.rejected_mask(map);
         let (a1, a2) = (self.cfg.a1, self.cfg.a2);
+        // The coverage layer, when it restricts the candidates and leaves one open.
         let predicted = match (self.cfg.candidates, map.coverage) {
             (Candidates::Predicted, Some(cov)) => {
                 let open = |i: usize| !blocked[i] && !map.explored[i] && cov[i] > 0;
+                (0..hw).any(open).then_some(cov)
+            }
+            (Candidates::ObservedOrPredicted, Some(cov)) => {
+                let open = |i: usize| !blocked[i] && (map.explored[i] || cov[i] > 0);
                 (0..hw).any(open).then_some(cov)
             }
             _ => None,
@@ -362,6 +388,11 @@ impl UncertaintyGoal {
                 match self.cfg.candidates {
                     Candidates::Predicted if explored => return f32::NEG_INFINITY,
                     Candidates::Predicted if predicted.is_some_and(|c| c[i] == 0) => {
+                        return f32::NEG_INFINITY;
+                    }
+                    Candidates::ObservedOrPredicted
+                        if !explored && predicted.is_some_and(|c| c[i] == 0) =>
+                    {
                         return f32::NEG_INFINITY;
                     }
                     Candidates::Unexplored if explored => return f32::NEG_INFINITY,
@@ -614,8 +645,14 @@ mod tests {
             }
         }
         m.set(TARGET, (2, 4), 0.02, 0.05);
-        let ub = UncertaintyGoalConfig::for_strategy(Strategy::UpperBound);
-        assert_eq!(ub.candidates, Candidates::Predicted);
+        let ub = UncertaintyGoalConfig {
+            candidates: Candidates::Predicted,
+            ..UncertaintyGoalConfig::for_strategy(Strategy::UpperBound)
+        };
+        assert_eq!(
+            UncertaintyGoalConfig::for_strategy(Strategy::UpperBound).candidates,
+            Candidates::ObservedOrPredicted
+        );
         let pick = |m: &Owned, cand: Candidates| {
             let mut cfg = ub;
             cfg.candidates = cand;
@@ -645,6 +682,58 @@ mod tests {
         assert!(err.contains("`coverage` has 47 values"), "{err}");
         assert_eq!(pick(&m, Candidates::Predicted), None);
         assert_eq!("predicted".parse::<Candidates>(), Ok(Candidates::Predicted));
+    }
+
+    #[test]
+    fn observed_or_predicted_keeps_a_seen_target_and_drops_the_prior() {
+        // 4 x 12 cells. Columns 0-2: never seen nor predicted (the prior
+        // 1/27, no variance). Columns 3-7: explored by depth, the target
+        // ruled out (mu 0.001). Columns 8-11: unexplored but predicted
+        // (mu 0.01, sigma 0.05: UpperBound 0.015), (1, 9) a little more
+        // (mu 0.02: 0.025).
+        let prior = 1.0 / 27.0;
+        let mut m = Owned::new(4, 12);
+        let mut cov = vec![0u32; 48];
+        for r in 0..4 {
+            for c in 0..12 {
+                match c {
+                    0..=2 => m.set(TARGET, (r, c), prior, 0.0),
+                    3..=7 => {
+                        m.set(TARGET, (r, c), 0.001, 0.0);
+                        m.explore((r, c));
+                        cov[r * 12 + c] = 3;
+                    }
+                    _ => {
+                        m.set(TARGET, (r, c), 0.01, 0.05);
+                        cov[r * 12 + c] = 1;
+                    }
+                }
+            }
+        }
+        m.set(TARGET, (1, 9), 0.02, 0.05);
+        m.coverage = Some(cov);
+        let pick = |m: &Owned, cand: Candidates| {
+            let mut cfg = UncertaintyGoalConfig::for_strategy(Strategy::UpperBound);
+            cfg.candidates = cand;
+            cfg.reachable_only = false;
+            UncertaintyGoal::new(cfg).select(&m.view(), TARGET, 0)
+        };
+        // Nothing seen of the target: the best predicted cell, as under
+        // Predicted; All sends the agent to the prior's corner.
+        assert_eq!(pick(&m, Candidates::ObservedOrPredicted), Some((1, 9)));
+        assert_eq!(pick(&m, Candidates::Predicted), Some((1, 9)));
+        assert_eq!(pick(&m, Candidates::All), Some((0, 0)));
+        // The target seen at (2, 5) (mu 0.9 after fusion): it stays the
+        // goal, where the unexplored rules look past it.
+        m.set(TARGET, (2, 5), 0.9, 0.0);
+        assert_eq!(pick(&m, Candidates::ObservedOrPredicted), Some((2, 5)));
+        assert_eq!(pick(&m, Candidates::All), Some((2, 5)));
+        assert_eq!(pick(&m, Candidates::Predicted), Some((1, 9)));
+        assert_eq!(pick(&m, Candidates::Unexplored), Some((0, 0)));
+        // Without a coverage layer it is All.
+        m.coverage = None;
+        m.set(TARGET, (2, 5), 0.001, 0.0);
+        assert_eq!(pick(&m, Candidates::ObservedOrPredicted), Some((0, 0)));
     }
 
     #[test]
@@ -681,6 +770,9 @@ mod tests {
         let mut view = m2.view();
         view.agent_cell = (10, 10);
         cfg.reachable_only = true;
+        // (Under the default candidates the explored cells outside would
+        // compete too; the unexplored rule leaves only the walled-in ones.)
+        cfg.candidates = Candidates::Unexplored;
         assert_eq!(UncertaintyGoal::new(cfg).best(&view, TARGET), Some((5, 3)));
     }
 
@@ -702,7 +794,14 @@ mod tests {
         m.explore((1, 1));
         m.explore((3, 0));
         let mut cfg = UncertaintyGoalConfig::for_strategy(Strategy::LowerBound);
-        // Fixed (default): the best unexplored cell, negative as it is.
+        // The default without a coverage layer lets every cell compete:
+        // the explored cell with the best own score.
+        assert_eq!(
+            UncertaintyGoal::new(cfg).select(&m.view(), TARGET, 0),
+            Some((3, 0))
+        );
+        // Q4 fixed: the best unexplored cell, negative as it is.
+        cfg.candidates = Candidates::Unexplored;
         assert_eq!(
             UncertaintyGoal::new(cfg).select(&m.view(), TARGET, 0),
             Some((2, 2))

@@ -196,8 +196,10 @@ pub struct Args {
     /// The stop rule's target-probability threshold (reference 0.75).
     #[arg(long, default_value_t = l2m_policy::StopRule::default().threshold)]
     stop_threshold: f32,
-    /// Which cells the four L2M policies may choose as goals: `predicted`
-    /// (default: unexplored cells the map predictor has covered),
+    /// Which cells the four L2M policies may choose as goals:
+    /// `observed-or-predicted` (default: the paper's "observed or
+    /// hallucinated" regions, cells explored by depth or covered by a
+    /// prediction), `predicted` (only the unexplored ones of those),
     /// `unexplored` (every cell not explored by depth), `unexplored-zeroed`
     /// (the published code: explored cells score 0) or `all`.
     #[arg(long, default_value_t = l2m_policy::Candidates::default())]
