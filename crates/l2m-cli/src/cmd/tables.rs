@@ -320,25 +320,17 @@ impl Args {
     ) -> Result<Vec<EpisodeRecord>> {
         let dir = self.work.join(&r.key);
         let file = dir.join("episodes.jsonl");
+        let stamp_file = dir.join("run-settings.txt");
         let ids: Vec<&str> = tasks.iter().map(|t| t.episode_id.as_str()).collect();
-        if file.is_file() {
-            let recs = read_jsonl(&file)?;
-            if recs.iter().map(|r| r.id.as_str()).eq(ids.iter().copied()) {
-                eprintln!("[tables] {}: reusing {}", r.label, file.display());
-                return Ok(recs);
-            }
-        }
         let models = match r.ensemble {
-            Some(name) => {
-                let m = ModelArgs {
+            Some(name) => Some(
+                ModelArgs {
                     predictor: Some(models.join(name)),
                     segmenter: Some(models.join("segmenter")),
                     label: None,
                 }
-                .resolve()?;
-                load_source(&m)?;
-                Some(m)
-            }
+                .resolve()?,
+            ),
             None => None,
         };
         let mut agent = agent_config(r.policy, r.map);
@@ -361,6 +353,29 @@ impl Args {
             threads,
             models,
         };
+        let stamp = run_settings(&plan)?;
+        if file.is_file() {
+            let recs = read_jsonl(&file)?;
+            let same_ids = recs.iter().map(|r| r.id.as_str()).eq(ids.iter().copied());
+            let same_settings = std::fs::read_to_string(&stamp_file).is_ok_and(|s| s == stamp);
+            if same_ids && same_settings {
+                eprintln!("[tables] {}: reusing {}", r.label, file.display());
+                return Ok(recs);
+            }
+            eprintln!(
+                "[tables] {}: {} no longer matches ({}); running it again",
+                r.label,
+                file.display(),
+                if same_ids {
+                    "the agent settings or the models changed"
+                } else {
+                    "other episodes"
+                }
+            );
+        }
+        if let Some(m) = &plan.models {
+            load_source(m)?;
+        }
         let t = Instant::now();
         let label = r.label.clone();
         let results = run_tasks(tasks, scenes, &plan, |done, total, _| {
@@ -377,6 +392,10 @@ impl Args {
         }
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         write_jsonl(&file, &records)?;
+        let tmp = stamp_file.with_extension("txt.tmp");
+        std::fs::write(&tmp, &stamp).with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, &stamp_file)
+            .with_context(|| format!("renaming {} to {}", tmp.display(), stamp_file.display()))?;
         Ok(records)
     }
 
@@ -411,6 +430,46 @@ impl Args {
         }
         std::fs::read_to_string(&summary).with_context(|| format!("reading {}", summary.display()))
     }
+}
+
+/// What a run's records depend on besides the episodes: the agent and
+/// runner settings (their `Debug` text) and the content of every model file
+/// it loads (FNV-1a 64 of each file, by name; paths are left out so that
+/// another checkout of the same models matches). `tables` reuses a finished
+/// run only when this text is unchanged, so a changed default or retrained
+/// ensemble is never reported from stale records.
+fn run_settings(plan: &EvalPlan) -> Result<String> {
+    let mut s = format!(
+        "agent: {:?}\nrun: {:?}\ngt_path: {}\n",
+        plan.agent, plan.run, plan.gt_path
+    );
+    if let Some(m) = &plan.models {
+        for (what, dir) in [("predictor", &m.predictor), ("segmenter", &m.segmenter)] {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+                .with_context(|| format!("listing {}", dir.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.is_file())
+                .collect();
+            files.sort();
+            for f in files {
+                let bytes =
+                    std::fs::read(&f).with_context(|| format!("reading {}", f.display()))?;
+                let name = f
+                    .file_name()
+                    .map(|n| n.to_string_lossy())
+                    .unwrap_or_default();
+                writeln!(s, "{what} {name} {:016x}", fnv1a64(&bytes))?;
+            }
+        }
+    }
+    Ok(s)
+}
+
+/// FNV-1a, 64 bits: a stable content digest (not for security).
+fn fnv1a64(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
 }
 
 /// Marks the start of the part of the results file that `tables` owns.
@@ -696,6 +755,59 @@ mod tests {
         );
         // Idempotent: regenerating gives the same file.
         assert_eq!(splice_generated(Some(&replaced), "new table\n"), replaced);
+    }
+
+    #[test]
+    fn run_settings_change_with_the_agent_and_the_model_files() {
+        let plan = |candidates| {
+            let mut agent = agent_config(Policy::UpperBound, MapKind::Learned);
+            match &mut agent.goal {
+                l2m_agent::GoalKind::Uncertainty(g) => g.candidates = candidates,
+                other => panic!("UpperBound runs an uncertainty goal, not {other:?}"),
+            }
+            EvalPlan {
+                agent,
+                run: RunConfig::default(),
+                gt_path: false,
+                threads: 1,
+                models: None,
+            }
+        };
+        let default = l2m_policy::Candidates::default();
+        let a = run_settings(&plan(default)).unwrap();
+        // Deterministic, and the worker count is not part of it.
+        let mut b = plan(default);
+        b.threads = 4;
+        assert_eq!(run_settings(&b).unwrap(), a);
+        // A different goal rule is a different run.
+        assert_ne!(
+            run_settings(&plan(l2m_policy::Candidates::Predicted)).unwrap(),
+            a
+        );
+        // Model files by content, not by path.
+        let root = std::env::temp_dir().join(format!("l2m-settings-{}", std::process::id()));
+        let (p1, p2, seg) = (root.join("p1"), root.join("p2"), root.join("seg"));
+        for d in [&p1, &p2, &seg] {
+            std::fs::create_dir_all(d).unwrap();
+        }
+        std::fs::write(p1.join("member_0.safetensors"), b"weights").unwrap();
+        std::fs::write(p2.join("member_0.safetensors"), b"weights").unwrap();
+        std::fs::write(seg.join("segmenter.json"), b"{}").unwrap();
+        let with = |dir: &Path| {
+            let mut p = plan(default);
+            p.models = Some(crate::cmd::eval::Models {
+                predictor: dir.to_path_buf(),
+                segmenter: seg.clone(),
+                label: "X".into(),
+            });
+            run_settings(&p).unwrap()
+        };
+        let m1 = with(&p1);
+        assert!(m1.contains("predictor member_0.safetensors "), "{m1}");
+        assert_eq!(with(&p2), m1);
+        std::fs::write(p2.join("member_0.safetensors"), b"weightz").unwrap();
+        assert_ne!(with(&p2), m1);
+        std::fs::remove_dir_all(&root).unwrap();
     }
 
     #[test]
