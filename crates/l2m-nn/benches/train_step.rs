@@ -162,6 +162,15 @@ fn main() {
         Threaded,
         Gpu,
     }
+    impl Mode {
+        fn label(self) -> &'static str {
+            match self {
+                Mode::Split => "default: batch split across threads",
+                Mode::Threaded => "threaded GEMMs only",
+                Mode::Gpu => "wgpu backend",
+            }
+        }
+    }
     let mut modes = vec![Mode::Split];
     if threaded_too {
         modes.push(Mode::Threaded);
@@ -213,11 +222,7 @@ fn main() {
                 let cpu = (cpu_seconds() - c0) / steps as f64;
                 println!(
                     "rep {rep}: hierarchical w={w} ({}): {:.1} ms/step, {:.2} samples/s (batch {b}, {s}x{s}), CPU {:.0} ms/step, peak RSS {:.0} MiB",
-                    match mode {
-                        Mode::Split => "default: batch split across threads",
-                        Mode::Threaded => "threaded GEMMs only",
-                        Mode::Gpu => "wgpu backend",
-                    },
+                    mode.label(),
                     dt * 1e3,
                     b as f64 / dt,
                     cpu * 1e3,
@@ -270,10 +275,10 @@ fn main() {
             }
             None => println!(
                 "  w={w}{}: ours {m:.1} ms/step ({:.2} samples/s)",
-                match mode {
-                    Mode::Split => "",
-                    Mode::Threaded => " (threaded GEMMs only)",
-                    Mode::Gpu => " (wgpu backend)",
+                if *mode == Mode::Split {
+                    String::new()
+                } else {
+                    format!(" ({})", mode.label())
                 },
                 b as f64 * 1e3 / m
             ),

@@ -367,35 +367,33 @@ impl UncertaintyGoal {
             .map(|u| &u[target.index() * hw..(target.index() + 1) * hw]);
         let blocked = self.rejected_mask(map);
         let (a1, a2) = (self.cfg.a1, self.cfg.a2);
-        // The coverage layer, when it restricts the candidates and leaves one open.
-        let predicted = match (self.cfg.candidates, map.coverage) {
-            (Candidates::Predicted, Some(cov)) => {
-                let open = |i: usize| !blocked[i] && !map.explored[i] && cov[i] > 0;
-                (0..hw).any(open).then_some(cov)
+        // The coverage rules (Predicted, ObservedOrPredicted) apply while a
+        // coverage layer exists and leaves some cell open; otherwise
+        // Predicted falls back to Unexplored and ObservedOrPredicted to All.
+        let cand = self.cfg.candidates;
+        let in_rule = |i: usize| {
+            let covered = map.coverage.is_some_and(|c| c[i] > 0);
+            match cand {
+                Candidates::Predicted => !map.explored[i] && covered,
+                Candidates::ObservedOrPredicted => map.explored[i] || covered,
+                _ => true,
             }
-            (Candidates::ObservedOrPredicted, Some(cov)) => {
-                let open = |i: usize| !blocked[i] && (map.explored[i] || cov[i] > 0);
-                (0..hw).any(open).then_some(cov)
-            }
-            _ => None,
         };
+        let restrict = matches!(
+            cand,
+            Candidates::Predicted | Candidates::ObservedOrPredicted
+        ) && map.coverage.is_some()
+            && (0..hw).any(|i| !blocked[i] && in_rule(i));
         let out = (0..hw)
             .map(|i| {
-                if blocked[i] {
+                if blocked[i] || (restrict && !in_rule(i)) {
                     return f32::NEG_INFINITY;
                 }
                 let explored = map.explored[i];
-                match self.cfg.candidates {
-                    Candidates::Predicted if explored => return f32::NEG_INFINITY,
-                    Candidates::Predicted if predicted.is_some_and(|c| c[i] == 0) => {
+                match cand {
+                    Candidates::Predicted | Candidates::Unexplored if explored => {
                         return f32::NEG_INFINITY;
                     }
-                    Candidates::ObservedOrPredicted
-                        if !explored && predicted.is_some_and(|c| c[i] == 0) =>
-                    {
-                        return f32::NEG_INFINITY;
-                    }
-                    Candidates::Unexplored if explored => return f32::NEG_INFINITY,
                     Candidates::UnexploredZeroed if explored => return 0.0,
                     _ => {}
                 }

@@ -32,6 +32,8 @@ use crate::cmd::eval::{
     resolve_threads, run_tasks, scene_data,
 };
 use crate::data;
+use l2m_ensemble::models::write_atomic;
+use l2m_ensemble::train::file_digest;
 
 /// Regenerate the result tables (docs/results.md).
 #[derive(clap::Args)]
@@ -392,10 +394,7 @@ impl Args {
         }
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         write_jsonl(&file, &records)?;
-        let tmp = stamp_file.with_extension("txt.tmp");
-        std::fs::write(&tmp, &stamp).with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, &stamp_file)
-            .with_context(|| format!("renaming {} to {}", tmp.display(), stamp_file.display()))?;
+        write_atomic(&stamp_file, stamp.as_bytes())?;
         Ok(records)
     }
 
@@ -434,7 +433,7 @@ impl Args {
 
 /// What a run's records depend on besides the episodes: the agent and
 /// runner settings (their `Debug` text) and the content of every model file
-/// it loads (FNV-1a 64 of each file, by name; paths are left out so that
+/// it loads (`file_digest`, FNV-1a 64, of each file by name; paths are left out so that
 /// another checkout of the same models matches). `tables` reuses a finished
 /// run only when this text is unchanged, so a changed default or retrained
 /// ensemble is never reported from stale records.
@@ -452,24 +451,15 @@ fn run_settings(plan: &EvalPlan) -> Result<String> {
                 .collect();
             files.sort();
             for f in files {
-                let bytes =
-                    std::fs::read(&f).with_context(|| format!("reading {}", f.display()))?;
                 let name = f
                     .file_name()
                     .map(|n| n.to_string_lossy())
                     .unwrap_or_default();
-                writeln!(s, "{what} {name} {:016x}", fnv1a64(&bytes))?;
+                writeln!(s, "{what} {name} {}", file_digest(&f)?)?;
             }
         }
     }
     Ok(s)
-}
-
-/// FNV-1a, 64 bits: a stable content digest (not for security).
-fn fnv1a64(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
-    })
 }
 
 /// Marks the start of the part of the results file that `tables` owns.
