@@ -1,10 +1,12 @@
 //! Forward and backward time of the large convolutions of the map-predictor
 //! UNet (w = 1, 64 × 64 input, batch 8) under each CPU lowering and
 //! threading mode, as GFLOP/s of wall time and per CPU-second (FLOPs = 2·Co·Ho·Wo·Ci·k² per sample for the
-//! forward, twice that for the backward with dx). The minimum over
+//! forward, twice that for the backward with dx; for Winograd these are
+//! effective figures, the direct sum's FLOPs over Winograd's time). The minimum over
 //! repetitions is reported, so a shared machine biases it less.
 //!
-//! Run: `cargo bench -p l2m-nn --bench conv_layers` (optional arg: repetitions).
+//! Run: `cargo bench -p l2m-nn --bench conv_layers -- [repetitions] [--width w]`
+//! (`--width` scales the channel counts as the models' width factor does).
 
 use std::time::Instant;
 
@@ -49,10 +51,21 @@ fn randn(shape: &[usize], rng: &mut SplitMix64) -> Tensor {
 }
 
 fn main() {
-    let reps: usize = std::env::args()
-        .skip(1)
-        .find_map(|a| a.parse().ok())
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let reps: usize = args
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i == 0 || args[i - 1] != "--width")
+        .find_map(|(_, a)| a.parse().ok())
         .unwrap_or(5);
+    // `--width w` scales every channel count as the models do: max(1, round(c·w)).
+    let width: f64 = args
+        .iter()
+        .position(|a| a == "--width")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1.0);
+    let scale = |c: usize| ((c as f64 * width).round() as usize).max(1);
     let batch = 8;
     // (name, c_in, c_out, k, stride, pad, input H = W)
     let shapes = [
@@ -64,8 +77,9 @@ fn main() {
         ("layer1 block conv", 64, 64, 3, 1, 1, 16),
         ("layer3 block conv", 256, 256, 3, 1, 1, 4),
     ];
-    let configs: [(&str, CpuBackend); 4] = [
+    let configs: [(&str, CpuBackend); 5] = [
         ("auto", CpuBackend::new()),
+        ("winograd", CpuBackend::with_conv_algo(ConvAlgo::Winograd)),
         ("im2col", CpuBackend::with_conv_algo(ConvAlgo::Im2col)),
         ("implicit", CpuBackend::with_conv_algo(ConvAlgo::Implicit)),
         (
@@ -74,7 +88,7 @@ fn main() {
         ),
     ];
     println!(
-        "threads: {}, batch {batch}, min of {reps}",
+        "threads: {}, batch {batch}, min of {reps}, width {width}",
         rayon::current_num_threads()
     );
     println!(
@@ -83,6 +97,7 @@ fn main() {
     );
     let mut rng = SplitMix64::new(7);
     for (name, ci, co, k, s, p, hw) in shapes {
+        let (ci, co) = (scale(ci), scale(co));
         let x = randn(&[batch, ci, hw, hw], &mut rng);
         let w = randn(&[co, ci, k, k], &mut rng);
         let cp = ConvParams {

@@ -10,8 +10,9 @@
 //! each side over the repetitions and the ratio torch / ours (> 1: we are
 //! faster). The interpreter is `$L2M_TORCH_PYTHON` or `/usr/bin/python3`.
 //!
-//! Run: `cargo bench -p l2m-nn --bench train_step -- [widths…] [--reps N] [--torch] [--threaded-gemm] [--gpu]`
-//! (`--threaded-gemm` adds a run with batch splitting off; `--gpu` adds the
+//! Run: `cargo bench -p l2m-nn --bench train_step -- [widths…] [--reps N] [--torch] [--threaded-gemm] [--no-winograd] [--gpu]`
+//! (`--threaded-gemm` adds a run with batch splitting off; `--no-winograd`
+//! adds a run with the GEMM lowerings only, `ConvAlgo::GemmOnly`; `--gpu` adds the
 //! same step on the wgpu backend, 2 steps per repetition, naming the adapter,
 //! or says that no adapter exists).
 
@@ -19,7 +20,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use l2m_nn::backend::{Backend, CeOptions};
-use l2m_nn::cpu::CpuBackend;
+use l2m_nn::cpu::{ConvAlgo, CpuBackend};
 use l2m_nn::model::{Architecture, Model, ModelConfig};
 use l2m_nn::optim::{Adam, AdamConfig};
 use l2m_nn::rng::SplitMix64;
@@ -95,6 +96,7 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let with_torch = args.iter().any(|a| a == "--torch");
     let threaded_too = args.iter().any(|a| a == "--threaded-gemm");
+    let gemm_only_too = args.iter().any(|a| a == "--no-winograd");
     let gpu = if args.iter().any(|a| a == "--gpu") {
         match l2m_nn::gpu_backend::GpuBackend::new() {
             Ok(g) => {
@@ -160,6 +162,7 @@ fn main() {
     enum Mode {
         Split,
         Threaded,
+        GemmOnly,
         Gpu,
     }
     impl Mode {
@@ -167,6 +170,7 @@ fn main() {
             match self {
                 Mode::Split => "default: batch split across threads",
                 Mode::Threaded => "threaded GEMMs only",
+                Mode::GemmOnly => "batch split, no Winograd",
                 Mode::Gpu => "wgpu backend",
             }
         }
@@ -174,6 +178,9 @@ fn main() {
     let mut modes = vec![Mode::Split];
     if threaded_too {
         modes.push(Mode::Threaded);
+    }
+    if gemm_only_too {
+        modes.push(Mode::GemmOnly);
     }
     if gpu.is_some() {
         modes.push(Mode::Gpu);
@@ -189,7 +196,8 @@ fn main() {
             for &mode in &modes {
                 let be: Arc<dyn Backend> = match (mode, &gpu) {
                     (Mode::Gpu, Some(g)) => g.clone(),
-                    _ => Arc::new(CpuBackend::new().with_sample_parallel(mode == Mode::Split)),
+                    (Mode::GemmOnly, _) => Arc::new(CpuBackend::with_conv_algo(ConvAlgo::GemmOnly)),
+                    _ => Arc::new(CpuBackend::new().with_sample_parallel(mode != Mode::Threaded)),
                 };
                 let cfg = ModelConfig {
                     arch: Architecture::Hierarchical {

@@ -97,3 +97,35 @@ fn model_resnet_unet_fixture_passes() {
 fn model_hierarchical_fixture_passes() {
     run_all("model_hierarchical");
 }
+
+/// Every fixture again with Winograd forced on every 3×3 stride-1
+/// convolution (the default uses it only on wide layers, which the w = 0.25
+/// fixtures do not have), so its forward, input and weight gradients are
+/// checked against PyTorch too.
+#[test]
+fn fixtures_pass_with_winograd_on_every_3x3_convolution() {
+    use std::sync::Arc;
+
+    use l2m_nn::conformance::{compare, compute};
+    use l2m_nn::cpu::{ConvAlgo, CpuBackend};
+
+    let mut failed = Vec::new();
+    let mut checked = 0;
+    for f in fixtures("") {
+        let fx = Fixture::load(&f).unwrap();
+        let be = Arc::new(CpuBackend::with_conv_algo(ConvAlgo::Winograd));
+        let out = compute(&fx, be).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        let report = compare(&fx, &out).unwrap();
+        println!("winograd: {}", report.summary());
+        checked += 1;
+        if !report.passed() {
+            failed.push(report.summary());
+        }
+    }
+    assert!(checked > 0, "no fixtures in {}", fixtures_dir().display());
+    assert!(
+        failed.is_empty(),
+        "fixtures failing with Winograd:\n{}",
+        failed.join("\n")
+    );
+}

@@ -6,6 +6,7 @@
 pub mod alloc;
 pub mod gemm;
 mod implicit;
+mod winograd;
 
 use std::sync::Mutex;
 
@@ -18,6 +19,7 @@ use crate::error::{NnError, Result};
 use crate::tensor::{Labels, Tensor, check_same};
 use gemm::gemm;
 use implicit::Implicit;
+use winograd::Winograd;
 
 /// Convolutions with fewer multiply-adds per sample than this always split
 /// the batch across threads (small GEMMs parallelise poorly); larger ones
@@ -30,14 +32,23 @@ pub const SAMPLE_PARALLEL_MAX_MACS: usize = 1 << 25;
 /// How the CPU backend lowers a convolution to GEMM.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum ConvAlgo {
-    /// Implicit GEMM for stride-1 convolutions with k > 1, at least 8 input
-    /// channels and outputs at least 8 wide; im2col otherwise.
+    /// Winograd F(2×2, 3×3) for 3×3 stride-1 convolutions with at least 64
+    /// input and output channels and at least 16 × 16 outputs (32 × 32 when
+    /// either side has fewer than 128 channels); implicit GEMM for the other stride-1
+    /// convolutions with k > 1, at least 8 input channels and outputs at
+    /// least 8 wide; im2col otherwise.
     #[default]
     Auto,
     /// Always im2col (+ a direct GEMM for 1×1 stride-1).
     Im2col,
     /// Implicit GEMM for every stride-1 convolution with k > 1 (im2col otherwise).
     Implicit,
+    /// Winograd F(2×2, 3×3) for every 3×3 stride-1 convolution with padding
+    /// at most 2; the `Auto` rules otherwise.
+    Winograd,
+    /// The `Auto` rules without Winograd (implicit GEMM or im2col): the
+    /// lowering before Winograd existed, kept to compare against.
+    GemmOnly,
 }
 
 /// The CPU backend. Holds reusable scratch buffers for im2col.
@@ -66,14 +77,21 @@ impl Default for CpuBackend {
 
 impl CpuBackend {
     fn conv_run<'a>(&self, g: ConvGeom, x: &'a Tensor, w: &'a Tensor) -> ConvRun<'a> {
-        let im = self.implicit(&g);
-        let wt = im
-            .as_ref()
-            .map(|im| im.tap_weights(w.data()))
-            .unwrap_or_default();
+        let wino = self.winograd(&g);
+        let im = if wino.is_some() {
+            None
+        } else {
+            self.implicit(&g)
+        };
+        let wt = match (&wino, &im) {
+            (Some(wg), _) => wg.weights(w.data()),
+            (None, Some(im)) => im.tap_weights(w.data()),
+            (None, None) => Vec::new(),
+        };
         ConvRun {
             g,
             im,
+            wino,
             wt,
             x: x.data(),
             w: w.data(),
@@ -139,11 +157,31 @@ impl CpuBackend {
         }
         n.div_ceil(t.min(n))
     }
+    fn winograd(&self, g: &ConvGeom) -> Option<Winograd> {
+        let fits = g.s == 1 && g.k == 3 && g.p <= 2;
+        // The transforms cost per channel and tile, the products per channel
+        // pair: Winograd pays with many channels on both sides and enough
+        // tiles for wide GEMMs (`conv_layers` bench, docs/benchmarks.md).
+        let (cmin, hw) = (g.ci.min(g.co), g.ho * g.wo);
+        let pays = cmin >= 64 && hw >= 256 && (hw >= 1024 || cmin >= 128);
+        let take = match self.algo {
+            ConvAlgo::Auto => fits && pays,
+            ConvAlgo::Winograd => fits,
+            ConvAlgo::Im2col | ConvAlgo::Implicit | ConvAlgo::GemmOnly => false,
+        };
+        take.then_some(Winograd {
+            ci: g.ci,
+            co: g.co,
+            h: g.h,
+            w: g.w,
+            p: g.p,
+        })
+    }
     fn implicit(&self, g: &ConvGeom) -> Option<Implicit> {
         let fits = g.s == 1 && g.k > 1;
         let pays = g.ci >= 8 && g.wo >= 8;
         let take = match self.algo {
-            ConvAlgo::Auto => fits && pays,
+            ConvAlgo::Auto | ConvAlgo::Winograd | ConvAlgo::GemmOnly => fits && pays,
             ConvAlgo::Im2col => false,
             ConvAlgo::Implicit => fits,
         };
@@ -412,7 +450,8 @@ fn upsample_taps(n: usize) -> Vec<(usize, usize, f32)> {
 struct ConvRun<'a> {
     g: ConvGeom,
     im: Option<Implicit>,
-    /// Tap-major weights for the implicit path.
+    wino: Option<Winograd>,
+    /// Tap-major weights for the implicit path, transformed ones for Winograd.
     wt: Vec<f32>,
     x: &'a [f32],
     w: &'a [f32],
@@ -422,6 +461,20 @@ impl ConvRun<'_> {
     fn forward(&self, first: usize, out: &mut [f32], bias: Option<&[f32]>, sc: &mut Scratch) {
         let g = &self.g;
         let (kk, hw, xplane) = (g.kk(), g.ho * g.wo, g.ci * g.h * g.w);
+        if let Some(wg) = &self.wino {
+            let count = out.len() / (g.co * hw).max(1);
+            let x = &self.x[first * xplane..(first + count) * xplane];
+            let bufs = (&mut sc.col, &mut sc.wide, &mut sc.dcol);
+            wg.forward(&self.wt, x, count, out, bufs);
+            if let Some(b) = bias {
+                for ob in out.chunks_mut(g.co * hw) {
+                    for (c, &bv) in b.iter().enumerate() {
+                        ob[c * hw..(c + 1) * hw].iter_mut().for_each(|v| *v += bv);
+                    }
+                }
+            }
+            return;
+        }
         for (i, ob) in out.chunks_mut(g.co * hw).enumerate() {
             let bi = first + i;
             let xb = &self.x[bi * xplane..(bi + 1) * xplane];
@@ -461,6 +514,18 @@ impl ConvRun<'_> {
     ) {
         let g = &self.g;
         let (kk, hw, xplane) = (g.kk(), g.ho * g.wo, g.ci * g.h * g.w);
+        if let Some(wg) = &self.wino {
+            // The input gradient of a 3×3 stride-1 convolution is always taken
+            // as a forward convolution (`conv2d_backward`), never here.
+            assert!(
+                dx.is_none(),
+                "Winograd backward computes the weight gradient only"
+            );
+            let x = &self.x[first * xplane..(first + count) * xplane];
+            let dy = &dy[first * g.co * hw..(first + count) * g.co * hw];
+            wg.weight_grad(x, dy, count, dw, (&mut sc.col, &mut sc.wide, &mut sc.dcol));
+            return;
+        }
         let mut dx = dx;
         for i in 0..count {
             let bi = first + i;
@@ -572,8 +637,13 @@ impl Backend for CpuBackend {
             Vec::new()
         };
         let chunk = self.sample_chunks(&g);
+        let dw_len = if run.wino.is_some() {
+            16 * g.co * g.ci
+        } else {
+            w.len()
+        };
         let mut dw = if chunk >= g.n || xplane == 0 {
-            let mut dw = vec![0.0f32; w.len()];
+            let mut dw = vec![0.0f32; dw_len];
             let mut sc = self.take_scratch();
             run.backward(
                 0,
@@ -598,7 +668,7 @@ impl Backend for CpuBackend {
                 .map(|(ci, dxc)| {
                     let first = ci * chunk;
                     let count = chunk.min(g.n - first);
-                    let mut dw = vec![0.0f32; w.len()];
+                    let mut dw = vec![0.0f32; dw_len];
                     let mut sc = self.take_scratch();
                     gemm::sequential(|| {
                         run.backward(first, count, dy.data(), dxc, &mut dw, &mut sc)
@@ -608,7 +678,7 @@ impl Backend for CpuBackend {
                 })
                 .collect();
             let mut it = parts.into_iter();
-            let mut dw = it.next().unwrap_or_else(|| vec![0.0f32; w.len()]);
+            let mut dw = it.next().unwrap_or_else(|| vec![0.0f32; dw_len]);
             for part in it {
                 dw.iter_mut().zip(&part).for_each(|(a, b)| *a += *b);
             }
@@ -616,6 +686,8 @@ impl Backend for CpuBackend {
         };
         if let Some(im) = &run.im {
             dw = im.untap(&dw);
+        } else if let Some(wg) = &run.wino {
+            dw = wg.weight_grad_out(&dw);
         }
         let db = if has_bias {
             let mut db = vec![0.0f64; g.co];
@@ -1252,6 +1324,68 @@ mod tests {
         let s = b.max_abs().max(1.0);
         for (i, (x, y)) in a.data().iter().zip(b.data()).enumerate() {
             assert!((x - y).abs() <= 1e-5 * s, "{what}[{i}]: {x} vs {y}");
+        }
+    }
+
+    /// The default picks Winograd on wide layers: forward, dx, dw and db
+    /// agree with the GEMM lowerings, for batches the workers split evenly
+    /// and unevenly, and for odd output sizes (partial tiles).
+    #[test]
+    fn winograd_layers_match_the_gemm_lowerings() {
+        let mut rng = SplitMix64::new(11);
+        for &(n, ci, co, hw, pad) in &[
+            (2, 64, 64, 32, 1),
+            (3, 128, 128, 17, 1),
+            (1, 128, 192, 18, 0),
+        ] {
+            let g = ConvGeom {
+                n,
+                ci,
+                h: hw,
+                w: hw,
+                co,
+                k: 3,
+                ho: hw + 2 * pad - 2,
+                wo: hw + 2 * pad - 2,
+                s: 1,
+                p: pad,
+            };
+            assert!(
+                CpuBackend::new().winograd(&g).is_some(),
+                "{g:?} should take Winograd"
+            );
+            let x = randn(&[n, ci, hw, hw], &mut rng);
+            let w = randn(&[co, ci, 3, 3], &mut rng);
+            let b = randn(&[co], &mut rng);
+            let p = ConvParams {
+                stride: 1,
+                padding: pad,
+            };
+            let (wino, gemm) = (
+                CpuBackend::new(),
+                CpuBackend::with_conv_algo(ConvAlgo::GemmOnly),
+            );
+            let what = format!("n{n} ci{ci} co{co} {hw}x{hw} p{pad}");
+            let yw = wino.conv2d(&x, &w, Some(&b), p).unwrap();
+            close(
+                &yw,
+                &gemm.conv2d(&x, &w, Some(&b), p).unwrap(),
+                &format!("{what} y"),
+            );
+            let dy = randn(yw.shape(), &mut rng);
+            let a = wino.conv2d_backward(&x, &w, &dy, p, true, true).unwrap();
+            let r = gemm.conv2d_backward(&x, &w, &dy, p, true, true).unwrap();
+            close(
+                a.dx.as_ref().unwrap(),
+                r.dx.as_ref().unwrap(),
+                &format!("{what} dx"),
+            );
+            close(&a.dw, &r.dw, &format!("{what} dw"));
+            close(
+                a.db.as_ref().unwrap(),
+                r.db.as_ref().unwrap(),
+                &format!("{what} db"),
+            );
         }
     }
 
