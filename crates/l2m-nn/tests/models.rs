@@ -427,3 +427,49 @@ fn adam_weight_decay_is_added_to_the_gradient() {
     assert!((p[0] - (1.0 - 2e-4)).abs() < 1e-7, "{}", p[0]);
     assert!((p[1] - (-2.0 + 2e-4)).abs() < 1e-7, "{}", p[1]);
 }
+
+/// The CPU preset (w = 0.25: the bundled segmenter at 128 × 128 and the
+/// map predictor at 64 × 64) has no layer wide enough for the default's
+/// Winograd path, so its arithmetic, and with it every result computed from
+/// the bundled models, is bit for bit that of the GEMM lowerings.
+#[test]
+fn the_cpu_preset_models_compute_exactly_as_with_the_gemm_lowerings() {
+    use l2m_nn::cpu::ConvAlgo;
+    let hier = Architecture::Hierarchical {
+        n_occ: 3,
+        n_sem: 27,
+        segm_channels: 1,
+    };
+    let seg = Architecture::ResnetUnet { n_in: 3, n_out: 27 };
+    for (arch, shapes) in [
+        (hier, vec![vec![2, 3, 64, 64], vec![2, 27, 64, 64]]),
+        (seg, vec![vec![2, 3, 128, 128]]),
+    ] {
+        let mut rng = 12345u64;
+        let inputs: Vec<Tensor> = shapes
+            .iter()
+            .map(|s| {
+                let n: usize = s.iter().product();
+                let v = (0..n)
+                    .map(|_| {
+                        rng = rng
+                            .wrapping_mul(6364136223846793005)
+                            .wrapping_add(1442695040888963407);
+                        (rng >> 40) as f32 / (1u64 << 24) as f32
+                    })
+                    .collect();
+                Tensor::new(s, v).unwrap()
+            })
+            .collect();
+        let run = |algo: ConvAlgo| {
+            let be: Arc<dyn Backend> = Arc::new(CpuBackend::with_conv_algo(algo));
+            let cfg = ModelConfig { arch, width: 0.25 };
+            Model::new(cfg, 7, be).unwrap().predict(&inputs).unwrap()
+        };
+        let (auto, gemm) = (run(ConvAlgo::Auto), run(ConvAlgo::GemmOnly));
+        assert_eq!(auto.len(), gemm.len());
+        for (a, g) in auto.iter().zip(&gemm) {
+            assert_eq!(a.data(), g.data(), "{arch:?}: outputs differ");
+        }
+    }
+}

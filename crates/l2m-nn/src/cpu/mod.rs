@@ -32,9 +32,9 @@ pub const SAMPLE_PARALLEL_MAX_MACS: usize = 1 << 25;
 /// How the CPU backend lowers a convolution to GEMM.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum ConvAlgo {
-    /// Winograd F(2×2, 3×3) for 3×3 stride-1 convolutions with at least 64
-    /// input and output channels and at least 16 × 16 outputs (32 × 32 when
-    /// either side has fewer than 128 channels); implicit GEMM for the other stride-1
+    /// Winograd F(2×2, 3×3) for 3×3 stride-1 convolutions with at least 128
+    /// input and output channels and at least 16 × 16 outputs, or at least 64
+    /// channels and 64 × 64 outputs; implicit GEMM for the other stride-1
     /// convolutions with k > 1, at least 8 input channels and outputs at
     /// least 8 wide; im2col otherwise.
     #[default]
@@ -163,7 +163,9 @@ impl CpuBackend {
         // pair: Winograd pays with many channels on both sides and enough
         // tiles for wide GEMMs (`conv_layers` bench, docs/benchmarks.md).
         let (cmin, hw) = (g.ci.min(g.co), g.ho * g.wo);
-        let pays = cmin >= 64 && hw >= 256 && (hw >= 1024 || cmin >= 128);
+        // 128 channels from 16 × 16 outputs up, 64 from 64 × 64 (the w = 1
+        // layers where it measured faster; none of the w = 0.25 models' layers).
+        let pays = (cmin >= 128 && hw >= 256) || (cmin >= 64 && hw >= 4096);
         let take = match self.algo {
             ConvAlgo::Auto => fits && pays,
             ConvAlgo::Winograd => fits,
@@ -1334,7 +1336,7 @@ mod tests {
     fn winograd_layers_match_the_gemm_lowerings() {
         let mut rng = SplitMix64::new(11);
         for &(n, ci, co, hw, pad) in &[
-            (2, 64, 64, 32, 1),
+            (1, 64, 64, 64, 1),
             (3, 128, 128, 17, 1),
             (1, 128, 192, 18, 0),
         ] {
