@@ -1,6 +1,8 @@
 //! The CPU backend: the reference implementation of every op. Matrix products
-//! go through faer ([`gemm::gemm`]), convolutions are im2col + GEMM (with a
-//! direct path for 1×1 stride-1 convolutions), and the im2col buffers are
+//! go through faer ([`gemm::gemm`]); convolutions are lowered to GEMMs by
+//! im2col, implicit GEMM (shifted views of the padded input) or, on wide
+//! 3×3 stride-1 layers, Winograd F(2×2, 3×3) ([`ConvAlgo`] says which), with
+//! a direct path for 1×1 stride-1 convolutions; the lowering buffers are
 //! scratch memory kept in the backend and reused across calls and steps.
 
 pub mod alloc;
@@ -445,6 +447,93 @@ fn upsample_taps(n: usize) -> Vec<(usize, usize, f32)> {
             (i0, i1, (u - i0 as f64) as f32)
         })
         .collect()
+}
+
+/// For each input column x of an upsampling backward, the output columns
+/// that add to it with their weights, in the order the per-pixel scatter
+/// (`d[x0] += (1 − wx)·t; d[x1] += wx·t` for ox = 0, 1, …) adds them.
+struct GatherPlan {
+    /// Offsets into `list`, one more than columns.
+    starts: Vec<usize>,
+    /// (ox, weight) per column, in addition order.
+    list: Vec<(usize, f32)>,
+    /// Columns `lo..hi` each take exactly ox = 2x − 1, 2x, 2x + 1, 2x + 2 in
+    /// that order (the interior of a 2x align-corners upsampling), with these
+    /// weights (index x − lo): a fixed-shape loop the compiler vectorises.
+    interior: (usize, usize),
+    weights4: Vec<[f32; 4]>,
+}
+
+impl GatherPlan {
+    fn new(tx: &[(usize, usize, f32)], w: usize) -> Self {
+        let mut per: Vec<Vec<(usize, f32)>> = vec![Vec::new(); w];
+        for (ox, &(x0, x1, wx)) in tx.iter().enumerate() {
+            per[x0].push((ox, 1.0 - wx));
+            per[x1].push((ox, wx));
+        }
+        let regular = |x: usize| {
+            x >= 1
+                && per[x].len() == 4
+                && per[x]
+                    .iter()
+                    .enumerate()
+                    .all(|(k, &(ox, _))| ox == 2 * x - 1 + k)
+        };
+        let lo = (0..w).find(|&x| regular(x)).unwrap_or(w);
+        let hi = (lo..w).find(|&x| !regular(x)).unwrap_or(w);
+        let weights4 = (lo..hi)
+            .map(|x| [per[x][0].1, per[x][1].1, per[x][2].1, per[x][3].1])
+            .collect();
+        let mut starts = Vec::with_capacity(w + 1);
+        let mut list = Vec::with_capacity(2 * tx.len());
+        for p in per {
+            starts.push(list.len());
+            list.extend(p);
+        }
+        starts.push(list.len());
+        Self {
+            starts,
+            list,
+            interior: (lo, hi),
+            weights4,
+        }
+    }
+
+    /// `d[x] += Σ weight · t[ox]` for every column, in the scatter's order.
+    fn apply(&self, t: &[f32], d: &mut [f32]) {
+        let (lo, hi) = self.interior;
+        let generic = |x: usize, acc: &mut f32| {
+            let mut a = *acc;
+            for &(ox, cf) in &self.list[self.starts[x]..self.starts[x + 1]] {
+                a += cf * t[ox];
+            }
+            *acc = a;
+        };
+        let (head, rest) = d.split_at_mut(lo);
+        let (mid, tail) = rest.split_at_mut(hi - lo);
+        head.iter_mut().enumerate().for_each(|(x, a)| generic(x, a));
+        if hi > lo {
+            // Pairs (t[2x − 1], t[2x]) for x = lo..=hi: column x reads pair
+            // x − lo and the next one.
+            let (pairs, _) = t[2 * lo - 1..2 * hi + 1].as_chunks::<2>();
+            for (((acc, cw), p), q) in mid
+                .iter_mut()
+                .zip(&self.weights4)
+                .zip(pairs)
+                .zip(&pairs[1..])
+            {
+                let mut a = *acc;
+                a += cw[0] * p[0];
+                a += cw[1] * p[1];
+                a += cw[2] * q[0];
+                a += cw[3] * q[1];
+                *acc = a;
+            }
+        }
+        tail.iter_mut()
+            .enumerate()
+            .for_each(|(i, a)| generic(hi + i, a));
+    }
 }
 
 /// Per-sample convolution kernels, run on a contiguous range of samples
@@ -1044,13 +1133,20 @@ impl Backend for CpuBackend {
         let par = par_worth(y.len());
         for_planes(&mut y, ho * wo, par, |pl, d| {
             let s = &x.data()[pl * h * w..(pl + 1) * h * w];
-            for (oy, &(y0, y1, wy)) in ty.iter().enumerate() {
-                let (r0, r1) = (&s[y0 * w..(y0 + 1) * w], &s[y1 * w..(y1 + 1) * w]);
-                let drow = &mut d[oy * wo..(oy + 1) * wo];
-                for (o, &(x0, x1, wx)) in drow.iter_mut().zip(&tx) {
-                    let top = (1.0 - wx) * r0[x0] + wx * r0[x1];
-                    let bot = (1.0 - wx) * r1[x0] + wx * r1[x1];
-                    *o = (1.0 - wy) * top + wy * bot;
+            // Separable: every input row interpolated along x once, then each
+            // output row blends two of those rows. The same products and sums
+            // as blending the two interpolated rows per output pixel, so the
+            // result is bit for bit the direct formula's.
+            let mut rows = vec![0.0f32; h * wo];
+            for (r, src) in rows.chunks_exact_mut(wo).zip(s.chunks_exact(w)) {
+                for (o, &(x0, x1, wx)) in r.iter_mut().zip(&tx) {
+                    *o = (1.0 - wx) * src[x0] + wx * src[x1];
+                }
+            }
+            for (drow, &(y0, y1, wy)) in d.chunks_exact_mut(wo).zip(&ty) {
+                let (top, bot) = (&rows[y0 * wo..(y0 + 1) * wo], &rows[y1 * wo..(y1 + 1) * wo]);
+                for ((o, &t), &b) in drow.iter_mut().zip(top).zip(bot) {
+                    *o = (1.0 - wy) * t + wy * b;
                 }
             }
         });
@@ -1070,16 +1166,32 @@ impl Backend for CpuBackend {
         let (ty, tx) = (upsample_taps(h), upsample_taps(w));
         let (ho, wo) = (2 * h, 2 * w);
         let mut dx = vec![0.0f32; n * c * h * w];
+        let plan = GatherPlan::new(&tx, w);
         for_planes(&mut dx, h * w, par_worth(dy.len()), |pl, d| {
             let g = &dy.data()[pl * ho * wo..(pl + 1) * ho * wo];
-            for (oy, &(y0, y1, wy)) in ty.iter().enumerate() {
-                for (ox, &(x0, x1, wx)) in tx.iter().enumerate() {
-                    let v = g[oy * wo + ox];
-                    let (top, bot) = ((1.0 - wy) * v, wy * v);
-                    d[y0 * w + x0] += (1.0 - wx) * top;
-                    d[y0 * w + x1] += wx * top;
-                    d[y1 * w + x0] += (1.0 - wx) * bot;
-                    d[y1 * w + x1] += wx * bot;
+            let mut t = vec![0.0f32; wo];
+            for (grow_, &(y0, y1, wy)) in g.chunks_exact(wo).zip(&ty) {
+                if y0 == y1 {
+                    // Both vertical taps on one row: keep the per-pixel order
+                    // of the four additions.
+                    let dr = &mut d[y0 * w..(y0 + 1) * w];
+                    for (&v, &(x0, x1, wx)) in grow_.iter().zip(&tx) {
+                        let (top, bot) = ((1.0 - wy) * v, wy * v);
+                        dr[x0] += (1.0 - wx) * top;
+                        dr[x1] += wx * top;
+                        dr[x0] += (1.0 - wx) * bot;
+                        dr[x1] += wx * bot;
+                    }
+                    continue;
+                }
+                // Distinct rows: each input cell gathers its additions in the
+                // order the per-pixel loop made them (`plan`), so the sums
+                // are bit for bit the same.
+                for (row, f) in [(y0, 1.0 - wy), (y1, wy)] {
+                    for (tv, &v) in t.iter_mut().zip(grow_) {
+                        *tv = f * v;
+                    }
+                    plan.apply(&t, &mut d[row * w..(row + 1) * w]);
                 }
             }
         });
@@ -1388,6 +1500,54 @@ mod tests {
                 r.db.as_ref().unwrap(),
                 &format!("{what} db"),
             );
+        }
+    }
+
+    /// The per-pixel formulas the upsampling kernels were first written as:
+    /// the separable forward and the row-wise backward must give the same
+    /// bits (the bundled models' results were computed with these).
+    #[test]
+    fn upsampling_is_bit_for_bit_the_per_pixel_formula() {
+        let mut rng = SplitMix64::new(5);
+        let be = CpuBackend::new();
+        // The backward's fixed-shape interior loop covers most columns.
+        let (lo, hi) = GatherPlan::new(&upsample_taps(16), 16).interior;
+        assert!(hi - lo >= 12, "interior {lo}..{hi}");
+        for &(n, c, h, w) in &[(2, 3, 5, 7), (1, 2, 1, 4), (1, 1, 3, 1), (2, 64, 16, 16)] {
+            let x = randn(&[n, c, h, w], &mut rng);
+            let (ty, tx) = (upsample_taps(h), upsample_taps(w));
+            let (ho, wo) = (2 * h, 2 * w);
+            let mut want = vec![0.0f32; n * c * ho * wo];
+            for pl in 0..n * c {
+                let s = &x.data()[pl * h * w..(pl + 1) * h * w];
+                for (oy, &(y0, y1, wy)) in ty.iter().enumerate() {
+                    for (ox, &(x0, x1, wx)) in tx.iter().enumerate() {
+                        let top = (1.0 - wx) * s[y0 * w + x0] + wx * s[y0 * w + x1];
+                        let bot = (1.0 - wx) * s[y1 * w + x0] + wx * s[y1 * w + x1];
+                        want[(pl * ho + oy) * wo + ox] = (1.0 - wy) * top + wy * bot;
+                    }
+                }
+            }
+            let got = be.upsample_bilinear2x(&x).unwrap();
+            assert_eq!(got.data(), &want[..], "forward {n}x{c}x{h}x{w}");
+            let dy = randn(&[n, c, ho, wo], &mut rng);
+            let mut want = vec![0.0f32; n * c * h * w];
+            for pl in 0..n * c {
+                let g = &dy.data()[pl * ho * wo..(pl + 1) * ho * wo];
+                let d = &mut want[pl * h * w..(pl + 1) * h * w];
+                for (oy, &(y0, y1, wy)) in ty.iter().enumerate() {
+                    for (ox, &(x0, x1, wx)) in tx.iter().enumerate() {
+                        let v = g[oy * wo + ox];
+                        let (top, bot) = ((1.0 - wy) * v, wy * v);
+                        d[y0 * w + x0] += (1.0 - wx) * top;
+                        d[y0 * w + x1] += wx * top;
+                        d[y1 * w + x0] += (1.0 - wx) * bot;
+                        d[y1 * w + x1] += wx * bot;
+                    }
+                }
+            }
+            let got = be.upsample_bilinear2x_backward(&[n, c, h, w], &dy).unwrap();
+            assert_eq!(got.data(), &want[..], "backward {n}x{c}x{h}x{w}");
         }
     }
 

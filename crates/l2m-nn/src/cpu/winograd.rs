@@ -22,11 +22,13 @@ use faer::{MatMut, MatRef};
 
 use super::gemm::gemm_views;
 
-/// Tiles per GEMM group: samples are grouped until their tiles reach this
-/// count, so small late layers still give GEMMs of useful width while the
-/// 64 × 64 layers keep their transform buffers within a few MiB.
-const GROUP_TILES: usize = 1024;
-
+/// Tiles per GEMM block: samples are grouped until their tiles reach this
+/// count, so small late layers still give GEMMs of useful width, and larger
+/// samples are cut into blocks of tile rows of about this many tiles, so
+/// that the transformed tiles of a block stay in cache between the
+/// transform and the products (256 measured best of 128, 256 and 1024 in the
+/// `conv_layers` bench).
+const GROUP_TILES: usize = 256;
 /// Geometry of a 3×3 stride-1 convolution on one sample.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Winograd {
@@ -73,23 +75,13 @@ impl Winograd {
     fn tw(&self) -> usize {
         self.wo().div_ceil(2)
     }
-    /// Tiles of one sample.
-    fn tiles(&self) -> usize {
-        self.th() * self.tw()
-    }
     /// Padded plane (rows, columns) covering every input tile.
     fn plane_dims(&self) -> (usize, usize) {
         (2 * self.th() + 2, 2 * self.tw() + 2)
     }
-    /// Samples per GEMM group.
-    fn group(&self, count: usize) -> usize {
-        GROUP_TILES
-            .div_ceil(self.tiles().max(1))
-            .clamp(1, count.max(1))
-    }
-    /// Scratch lengths (V, M, padded plane) for groups of `count` samples.
+    /// Scratch lengths (V, M, work space) for the blocks of `count` samples.
     fn scratch_lens(&self, count: usize) -> (usize, usize, usize) {
-        let t = self.group(count) * self.tiles();
+        let t = self.max_block_tiles(count);
         (16 * self.ci * t, 16 * self.co * t, self.work_len())
     }
 
@@ -135,28 +127,34 @@ impl Winograd {
         dw
     }
 
-    /// V = Bᵀ d B for the `count` samples of `x` ([count, Ci, H, W]), laid out
-    /// [16][Ci][count·tiles]. Per row of tiles: the vertical transform over
-    /// whole padded rows, then the horizontal one over column pairs, both as
-    /// straight loops the compiler vectorises.
-    fn input_transform(&self, x: &[f32], count: usize, v: &mut [f32], work: &mut [f32]) {
+    /// V = Bᵀ d B for the tiles of block `b` of `x` ([samples, Ci, H, W]),
+    /// laid out [16][Ci][b.tiles()]. Per row of tiles: the vertical transform
+    /// over whole padded rows, then the horizontal one over column pairs, both
+    /// as straight loops the compiler vectorises.
+    fn input_transform(&self, x: &[f32], b: Block, v: &mut [f32], work: &mut [f32]) {
         let (h, w, p, ci) = (self.h, self.w, self.p, self.ci);
-        let (th, tw) = (self.th(), self.tw());
-        let (ph, pw) = self.plane_dims();
-        let t_all = count * th * tw;
+        let tw = self.tw();
+        let pw = self.plane_dims().1;
+        let (rows_b, t_all) = (b.ti1 - b.ti0, b.tiles(tw));
         let es = ci * t_all;
-        let (plane, rows) = work.split_at_mut(ph * pw);
+        // The padded rows 2·ti0 .. 2·ti1 + 2 that the block's tiles read.
+        let prow = 2 * rows_b + 2;
+        let (plane, rows) = work.split_at_mut(prow * pw);
         plane.fill(0.0);
-        for s in 0..count {
+        for s in 0..b.n {
             for c in 0..ci {
-                let src = &x[(s * ci + c) * h * w..(s * ci + c + 1) * h * w];
-                // Interior rows; the border stays zero from the fill above
-                // (every sample and channel writes the same interior cells).
-                for (y, row) in src.chunks_exact(w).enumerate() {
-                    plane[(y + p) * pw + p..(y + p) * pw + p + w].copy_from_slice(row);
+                let src = &x[((b.s0 + s) * ci + c) * h * w..((b.s0 + s) * ci + c + 1) * h * w];
+                // Rows inside the input; borders and rows outside stay zero
+                // from the fill above (every sample and channel writes the
+                // same cells).
+                for r in 0..prow {
+                    let y = (2 * b.ti0 + r).wrapping_sub(p);
+                    if y < h {
+                        plane[r * pw + p..r * pw + p + w].copy_from_slice(&src[y * w..(y + 1) * w]);
+                    }
                 }
-                let base = c * t_all + s * th * tw;
-                for ti in 0..th {
+                let base = c * t_all + s * rows_b * tw;
+                for ti in 0..rows_b {
                     let r = &plane[2 * ti * pw..(2 * ti + 4) * pw];
                     let (r0, r1, r2, r3) =
                         (&r[..pw], &r[pw..2 * pw], &r[2 * pw..3 * pw], &r[3 * pw..]);
@@ -181,12 +179,12 @@ impl Winograd {
         }
     }
 
-    /// dM = A dY Aᵀ for the `count` samples of `dy` ([count, Co, Ho, Wo]),
-    /// laid out [16][Co][count·tiles]; rows and columns past Ho, Wo are zero.
-    fn grad_transform(&self, dy: &[f32], count: usize, m: &mut [f32], work: &mut [f32]) {
+    /// dM = A dY Aᵀ for the tiles of block `b` of `dy` ([samples, Co, Ho, Wo]),
+    /// laid out [16][Co][b.tiles()]; rows and columns past Ho, Wo are zero.
+    fn grad_transform(&self, dy: &[f32], b: Block, m: &mut [f32], work: &mut [f32]) {
         let (ho, wo, co) = (self.ho(), self.wo(), self.co);
-        let (th, tw) = (self.th(), self.tw());
-        let t_all = count * th * tw;
+        let tw = self.tw();
+        let (rows_b, t_all) = (b.ti1 - b.ti0, b.tiles(tw));
         let es = co * t_all;
         let n2 = 2 * tw;
         let (y0, rest) = work.split_at_mut(n2);
@@ -196,14 +194,16 @@ impl Winograd {
         let q3 = &mut rest[..n2];
         y0.fill(0.0);
         y1.fill(0.0);
-        for s in 0..count {
+        for s in 0..b.n {
             for o in 0..co {
-                let src = &dy[(s * co + o) * ho * wo..(s * co + o + 1) * ho * wo];
-                let base = o * t_all + s * th * tw;
-                for ti in 0..th {
-                    y0[..wo].copy_from_slice(&src[2 * ti * wo..(2 * ti + 1) * wo]);
-                    if 2 * ti + 1 < ho {
-                        y1[..wo].copy_from_slice(&src[(2 * ti + 1) * wo..(2 * ti + 2) * wo]);
+                let so = (b.s0 + s) * co + o;
+                let src = &dy[so * ho * wo..(so + 1) * ho * wo];
+                let base = o * t_all + s * rows_b * tw;
+                for ti in 0..rows_b {
+                    let r = 2 * (b.ti0 + ti);
+                    y0[..wo].copy_from_slice(&src[r * wo..(r + 1) * wo]);
+                    if r + 1 < ho {
+                        y1[..wo].copy_from_slice(&src[(r + 1) * wo..(r + 2) * wo]);
                     } else {
                         y1.fill(0.0);
                     }
@@ -223,21 +223,22 @@ impl Winograd {
         }
     }
 
-    /// Y = Aᵀ M A into `out` ([count, Co, Ho, Wo]).
-    fn output_transform(&self, m: &[f32], count: usize, out: &mut [f32], work: &mut [f32]) {
+    /// Y = Aᵀ M A for the tiles of block `b` into `out` ([samples, Co, Ho, Wo]).
+    fn output_transform(&self, m: &[f32], b: Block, out: &mut [f32], work: &mut [f32]) {
         let (ho, wo, co) = (self.ho(), self.wo(), self.co);
-        let (th, tw) = (self.th(), self.tw());
-        let t_all = count * th * tw;
+        let tw = self.tw();
+        let (rows_b, t_all) = (b.ti1 - b.ti0, b.tiles(tw));
         let es = co * t_all;
         let n2 = 2 * tw;
         let (z, rest) = work.split_at_mut(4 * n2);
         let (top, rest) = rest.split_at_mut(n2);
         let bottom = &mut rest[..n2];
-        for s in 0..count {
+        for s in 0..b.n {
             for o in 0..co {
-                let dst = &mut out[(s * co + o) * ho * wo..(s * co + o + 1) * ho * wo];
-                let base = o * t_all + s * th * tw;
-                for ti in 0..th {
+                let so = (b.s0 + s) * co + o;
+                let dst = &mut out[so * ho * wo..(so + 1) * ho * wo];
+                let base = o * t_all + s * rows_b * tw;
+                for ti in 0..rows_b {
                     let t0 = base + ti * tw;
                     // Horizontal: row i of every tile into z[i] (2 columns a tile).
                     for (i, zi) in z.chunks_exact_mut(n2).enumerate() {
@@ -251,7 +252,7 @@ impl Winograd {
                         top[x] = z0[x] + z1[x] + z2[x];
                         bottom[x] = z1[x] - z2[x] - z3[x];
                     }
-                    let y = 2 * ti;
+                    let y = 2 * (b.ti0 + ti);
                     dst[y * wo..(y + 1) * wo].copy_from_slice(&top[..wo]);
                     if y + 1 < ho {
                         dst[(y + 1) * wo..(y + 2) * wo].copy_from_slice(&bottom[..wo]);
@@ -261,10 +262,54 @@ impl Winograd {
         }
     }
 
+    /// The blocks of `count` samples: whole samples grouped up to
+    /// [`GROUP_TILES`] tiles, or one sample's tile rows in pieces of about
+    /// that many tiles when a sample alone has more.
+    fn blocks(&self, count: usize) -> Vec<Block> {
+        let (th, tw) = (self.th(), self.tw());
+        let per = th * tw;
+        let mut v = Vec::new();
+        let group_tiles = GROUP_TILES;
+        if per >= group_tiles {
+            let rows = (group_tiles / tw).max(1);
+            for s in 0..count {
+                for ti0 in (0..th).step_by(rows) {
+                    v.push(Block {
+                        s0: s,
+                        n: 1,
+                        ti0,
+                        ti1: (ti0 + rows).min(th),
+                    });
+                }
+            }
+        } else {
+            let g = group_tiles.div_ceil(per.max(1)).max(1);
+            for s0 in (0..count).step_by(g) {
+                v.push(Block {
+                    s0,
+                    n: g.min(count - s0),
+                    ti0: 0,
+                    ti1: th,
+                });
+            }
+        }
+        v
+    }
+
     /// Work space of the transforms (f32 elements).
     fn work_len(&self) -> usize {
         let (ph, pw) = self.plane_dims();
         (ph * pw + 4 * pw).max(6 * 2 * self.tw())
+    }
+
+    /// The most tiles of any block (sizes the V and M buffers).
+    fn max_block_tiles(&self, count: usize) -> usize {
+        let tw = self.tw();
+        self.blocks(count)
+            .iter()
+            .map(|b| b.tiles(tw))
+            .max()
+            .unwrap_or(0)
     }
 
     /// The 16 products `dst[e] (= or +=) lhs[e] · rhs[e]` of one group.
@@ -298,23 +343,19 @@ impl Winograd {
         out: &mut [f32],
         bufs: (&mut Vec<f32>, &mut Vec<f32>, &mut Vec<f32>),
     ) {
-        let (vb, mb, pb) = bufs;
-        let (xs, ys) = (self.ci * self.h * self.w, self.co * self.ho() * self.wo());
-        let g = self.group(count);
-        let (lv, lm, lp) = self.scratch_lens(count);
+        let (vb, mb, wb) = bufs;
+        let (lv, lm, lw) = self.scratch_lens(count);
         grow(vb, lv);
         grow(mb, lm);
-        grow(pb, lp);
-        let mut s0 = 0;
-        while s0 < count {
-            let n = g.min(count - s0);
-            let t = n * self.tiles();
+        grow(wb, lw);
+        let tw = self.tw();
+        for b in self.blocks(count) {
+            let t = b.tiles(tw);
             let v = &mut vb[..16 * self.ci * t];
             let m = &mut mb[..16 * self.co * t];
-            self.input_transform(&x[s0 * xs..(s0 + n) * xs], n, v, &mut pb[..lp]);
+            self.input_transform(x, b, v, &mut wb[..lw]);
             Self::products(m, u, v, (self.co, t, self.ci), false, false);
-            self.output_transform(m, n, &mut out[s0 * ys..(s0 + n) * ys], &mut pb[..lp]);
-            s0 += n;
+            self.output_transform(m, b, out, &mut wb[..lw]);
         }
     }
 
@@ -328,24 +369,35 @@ impl Winograd {
         du: &mut [f32],
         bufs: (&mut Vec<f32>, &mut Vec<f32>, &mut Vec<f32>),
     ) {
-        let (vb, mb, pb) = bufs;
-        let (xs, ys) = (self.ci * self.h * self.w, self.co * self.ho() * self.wo());
-        let g = self.group(count);
-        let (lv, lm, lp) = self.scratch_lens(count);
+        let (vb, mb, wb) = bufs;
+        let (lv, lm, lw) = self.scratch_lens(count);
         grow(vb, lv);
         grow(mb, lm);
-        grow(pb, lp);
-        let mut s0 = 0;
-        while s0 < count {
-            let n = g.min(count - s0);
-            let t = n * self.tiles();
+        grow(wb, lw);
+        let tw = self.tw();
+        for b in self.blocks(count) {
+            let t = b.tiles(tw);
             let v = &mut vb[..16 * self.ci * t];
             let m = &mut mb[..16 * self.co * t];
-            self.input_transform(&x[s0 * xs..(s0 + n) * xs], n, v, &mut pb[..lp]);
-            self.grad_transform(&dy[s0 * ys..(s0 + n) * ys], n, m, &mut pb[..lp]);
+            self.input_transform(x, b, v, &mut wb[..lw]);
+            self.grad_transform(dy, b, m, &mut wb[..lw]);
             Self::products(du, m, v, (self.co, self.ci, t), true, true);
-            s0 += n;
         }
+    }
+}
+
+/// A piece of the work: samples `s0 .. s0 + n`, tile rows `ti0 .. ti1`.
+#[derive(Clone, Copy, Debug)]
+struct Block {
+    s0: usize,
+    n: usize,
+    ti0: usize,
+    ti1: usize,
+}
+
+impl Block {
+    fn tiles(&self, tw: usize) -> usize {
+        self.n * (self.ti1 - self.ti0) * tw
     }
 }
 
@@ -459,6 +511,8 @@ mod tests {
             (2, 3, 3, 3, 0, 1),
             (6, 4, 4, 5, 2, 2),
             (8, 8, 64, 64, 1, 2),
+            // 35 x 33 tiles: a sample is cut into blocks of tile rows.
+            (2, 3, 70, 66, 1, 2),
         ] {
             let wg = Winograd { ci, co, h, w, p };
             let wt = values(co * ci * 9, 1);
@@ -480,7 +534,12 @@ mod tests {
     #[test]
     fn weight_gradient_matches_direct_sum() {
         // dL/dw[o,c,ky,kx] = Σ dy[o,y,x] · x[c, y+ky−p, x+kx−p].
-        for &(ci, co, h, w, p, n) in &[(3, 2, 7, 6, 1, 2), (2, 3, 5, 5, 0, 3), (4, 4, 4, 3, 2, 1)] {
+        for &(ci, co, h, w, p, n) in &[
+            (3, 2, 7, 6, 1, 2),
+            (2, 3, 5, 5, 0, 3),
+            (4, 4, 4, 3, 2, 1),
+            (2, 2, 70, 66, 1, 2),
+        ] {
             let wg = Winograd { ci, co, h, w, p };
             let (ho, wo) = (wg.ho(), wg.wo());
             let x = values(n * ci * h * w, 3);
