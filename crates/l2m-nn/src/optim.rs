@@ -3,6 +3,8 @@
 
 use std::collections::BTreeMap;
 
+use rayon::prelude::*;
+
 use crate::backend::{AdamStep, Backend};
 use crate::error::{NnError, Result};
 use crate::params::{ParamKind, ParamStore};
@@ -103,34 +105,54 @@ impl Adam {
                 }
             }
         }
-        for (name, g) in grads {
+        for name in grads.keys() {
             let p = params.get_mut(name)?;
-            let decayed;
-            let g = if self.cfg.weight_decay != 0.0 {
-                let mut d = g.clone();
-                for (dv, &pv) in d.data_mut().iter_mut().zip(p.data()) {
-                    *dv += self.cfg.weight_decay * pv;
-                }
-                decayed = d;
-                &decayed
-            } else {
-                g
-            };
             let st = self.state.entry(name.clone()).or_insert_with(|| Moments {
                 m: Tensor::zeros(p.shape()),
                 v: Tensor::zeros(p.shape()),
                 t: 0,
             });
             st.t += 1;
-            let h = AdamStep {
-                lr: self.lr,
-                beta1: self.cfg.beta1,
-                beta2: self.cfg.beta2,
-                eps: self.cfg.eps,
-                t: st.t,
-            };
-            backend.adam_update(p, g, &mut st.m, &mut st.v, h)?;
         }
+        // The updates are element-wise and independent, so the tensors are
+        // updated in parallel (most are too small to split on their own);
+        // the result does not depend on the order.
+        let moments = self
+            .state
+            .iter_mut()
+            .filter(|(k, _)| grads.contains_key(*k));
+        let tensors = params.iter_mut().filter(|(k, _, _)| grads.contains_key(*k));
+        let work: Vec<(&Tensor, &mut Tensor, &mut Moments)> = tensors
+            .zip(moments)
+            .map(|((k, p, _), (km, st))| {
+                debug_assert_eq!(k, km.as_str());
+                (&grads[km], p, st)
+            })
+            .collect();
+        let (lr, cfg) = (self.lr, self.cfg);
+        work.into_par_iter()
+            .map(|(g, p, st)| {
+                let decayed;
+                let g = if cfg.weight_decay != 0.0 {
+                    let mut d = g.clone();
+                    for (dv, &pv) in d.data_mut().iter_mut().zip(p.data()) {
+                        *dv += cfg.weight_decay * pv;
+                    }
+                    decayed = d;
+                    &decayed
+                } else {
+                    g
+                };
+                let h = AdamStep {
+                    lr,
+                    beta1: cfg.beta1,
+                    beta2: cfg.beta2,
+                    eps: cfg.eps,
+                    t: st.t,
+                };
+                backend.adam_update(p, g, &mut st.m, &mut st.v, h)
+            })
+            .collect::<Result<Vec<()>>>()?;
         Ok(())
     }
 }

@@ -58,6 +58,12 @@ impl ParamStore {
             .iter()
             .map(|(k, (t, kind))| (k.as_str(), t, *kind))
     }
+    /// All entries in name order, mutably.
+    pub fn iter_mut(&mut self) -> impl Iterator<Item = (&str, &mut Tensor, ParamKind)> {
+        self.entries
+            .iter_mut()
+            .map(|(k, (t, kind))| (k.as_str(), t, *kind))
+    }
     /// Names of the trainable entries.
     pub fn trainable_names(&self) -> Vec<String> {
         self.iter()

@@ -4,9 +4,10 @@
 //! The output is cut into 2×2 tiles, each computed from a 4×4 input tile:
 //! `Y = Aᵀ [(G g Gᵀ) ⊙ (Bᵀ d B)] A`. The sum over input channels of the
 //! element-wise products is, for each of the 16 transform positions `e`, one
-//! GEMM `M[e] (Co × T) = U[e] (Co × Ci) · V[e] (Ci × T)` over the T tiles of a
-//! group of samples: 16·Co·Ci multiply-adds per tile of 4 outputs, against
-//! 36·Co·Ci for the direct sum (2.25x fewer).
+//! GEMM `M[e] (Co × T) = U[e] (Co × Ci) · V[e] (Ci × T)` over the T tiles of
+//! a block (samples, or tile rows of one sample; [`GROUP_TILES`]): 16·Co·Ci
+//! multiply-adds per tile of 4 outputs, against 36·Co·Ci for the direct sum
+//! (2.25x fewer).
 //!
 //! The weight gradient is the exact adjoint of the same computation:
 //! `dM = A dY Aᵀ` per tile, `dU[e] = Σ_t dM[e] · V[e]ᵀ` (16 GEMMs of depth T),
@@ -29,6 +30,7 @@ use super::gemm::gemm_views;
 /// transform and the products (256 measured best of 128, 256 and 1024 in the
 /// `conv_layers` bench).
 const GROUP_TILES: usize = 256;
+
 /// Geometry of a 3×3 stride-1 convolution on one sample.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Winograd {
@@ -269,9 +271,8 @@ impl Winograd {
         let (th, tw) = (self.th(), self.tw());
         let per = th * tw;
         let mut v = Vec::new();
-        let group_tiles = GROUP_TILES;
-        if per >= group_tiles {
-            let rows = (group_tiles / tw).max(1);
+        if per >= GROUP_TILES {
+            let rows = (GROUP_TILES / tw).max(1);
             for s in 0..count {
                 for ti0 in (0..th).step_by(rows) {
                     v.push(Block {
@@ -283,7 +284,7 @@ impl Winograd {
                 }
             }
         } else {
-            let g = group_tiles.div_ceil(per.max(1)).max(1);
+            let g = GROUP_TILES.div_ceil(per.max(1)).max(1);
             for s0 in (0..count).step_by(g) {
                 v.push(Block {
                     s0,
@@ -312,7 +313,7 @@ impl Winograd {
             .unwrap_or(0)
     }
 
-    /// The 16 products `dst[e] (= or +=) lhs[e] · rhs[e]` of one group.
+    /// The 16 products `dst[e] (= or +=) lhs[e] · rhs[e]` of one block.
     fn products(
         dst: &mut [f32],
         lhs: &[f32],
