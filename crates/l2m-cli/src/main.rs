@@ -58,6 +58,9 @@ enum Command {
 }
 
 fn main() -> anyhow::Result<()> {
+    // glibc's allocator settings for training, set before rayon's pool
+    // starts so that its workers share one arena (l2m_nn::cpu::alloc).
+    l2m_nn::cpu::alloc::retain_freed_memory();
     match Cli::parse().command {
         Command::Demo(a) => a.run(),
         Command::Scenes(a) => a.run(),

@@ -93,6 +93,8 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 fn main() {
+    // Before rayon's pool starts, so its workers share glibc's one arena.
+    l2m_nn::cpu::alloc::retain_freed_memory();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let with_torch = args.iter().any(|a| a == "--torch");
     let threaded_too = args.iter().any(|a| a == "--threaded-gemm");

@@ -16,6 +16,20 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 
+
+def peak_rss_mib():
+    """This process's own peak RSS (VmHWM). ru_maxrss is not: after fork and
+    exec, Linux carries the parent's high-water mark into it, so it reported
+    the Rust benchmark's RSS whenever that was larger."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
 def ch(c, w):
     return max(1, int(c * w + 0.5))
 
@@ -120,7 +134,7 @@ def main():
             step()
         dt = (time.perf_counter() - t0) / n
         cpu = (time.process_time() - c0) / n
-        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        rss = peak_rss_mib()
         print(f"torch {torch.__version__} hierarchical w={w}: {dt*1e3:.1f} ms/step, {b/dt:.2f} samples/s "
               f"(batch {b}, {s}x{s}, {a.threads} threads), CPU {cpu*1e3:.0f} ms/step, peak RSS {rss:.0f} MiB")
 

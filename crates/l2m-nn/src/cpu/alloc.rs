@@ -14,7 +14,13 @@
 //! [`retain_freed_memory`] sets glibc's `M_MMAP_THRESHOLD` to its maximum,
 //! 32 MiB (buffers below it come from the heap and are reused), and
 //! `M_TRIM_THRESHOLD` to about 2 GiB (the heap is not shrunk after each
-//! step). It is process-wide, applied once by [`super::CpuBackend::new`];
+//! step), and `M_ARENA_MAX` to 1: a step runs on whichever rayon worker
+//! picks it up, and with one arena per thread every arena kept a whole
+//! step's freed buffers (peak RSS at w = 0.25 went from 152 to 276 MiB when
+//! steps moved onto the pool's workers; 151 MiB with one arena). The arena
+//! limit only binds threads that have not allocated yet, so binaries call
+//! [`retain_freed_memory`] first thing in `main`, before rayon's pool
+//! starts (the `l2m` CLI and the benchmarks do). It is process-wide, applied once by [`super::CpuBackend::new`];
 //! `L2M_KEEP_MALLOC_DEFAULTS=1` in the environment leaves glibc's defaults
 //! (and its `MALLOC_*_` variables) alone. On other C libraries it does nothing.
 
@@ -29,6 +35,9 @@ static APPLIED: AtomicBool = AtomicBool::new(false);
 pub const MMAP_THRESHOLD: i32 = 32 << 20;
 /// Free bytes at the top of the heap before glibc gives them back (about 2 GiB).
 pub const TRIM_THRESHOLD: i32 = i32::MAX;
+/// malloc arenas: one, shared by every thread, so freed blocks are reused
+/// whichever thread frees and allocates them.
+pub const ARENA_MAX: i32 = 1;
 
 /// Applies the settings once per process. Returns whether they are in
 /// effect (false on non-glibc targets, when disabled through
@@ -49,6 +58,7 @@ fn apply() -> bool {
     unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD) == 1
             && libc::mallopt(libc::M_TRIM_THRESHOLD, TRIM_THRESHOLD) == 1
+            && libc::mallopt(libc::M_ARENA_MAX, ARENA_MAX) == 1
     }
 }
 
