@@ -334,6 +334,31 @@ impl Winograd {
         }
     }
 
+    /// Runs `f(block, V, M, work)` over the blocks of `count` samples, with
+    /// the scratch buffers grown once and cut to each block's size.
+    fn for_blocks(
+        &self,
+        count: usize,
+        bufs: (&mut Vec<f32>, &mut Vec<f32>, &mut Vec<f32>),
+        mut f: impl FnMut(Block, &mut [f32], &mut [f32], &mut [f32]),
+    ) {
+        let (vb, mb, wb) = bufs;
+        let (lv, lm, lw) = self.scratch_lens(count);
+        grow(vb, lv);
+        grow(mb, lm);
+        grow(wb, lw);
+        let tw = self.tw();
+        for b in self.blocks(count) {
+            let t = b.tiles(tw);
+            f(
+                b,
+                &mut vb[..16 * self.ci * t],
+                &mut mb[..16 * self.co * t],
+                &mut wb[..lw],
+            );
+        }
+    }
+
     /// Forward of `count` samples: `out` [count, Co, Ho, Wo] from `x`
     /// [count, Ci, H, W] and the transformed weights `u` ([`Self::weights`]).
     pub fn forward(
@@ -344,20 +369,12 @@ impl Winograd {
         out: &mut [f32],
         bufs: (&mut Vec<f32>, &mut Vec<f32>, &mut Vec<f32>),
     ) {
-        let (vb, mb, wb) = bufs;
-        let (lv, lm, lw) = self.scratch_lens(count);
-        grow(vb, lv);
-        grow(mb, lm);
-        grow(wb, lw);
         let tw = self.tw();
-        for b in self.blocks(count) {
-            let t = b.tiles(tw);
-            let v = &mut vb[..16 * self.ci * t];
-            let m = &mut mb[..16 * self.co * t];
-            self.input_transform(x, b, v, &mut wb[..lw]);
-            Self::products(m, u, v, (self.co, t, self.ci), false, false);
-            self.output_transform(m, b, out, &mut wb[..lw]);
-        }
+        self.for_blocks(count, bufs, |b, v, m, work| {
+            self.input_transform(x, b, v, work);
+            Self::products(m, u, v, (self.co, b.tiles(tw), self.ci), false, false);
+            self.output_transform(m, b, out, work);
+        });
     }
 
     /// Accumulates dU [16][Co][Ci] of `count` samples (`x` [count, Ci, H, W],
@@ -370,20 +387,12 @@ impl Winograd {
         du: &mut [f32],
         bufs: (&mut Vec<f32>, &mut Vec<f32>, &mut Vec<f32>),
     ) {
-        let (vb, mb, wb) = bufs;
-        let (lv, lm, lw) = self.scratch_lens(count);
-        grow(vb, lv);
-        grow(mb, lm);
-        grow(wb, lw);
         let tw = self.tw();
-        for b in self.blocks(count) {
-            let t = b.tiles(tw);
-            let v = &mut vb[..16 * self.ci * t];
-            let m = &mut mb[..16 * self.co * t];
-            self.input_transform(x, b, v, &mut wb[..lw]);
-            self.grad_transform(dy, b, m, &mut wb[..lw]);
-            Self::products(du, m, v, (self.co, self.ci, t), true, true);
-        }
+        self.for_blocks(count, bufs, |b, v, m, work| {
+            self.input_transform(x, b, v, work);
+            self.grad_transform(dy, b, m, work);
+            Self::products(du, m, v, (self.co, self.ci, b.tiles(tw)), true, true);
+        });
     }
 }
 
