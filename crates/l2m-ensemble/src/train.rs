@@ -256,6 +256,10 @@ pub struct CheckpointState {
     /// initialisation).
     #[serde(default)]
     pub init_digest: Option<String>,
+    /// Digest of the training dataset's bytes ([`file_digest`]; absent in
+    /// older checkpoints, which then resume without this check).
+    #[serde(default)]
+    pub data_digest: Option<String>,
     /// The frame stride of the run (absent in older checkpoints: 1).
     #[serde(default = "unit_stride")]
     pub frame_stride: usize,
@@ -286,13 +290,24 @@ fn unit_scale() -> f64 {
     1.0
 }
 
-/// FNV-1a 64 digest of a file's bytes, as 16 hex digits.
+/// FNV-1a 64 digest of a file's bytes, as 16 hex digits (read in 1 MiB
+/// pieces, so a dataset of any size can be digested).
 pub fn file_digest(path: &Path) -> Result<String> {
-    let bytes = std::fs::read(path).map_err(|e| EnsembleError::io(path, "reading", e))?;
+    use std::io::Read;
+    let mut f = std::fs::File::open(path).map_err(|e| EnsembleError::io(path, "opening", e))?;
+    let mut buf = vec![0u8; 1 << 20];
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in &bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
+    loop {
+        let n = f
+            .read(&mut buf)
+            .map_err(|e| EnsembleError::io(path, "reading", e))?;
+        if n == 0 {
+            break;
+        }
+        for &b in &buf[..n] {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
     }
     Ok(format!("{h:016x}"))
 }
@@ -773,6 +788,7 @@ pub fn train_model(
         )));
     }
     let n_batches = n_seq.div_ceil(bs);
+    let data_digest = file_digest(data)?;
     if !(opts.loss_scale.is_finite() && opts.loss_scale > 0.0) {
         return Err(EnsembleError::Invalid(format!(
             "loss scale {}: expected a positive finite number",
@@ -827,6 +843,7 @@ pub fn train_model(
         seconds: 0.0,
         loss_scale: opts.loss_scale,
         init_digest: init_digest.clone(),
+        data_digest: Some(data_digest),
         frame_stride: stride,
         best_val: None,
         balanced_semantic_loss: opts.balanced_semantic_loss,
@@ -891,6 +908,15 @@ pub fn train_model(
                 "loss scale",
                 s.loss_scale.to_string(),
                 opts.loss_scale.to_string(),
+            ));
+        }
+        if let (Some(a), Some(b)) = (&s.data_digest, &fresh_state.data_digest)
+            && a != b
+        {
+            return Err(mismatch(
+                "training data",
+                format!("a dataset with digest {a}"),
+                format!("{} with digest {b}", data.display()),
             ));
         }
         if s.init_digest != fresh_state.init_digest {

@@ -331,6 +331,15 @@ fn resume_equals_uninterrupted_run() {
         err.to_string().contains("checkpoint_member_1.safetensors"),
         "{err}"
     );
+    // So is resuming on another dataset with the same number of sequences.
+    let other_data = dir.join("other.mcap");
+    write_dataset(&other_data, 5, 4, true);
+    let err = train_model(kind, &other_data, None, &b, &resume, cpu.clone()).unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.contains("training data") && msg.contains("other.mcap"),
+        "{msg}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -675,5 +684,99 @@ fn members_with_a_wider_segmentation_squeeze_train_save_and_load() {
     std::fs::write(&path, serde_json::to_string(&json).unwrap()).unwrap();
     let e = Ensemble::load(&ens_dir, cpu).unwrap_err().to_string();
     assert!(e.contains("layer_imgSegm_in"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Issue 5's save/load test on a model that exists only in memory: train a
+/// member a few steps (so weights and batch-norm running statistics have
+/// moved), predict, save it as the trainer does (`member_k.safetensors`),
+/// load it back both as a plain checkpoint and through `Ensemble::load`, and
+/// compare the predictions with those taken before saving.
+#[test]
+fn a_trained_model_predicts_the_same_after_saving_and_loading() {
+    use l2m_nn::backend::CeOptions;
+    use l2m_nn::optim::{Adam, AdamConfig};
+    use l2m_nn::{Labels, Tensor};
+    let dir = tmpdir("saveload");
+    let cpu = backend_for(Device::Cpu).unwrap();
+    let cfg = predictor_config(0.0625);
+    let mut model = Model::new(cfg.clone(), 17, cpu.clone()).unwrap();
+    let mut rng = Rng::new(4);
+    let b = 2;
+    let occ = Tensor::new(
+        &[b, 3, G, G],
+        (0..b * 3 * G * G).map(|_| rng.f64() as f32).collect(),
+    )
+    .unwrap();
+    let segm = Tensor::new(
+        &[b, 27, G, G],
+        (0..b * 27 * G * G).map(|_| rng.f64() as f32).collect(),
+    )
+    .unwrap();
+    let y_occ = Labels::new(&[b, G, G], (0..b * G * G).map(|i| (i % 3) as i64).collect()).unwrap();
+    let y_sem = Labels::new(
+        &[b, G, G],
+        (0..b * G * G).map(|i| (i % 27) as i64).collect(),
+    )
+    .unwrap();
+    let fresh = all_params(&model);
+    let mut opt = Adam::new(AdamConfig::default());
+    for _ in 0..3 {
+        model
+            .train_step(
+                &[occ.clone(), segm.clone()],
+                &[y_occ.clone(), y_sem.clone()],
+                &CeOptions::default(),
+                &mut opt,
+            )
+            .unwrap();
+    }
+    assert_ne!(
+        all_params(&model),
+        fresh,
+        "training did not change the model"
+    );
+    // A probe unlike the training batch, one sample.
+    let po: Vec<f32> = (0..3 * G * G)
+        .map(|i| ((i * 7) % 11) as f32 / 11.0)
+        .collect();
+    let ps: Vec<f32> = (0..27 * G * G)
+        .map(|i| ((i * 3) % 13) as f32 / 26.0)
+        .collect();
+    let probe = [
+        Tensor::new(&[1, 3, G, G], po.clone()).unwrap(),
+        Tensor::new(&[1, 27, G, G], ps.clone()).unwrap(),
+    ];
+    let before = model.predict_probs(&probe).unwrap();
+
+    let path = dir.join(member_file(0));
+    model.save(&path).unwrap();
+    let mut loaded = Model::from_checkpoint(cfg, &path, cpu.clone()).unwrap();
+    assert_eq!(all_params(&loaded), all_params(&model));
+    let after = loaded.predict_probs(&probe).unwrap();
+    for (a, b) in before.iter().zip(&after) {
+        let bits = |t: &Tensor| t.data().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(a), bits(b), "predictions changed across save/load");
+    }
+
+    // Through the product's loader: an ensemble of this one member.
+    std::fs::write(
+        dir.join(l2m_ensemble::models::member_info_file(0)),
+        r#"{"seed":17,"epochs":1,"steps":3,"samples":6,"train_loss":1.0,"val_loss":null,"dataset":"in memory","seconds":0.0}"#,
+    )
+    .unwrap();
+    write_ensemble_manifest(&dir, Preset::Small, 0.0625, 1, 1).unwrap();
+    let mut ens = Ensemble::load(&dir, cpu).unwrap();
+    let p = ens.predict(&po, &ps, G).unwrap();
+    let worst = |a: &[f32], b: &[f32]| {
+        assert_eq!(a.len(), b.len());
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max)
+    };
+    // The ensemble's softmax (a polynomial exp) against libm's: float rounding.
+    assert!(worst(&p.occupancy.members[0], before[0].data()) < 1e-6);
+    assert!(worst(&p.semantic.members[0], before[1].data()) < 1e-6);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -1,7 +1,10 @@
 //! Where the time of one hierarchical training step goes: a delegating
 //! backend that accumulates wall time per op family.
 //!
-//! Run: `cargo bench -p l2m-nn --bench profile_ops -- [width]` (default 1.0).
+//! Run: `cargo bench -p l2m-nn --bench profile_ops -- [width] [--reps N]`
+//! (default width 1.0, 5 timed steps after one warm-up; the figures are
+//! means per step). With `RAYON_NUM_THREADS=1` and `=2` the two runs show
+//! which op families do not scale with the cores.
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -177,9 +180,21 @@ impl Backend for Timed {
 }
 
 fn main() {
-    let w: f64 = std::env::args()
-        .skip(1)
-        .find_map(|a| a.parse().ok())
+    // As in `train_step`: before rayon's pool starts.
+    l2m_nn::cpu::alloc::retain_freed_memory();
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let reps: usize = args
+        .iter()
+        .position(|a| a == "--reps")
+        .and_then(|i| args.get(i + 1))
+        .map(|v| v.parse().expect("--reps takes a count"))
+        .unwrap_or(5)
+        .max(1);
+    let w: f64 = args
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i == 0 || args[i - 1] != "--reps")
+        .find_map(|(_, a)| a.parse().ok())
         .unwrap_or(1.0);
     let (b, s) = (8, 64);
     let mut rng = SplitMix64::new(3);
@@ -223,27 +238,32 @@ fn main() {
     timed.times.lock().unwrap().clear();
     timed.convs.lock().unwrap().clear();
     let t0 = Instant::now();
-    model
-        .train_step(&inputs, &targets, &CeOptions::default(), &mut opt)
-        .unwrap();
-    let total = t0.elapsed().as_secs_f64();
+    for _ in 0..reps {
+        model
+            .train_step(&inputs, &targets, &CeOptions::default(), &mut opt)
+            .unwrap();
+    }
+    let r = reps as f64;
+    let total = t0.elapsed().as_secs_f64() / r;
     let m = timed.times.lock().unwrap();
-    let ops: f64 = m.values().map(|v| v.0).sum();
+    let ops: f64 = m.values().map(|v| v.0).sum::<f64>() / r;
     println!(
-        "hierarchical w={w}, batch {b}, {s}x{s}: step {:.1} ms, in backend ops {:.1} ms",
+        "hierarchical w={w}, batch {b}, {s}x{s}, {} threads, mean of {reps} steps: \
+         step {:.1} ms, in backend ops {:.1} ms",
+        rayon::current_num_threads(),
         total * 1e3,
         ops * 1e3
     );
     let mut v: Vec<_> = m.iter().collect();
     v.sort_by(|a, b| b.1.0.total_cmp(&a.1.0));
     for (k, (t, n)) in v {
-        println!("  {k:<20} {:>9.1} ms  {n:>4} calls", t * 1e3);
+        println!("  {k:<20} {:>9.1} ms  {:>4} calls", t * 1e3 / r, n / reps);
     }
     println!("convolutions by geometry (both stages):");
     let c = timed.convs.lock().unwrap();
     let mut v: Vec<_> = c.iter().collect();
     v.sort_by(|a, b| b.1.0.total_cmp(&a.1.0));
     for (k, (t, n)) in v {
-        println!("  {k:<32} {:>9.1} ms  {n:>4} calls", t * 1e3);
+        println!("  {k:<32} {:>9.1} ms  {:>4} calls", t * 1e3 / r, n / reps);
     }
 }

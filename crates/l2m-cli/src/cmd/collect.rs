@@ -32,7 +32,7 @@ pub enum Images {
 
 /// Collect offline training sequences (T frames each) along shortest paths
 /// in a split's houses and write them to one MCAP dataset
-/// (`docs/formats-mcap.md`). Output is identical whatever `--threads`;
+/// (`docs/formats.md`, "Dataset files"). Output is identical whatever `--threads`;
 /// `--shard i/n` runs merged by `l2m-record::merge_shards` equal the
 /// unsharded file.
 #[derive(clap::Args)]

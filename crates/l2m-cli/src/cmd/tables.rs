@@ -679,54 +679,198 @@ const CHART_RUNS: &[(&str, (&str, [u8; 3]))] = &[
     ("active-ub", ("green", [40, 170, 80])),
 ];
 
-/// A bar chart of per-category success: one group of bars per category (in
-/// [`GoalCategory::ALL`] order), grid lines at 0, 25, 50, 75 and 100 %.
+/// A bar chart of per-category success, like the paper's per-category
+/// figures: one group of bars per category (in [`GoalCategory::ALL`] order,
+/// named below it), one bar per run of [`CHART_RUNS`] with a whisker of one
+/// standard error either side of the mean, a y axis labelled 0-100 %, and
+/// a legend naming each run's colour.
 fn per_category_png(
     path: &Path,
     results: &BTreeMap<String, (RunSpec, Vec<EpisodeRecord>)>,
 ) -> Result<()> {
-    let (bar, gap, h, margin) = (10usize, 14usize, 200usize, 10usize);
-    let groups = GoalCategory::ALL.len();
-    let gw = CHART_RUNS.len() * bar + gap;
-    let w = margin * 2 + groups * gw;
-    let hh = h + margin * 2;
-    let mut img = vec![255u8; w * hh * 3];
-    let mut put = |x: usize, y: usize, c: [u8; 3]| {
-        if x < w && y < hh {
-            let i = (y * w + x) * 3;
-            img[i..i + 3].copy_from_slice(&c);
-        }
-    };
-    for q in 0..=4 {
-        let y = margin + h - q * h / 4;
-        for x in margin..w - margin {
-            put(x, y, [210, 210, 210]);
+    let bars: Vec<(String, [u8; 3], BTreeMap<String, (f64, f64)>)> = CHART_RUNS
+        .iter()
+        .map(|(key, (_, colour))| {
+            let (label, cats) = match results.get(*key) {
+                Some((spec, recs)) => (
+                    spec.label.clone(),
+                    summarize(recs)
+                        .by_category
+                        .iter()
+                        .map(|(c, s)| (c.clone(), (s.success.mean, s.success.se)))
+                        .collect(),
+                ),
+                None => (format!("{key} (not run)"), BTreeMap::new()),
+            };
+            (label, *colour, cats)
+        })
+        .collect();
+    let names: Vec<&str> = GoalCategory::ALL.iter().map(|c| c.name()).collect();
+    let img = bar_chart(
+        "Success (%) per category, mean +- standard error",
+        &names,
+        &bars,
+    );
+    crate::imageio::write_rgb(path, img.w, img.h, &img.rgb)
+}
+
+/// An RGB image being drawn on.
+struct Canvas {
+    w: usize,
+    h: usize,
+    rgb: Vec<u8>,
+}
+
+impl Canvas {
+    fn new(w: usize, h: usize) -> Self {
+        Self {
+            w,
+            h,
+            rgb: vec![255; w * h * 3],
         }
     }
-    for (g, cat) in GoalCategory::ALL.iter().enumerate() {
-        for (b, (key, (_, colour))) in CHART_RUNS.iter().enumerate() {
-            let Some((_, recs)) = results.get(*key) else {
-                continue;
-            };
-            let Some(s) = summarize(recs).by_category.get(cat.name()).copied() else {
-                continue;
-            };
-            let v = s.success.mean.clamp(0.0, 1.0);
-            let top = margin + h - (v * h as f64).round() as usize;
-            let x0 = margin + g * gw + gap / 2 + b * bar;
-            for y in top..=margin + h {
-                for x in x0..x0 + bar - 1 {
-                    put(x, y, *colour);
+    fn put(&mut self, x: usize, y: usize, c: [u8; 3]) {
+        if x < self.w && y < self.h {
+            let i = (y * self.w + x) * 3;
+            self.rgb[i..i + 3].copy_from_slice(&c);
+        }
+    }
+    fn rect(&mut self, x0: usize, y0: usize, x1: usize, y1: usize, c: [u8; 3]) {
+        for y in y0..y1 {
+            for x in x0..x1 {
+                self.put(x, y, c);
+            }
+        }
+    }
+    /// ASCII text in the 8 x 8 `font8x8` glyphs, top-left at (x, y).
+    fn text(&mut self, x: usize, y: usize, s: &str, c: [u8; 3]) {
+        for (i, ch) in s.chars().enumerate() {
+            let glyph = font8x8::legacy::BASIC_LEGACY[(ch as usize).min(127)];
+            for (dy, row) in glyph.iter().enumerate() {
+                for dx in 0..8 {
+                    if row & (1 << dx) != 0 {
+                        self.put(x + i * 8 + dx, y + dy, c);
+                    }
                 }
             }
         }
     }
-    crate::imageio::write_rgb(path, w, hh, &img)
+}
+
+/// Pixel width of `s` in [`Canvas::text`].
+fn text_width(s: &str) -> usize {
+    s.chars().count() * 8
+}
+
+/// Grouped bars of fractions in [0, 1]: `bars[b]` is (legend label,
+/// colour, group name -> (mean, standard error)); a group a bar lacks is
+/// left empty.
+fn bar_chart(
+    title: &str,
+    groups: &[&str],
+    bars: &[(String, [u8; 3], BTreeMap<String, (f64, f64)>)],
+) -> Canvas {
+    const INK: [u8; 3] = [40, 40, 40];
+    const GRID: [u8; 3] = [215, 215, 215];
+    let (bar, plot_h, left, top) = (12usize, 200usize, 48usize, 28usize);
+    let label_w = groups.iter().map(|g| text_width(g)).max().unwrap_or(0);
+    let gw = (bars.len() * bar + 16).max(label_w + 8);
+    let plot_w = groups.len() * gw;
+    let legend_rows = bars.len();
+    let w = (left + plot_w + 16).max(text_width(title) + 16);
+    let legend_top = top + plot_h + 24;
+    let h = legend_top + legend_rows * 14 + 8;
+    let mut c = Canvas::new(w, h);
+    c.text(left, 8, title, INK);
+    let y_of = |v: f64| top + plot_h - (v.clamp(0.0, 1.0) * plot_h as f64).round() as usize;
+    for q in 0..=4 {
+        let y = top + plot_h - q * plot_h / 4;
+        c.rect(left, y, left + plot_w, y + 1, GRID);
+        let lab = format!("{}", q * 25);
+        c.text(left - 6 - text_width(&lab), y.saturating_sub(4), &lab, INK);
+    }
+    c.rect(left - 1, top, left, top + plot_h + 1, INK);
+    for (g, name) in groups.iter().enumerate() {
+        let gx = left + g * gw;
+        let x_start = gx + (gw - bars.len() * bar) / 2;
+        for (b, (_, colour, vals)) in bars.iter().enumerate() {
+            let Some(&(mean, se)) = vals.get(*name) else {
+                continue;
+            };
+            let x0 = x_start + b * bar;
+            let ytop = y_of(mean);
+            c.rect(x0, ytop, x0 + bar - 2, top + plot_h + 1, *colour);
+            if se > 0.0 {
+                let (lo, hi) = (y_of(mean - se), y_of(mean + se));
+                let xm = x0 + (bar - 2) / 2;
+                c.rect(xm, hi, xm + 1, lo + 1, INK);
+                c.rect(xm.saturating_sub(2), hi, xm + 3, hi + 1, INK);
+                c.rect(xm.saturating_sub(2), lo, xm + 3, lo + 1, INK);
+            }
+        }
+        let lx = gx + (gw - text_width(name)) / 2;
+        c.text(lx, top + plot_h + 6, name, INK);
+    }
+    for (b, (label, colour, _)) in bars.iter().enumerate() {
+        let y = legend_top + b * 14;
+        c.rect(left, y, left + 10, y + 10, *colour);
+        c.text(left + 16, y + 1, label, INK);
+    }
+    c
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_bar_chart_draws_bars_whiskers_labels_and_a_legend() {
+        let red = [200, 30, 30];
+        let blue = [30, 30, 200];
+        let bars = vec![
+            (
+                "first".to_string(),
+                red,
+                BTreeMap::from([
+                    ("aa".to_string(), (0.5, 0.25)),
+                    ("bb".to_string(), (1.0, 0.0)),
+                ]),
+            ),
+            (
+                "second".to_string(),
+                blue,
+                BTreeMap::from([("aa".to_string(), (0.0, 0.0))]),
+            ),
+        ];
+        let c = bar_chart("T", &["aa", "bb"], &bars);
+        let px = |x: usize, y: usize| {
+            let i = (y * c.w + x) * 3;
+            [c.rgb[i], c.rgb[i + 1], c.rgb[i + 2]]
+        };
+        let count = |col: [u8; 3]| {
+            (0..c.h)
+                .flat_map(|y| (0..c.w).map(move |x| (x, y)))
+                .filter(|&(x, y)| px(x, y) == col)
+                .count()
+        };
+        // Bar areas: (12 - 2) px wide; 50 % of 200 px (+1 row on the axis),
+        // 100 %, and the legend swatch (10 x 10); the whisker covers part of
+        // the 50 % bar.
+        let reds = count(red);
+        assert!(
+            reds > 10 * 101 + 10 * 201 && reds <= 10 * 101 + 10 * 201 + 100,
+            "{reds}"
+        );
+        // The 0 % bar is one row, plus its swatch.
+        assert_eq!(count(blue), 10 + 100);
+        // Text and whiskers are drawn in ink.
+        assert!(count([40, 40, 40]) > 100);
+        // The whisker spans mean +- se = 25 %..75 %: ink at the 75 % height
+        // inside the first bar's column.
+        let (top, plot_h) = (28, 200);
+        let y75 = top + plot_h - 150;
+        assert!((0..c.w).any(|x| px(x, y75) == [40, 40, 40]));
+    }
 
     #[test]
     fn splice_keeps_text_around_the_generated_section() {

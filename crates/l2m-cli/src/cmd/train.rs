@@ -239,8 +239,8 @@ where
 }
 
 /// Returns a dataset with `segm_proj`: the input itself if it has it, else a
-/// cached projected copy in `out` (made with the segmenter once, named by
-/// the digest of its weights).
+/// cached projected copy in `out`, made with the segmenter once and named by
+/// the digests of the segmenter's weights and of the input dataset's bytes.
 fn with_projection(
     data: &Path,
     out: &Path,
@@ -253,16 +253,23 @@ fn with_projection(
     if reader.info().has_segm_proj {
         return Ok(data.to_path_buf());
     }
-    // The cache is keyed by the segmenter's weights: retraining the
-    // segmenter must not reuse the old one's projections.
+    // The cache is keyed by the segmenter's weights and by the dataset it
+    // projects: retraining the segmenter, or collecting the data again
+    // (with the same number of sequences), must not reuse old projections.
+    let data_digest = l2m_ensemble::train::file_digest(data)
+        .with_context(|| format!("reading dataset {}", data.display()))?;
     let cached = match segmenter {
         Some(dir) => {
             let weights = dir.join(l2m_ensemble::models::SEGMENTER_FILE);
             let digest = l2m_ensemble::train::file_digest(&weights)
                 .with_context(|| format!("reading segmenter weights {}", weights.display()))?;
-            out.join(format!("{tag}_projected_{}.mcap", &digest[..12]))
+            out.join(format!(
+                "{tag}_projected_{}_{}.mcap",
+                &digest[..12],
+                &data_digest[..12]
+            ))
         }
-        None => out.join(format!("{tag}_projected.mcap")),
+        None => out.join(format!("{tag}_projected_{}.mcap", &data_digest[..12])),
     };
     if cached.is_file() {
         let n = DatasetReader::open(&cached)?.len();
