@@ -700,7 +700,7 @@ fn a_trained_model_predicts_the_same_after_saving_and_loading() {
     let dir = tmpdir("saveload");
     let cpu = backend_for(Device::Cpu).unwrap();
     let cfg = predictor_config(0.0625);
-    let mut model = Model::new(cfg.clone(), 17, cpu.clone()).unwrap();
+    let mut model = Model::new(cfg, 17, cpu.clone()).unwrap();
     let mut rng = Rng::new(4);
     let b = 2;
     let occ = Tensor::new(
