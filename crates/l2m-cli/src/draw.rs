@@ -1,18 +1,73 @@
-//! Raster drawing of top-down maps for PNG output.
+//! Raster drawing for PNG output: an RGB pixel buffer with rectangles and
+//! 8 x 8 text ([`Pixels`], used by the result charts), and top-down maps on
+//! it in world coordinates ([`Canvas`]).
 
 use glam::Vec2;
 use l2m_core::GridSpec;
 use l2m_core::classes::SEMANTIC_PALETTE;
 use l2m_core::{Grid, Pose2};
 
-/// An RGB canvas at `scale` pixels per map cell.
-pub struct Canvas {
+/// An RGB image, row-major, 3 bytes per pixel.
+pub struct Pixels {
     /// Width, pixels.
     pub width: usize,
     /// Height, pixels.
     pub height: usize,
     /// RGB bytes.
     pub rgb: Vec<u8>,
+}
+
+impl Pixels {
+    /// A `width` x `height` image filled with `fill`.
+    pub fn new(width: usize, height: usize, fill: [u8; 3]) -> Self {
+        Self {
+            width,
+            height,
+            rgb: fill.repeat(width * height),
+        }
+    }
+
+    /// Sets one pixel; points outside the image are ignored.
+    pub fn put(&mut self, x: i64, y: i64, col: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
+            let i = (y as usize * self.width + x as usize) * 3;
+            self.rgb[i..i + 3].copy_from_slice(&col);
+        }
+    }
+
+    /// Fills the pixels x0..x1, y0..y1 (clipped to the image).
+    pub fn rect(&mut self, x0: usize, y0: usize, x1: usize, y1: usize, col: [u8; 3]) {
+        for y in y0..y1.min(self.height) {
+            for x in x0..x1.min(self.width) {
+                self.put(x as i64, y as i64, col);
+            }
+        }
+    }
+
+    /// ASCII text in `font8x8`'s 8 x 8 glyphs, top-left corner at (x, y).
+    pub fn text(&mut self, x: usize, y: usize, s: &str, col: [u8; 3]) {
+        for (i, ch) in s.chars().enumerate() {
+            let glyph = font8x8::legacy::BASIC_LEGACY[(ch as usize).min(127)];
+            for (dy, row) in glyph.iter().enumerate() {
+                for dx in 0..8 {
+                    if row & (1 << dx) != 0 {
+                        self.put((x + i * 8 + dx) as i64, (y + dy) as i64, col);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Pixel width of `s` drawn by [`Pixels::text`].
+pub fn text_width(s: &str) -> usize {
+    s.chars().count() * 8
+}
+
+/// A top-down map at `scale` pixels per map cell.
+pub struct Canvas {
+    /// The image.
+    pub px: Pixels,
     spec: GridSpec,
     scale: usize,
 }
@@ -20,29 +75,17 @@ pub struct Canvas {
 impl Canvas {
     /// A canvas showing a semantic grid with the display palette.
     pub fn semantic(spec: GridSpec, labels: &Grid<u8>, scale: usize) -> Self {
-        let (width, height) = (labels.cols * scale, labels.rows * scale);
-        let mut rgb = vec![0u8; width * height * 3];
+        let mut px = Pixels::new(labels.cols * scale, labels.rows * scale, [0, 0, 0]);
         for r in 0..labels.rows {
             for c in 0..labels.cols {
                 let col = SEMANTIC_PALETTE
                     .get(labels[(r, c)] as usize)
                     .copied()
                     .unwrap_or([255, 255, 255]);
-                for dy in 0..scale {
-                    for dx in 0..scale {
-                        let i = ((r * scale + dy) * width + c * scale + dx) * 3;
-                        rgb[i..i + 3].copy_from_slice(&col);
-                    }
-                }
+                px.rect(c * scale, r * scale, (c + 1) * scale, (r + 1) * scale, col);
             }
         }
-        Self {
-            width,
-            height,
-            rgb,
-            spec,
-            scale,
-        }
+        Self { px, spec, scale }
     }
 
     fn to_px(&self, p: Vec2) -> (f32, f32) {
@@ -51,10 +94,7 @@ impl Canvas {
     }
 
     fn put(&mut self, x: i64, y: i64, col: [u8; 3]) {
-        if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
-            let i = (y as usize * self.width + x as usize) * 3;
-            self.rgb[i..i + 3].copy_from_slice(&col);
-        }
+        self.px.put(x, y, col);
     }
 
     /// A filled disc of `radius` metres at world point `p`.

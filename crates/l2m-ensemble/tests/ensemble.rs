@@ -248,17 +248,13 @@ fn segmenter_and_member_training_reduce_the_loss_and_reload() {
     let q = reloaded.predict_probs(&[o, s]).unwrap();
     // The ensemble's softmax (a polynomial exp) agrees with the model's
     // (libm) to float rounding.
-    let close = |a: &[f32], b: &[f32]| {
-        assert_eq!(a.len(), b.len());
-        let worst = a
-            .iter()
-            .zip(b)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0f32, f32::max);
+    for (a, b) in [
+        (&p.semantic.members[0], q[1].data()),
+        (&p.occupancy.members[0], q[0].data()),
+    ] {
+        let worst = max_abs_diff(a, b);
         assert!(worst < 1e-6, "largest difference {worst}");
-    };
-    close(&p.semantic.members[0], q[1].data());
-    close(&p.occupancy.members[0], q[0].data());
+    }
     // A single member: mean = member, variance 0.
     assert_eq!(p.semantic.mean, p.semantic.members[0]);
     assert!(p.semantic.variance.iter().all(|&v| v == 0.0));
@@ -268,6 +264,15 @@ fn segmenter_and_member_training_reduce_the_loss_and_reload() {
     let sum: f32 = (0..27).map(|c| sp[c * IMG * IMG]).sum();
     assert!((sum - 1.0).abs() < 1e-5);
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The largest |a_i - b_i| of two equally long vectors.
+fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max)
 }
 
 fn all_params(m: &Model) -> Vec<(String, Vec<u32>)> {
@@ -703,22 +708,16 @@ fn a_trained_model_predicts_the_same_after_saving_and_loading() {
     let mut model = Model::new(cfg, 17, cpu.clone()).unwrap();
     let mut rng = Rng::new(4);
     let b = 2;
-    let occ = Tensor::new(
-        &[b, 3, G, G],
-        (0..b * 3 * G * G).map(|_| rng.f64() as f32).collect(),
-    )
-    .unwrap();
-    let segm = Tensor::new(
-        &[b, 27, G, G],
-        (0..b * 27 * G * G).map(|_| rng.f64() as f32).collect(),
-    )
-    .unwrap();
-    let y_occ = Labels::new(&[b, G, G], (0..b * G * G).map(|i| (i % 3) as i64).collect()).unwrap();
-    let y_sem = Labels::new(
-        &[b, G, G],
-        (0..b * G * G).map(|i| (i % 27) as i64).collect(),
-    )
-    .unwrap();
+    let mut uniform = |c: usize| {
+        let data = (0..b * c * G * G).map(|_| rng.f64() as f32).collect();
+        Tensor::new(&[b, c, G, G], data).unwrap()
+    };
+    let (occ, segm) = (uniform(3), uniform(27));
+    let cyclic = |c: usize| {
+        let data = (0..b * G * G).map(|i| (i % c) as i64).collect();
+        Labels::new(&[b, G, G], data).unwrap()
+    };
+    let (y_occ, y_sem) = (cyclic(3), cyclic(27));
     let fresh = all_params(&model);
     let mut opt = Adam::new(AdamConfig::default());
     for _ in 0..3 {
@@ -768,15 +767,8 @@ fn a_trained_model_predicts_the_same_after_saving_and_loading() {
     write_ensemble_manifest(&dir, Preset::Small, 0.0625, 1, 1).unwrap();
     let mut ens = Ensemble::load(&dir, cpu).unwrap();
     let p = ens.predict(&po, &ps, G).unwrap();
-    let worst = |a: &[f32], b: &[f32]| {
-        assert_eq!(a.len(), b.len());
-        a.iter()
-            .zip(b)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0f32, f32::max)
-    };
     // The ensemble's softmax (a polynomial exp) against libm's: float rounding.
-    assert!(worst(&p.occupancy.members[0], before[0].data()) < 1e-6);
-    assert!(worst(&p.semantic.members[0], before[1].data()) < 1e-6);
+    assert!(max_abs_diff(&p.occupancy.members[0], before[0].data()) < 1e-6);
+    assert!(max_abs_diff(&p.semantic.members[0], before[1].data()) < 1e-6);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -6,6 +6,9 @@
 //! means per step). With `RAYON_NUM_THREADS=1` and `=2` the two runs show
 //! which op families do not scale with the cores.
 
+#[path = "common/args.rs"]
+mod args;
+
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -183,19 +186,8 @@ fn main() {
     // As in `train_step`: before rayon's pool starts.
     l2m_nn::cpu::alloc::retain_freed_memory();
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let reps: usize = args
-        .iter()
-        .position(|a| a == "--reps")
-        .and_then(|i| args.get(i + 1))
-        .map(|v| v.parse().expect("--reps takes a count"))
-        .unwrap_or(5)
-        .max(1);
-    let w: f64 = args
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| *i == 0 || args[i - 1] != "--reps")
-        .find_map(|(_, a)| a.parse().ok())
-        .unwrap_or(1.0);
+    let (reps, widths) = args::reps_and_numbers(&args, 5);
+    let w = widths.first().copied().unwrap_or(1.0);
     let (b, s) = (8, 64);
     let mut rng = SplitMix64::new(3);
     let occ = Tensor::new(

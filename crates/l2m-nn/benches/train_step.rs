@@ -16,6 +16,9 @@
 //! same step on the wgpu backend, 2 steps per repetition, naming the adapter,
 //! or says that no adapter exists).
 
+#[path = "common/args.rs"]
+mod args;
+
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -117,19 +120,7 @@ fn main() {
     } else {
         None
     };
-    let reps: usize = args
-        .iter()
-        .position(|a| a == "--reps")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1)
-        .max(1);
-    let widths: Vec<f64> = args
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| *i == 0 || args[i - 1] != "--reps")
-        .filter_map(|(_, a)| a.parse().ok())
-        .collect();
+    let (reps, widths) = args::reps_and_numbers(&args, 1);
     let widths = if widths.is_empty() {
         vec![0.25, 1.0]
     } else {

@@ -93,7 +93,7 @@ pub fn write_topdown(
     if let Some(p) = poses.last() {
         canvas.agent(p, 0.18);
     }
-    imageio::write_rgb(path, canvas.width, canvas.height, &canvas.rgb)
+    imageio::write_rgb(path, canvas.px.width, canvas.px.height, &canvas.px.rgb)
 }
 
 impl Args {

@@ -32,6 +32,7 @@ use crate::cmd::eval::{
     resolve_threads, run_tasks, scene_data,
 };
 use crate::data;
+use crate::draw::{Pixels, text_width};
 use l2m_ensemble::models::write_atomic;
 use l2m_ensemble::train::file_digest;
 
@@ -711,55 +712,7 @@ fn per_category_png(
         &names,
         &bars,
     );
-    crate::imageio::write_rgb(path, img.w, img.h, &img.rgb)
-}
-
-/// An RGB image being drawn on.
-struct Canvas {
-    w: usize,
-    h: usize,
-    rgb: Vec<u8>,
-}
-
-impl Canvas {
-    fn new(w: usize, h: usize) -> Self {
-        Self {
-            w,
-            h,
-            rgb: vec![255; w * h * 3],
-        }
-    }
-    fn put(&mut self, x: usize, y: usize, c: [u8; 3]) {
-        if x < self.w && y < self.h {
-            let i = (y * self.w + x) * 3;
-            self.rgb[i..i + 3].copy_from_slice(&c);
-        }
-    }
-    fn rect(&mut self, x0: usize, y0: usize, x1: usize, y1: usize, c: [u8; 3]) {
-        for y in y0..y1 {
-            for x in x0..x1 {
-                self.put(x, y, c);
-            }
-        }
-    }
-    /// ASCII text in the 8 x 8 `font8x8` glyphs, top-left at (x, y).
-    fn text(&mut self, x: usize, y: usize, s: &str, c: [u8; 3]) {
-        for (i, ch) in s.chars().enumerate() {
-            let glyph = font8x8::legacy::BASIC_LEGACY[(ch as usize).min(127)];
-            for (dy, row) in glyph.iter().enumerate() {
-                for dx in 0..8 {
-                    if row & (1 << dx) != 0 {
-                        self.put(x + i * 8 + dx, y + dy, c);
-                    }
-                }
-            }
-        }
-    }
-}
-
-/// Pixel width of `s` in [`Canvas::text`].
-fn text_width(s: &str) -> usize {
-    s.chars().count() * 8
+    crate::imageio::write_rgb(path, img.width, img.height, &img.rgb)
 }
 
 /// Grouped bars of fractions in [0, 1]: `bars[b]` is (legend label,
@@ -769,7 +722,7 @@ fn bar_chart(
     title: &str,
     groups: &[&str],
     bars: &[(String, [u8; 3], BTreeMap<String, (f64, f64)>)],
-) -> Canvas {
+) -> Pixels {
     const INK: [u8; 3] = [40, 40, 40];
     const GRID: [u8; 3] = [215, 215, 215];
     let (bar, plot_h, left, top) = (12usize, 200usize, 48usize, 28usize);
@@ -780,7 +733,7 @@ fn bar_chart(
     let w = (left + plot_w + 16).max(text_width(title) + 16);
     let legend_top = top + plot_h + 24;
     let h = legend_top + legend_rows * 14 + 8;
-    let mut c = Canvas::new(w, h);
+    let mut c = Pixels::new(w, h, [255, 255, 255]);
     c.text(left, 8, title, INK);
     let y_of = |v: f64| top + plot_h - (v.clamp(0.0, 1.0) * plot_h as f64).round() as usize;
     for q in 0..=4 {
@@ -844,12 +797,12 @@ mod tests {
         ];
         let c = bar_chart("T", &["aa", "bb"], &bars);
         let px = |x: usize, y: usize| {
-            let i = (y * c.w + x) * 3;
+            let i = (y * c.width + x) * 3;
             [c.rgb[i], c.rgb[i + 1], c.rgb[i + 2]]
         };
         let count = |col: [u8; 3]| {
-            (0..c.h)
-                .flat_map(|y| (0..c.w).map(move |x| (x, y)))
+            (0..c.height)
+                .flat_map(|y| (0..c.width).map(move |x| (x, y)))
                 .filter(|&(x, y)| px(x, y) == col)
                 .count()
         };
@@ -869,7 +822,7 @@ mod tests {
         // inside the first bar's column.
         let (top, plot_h) = (28, 200);
         let y75 = top + plot_h - 150;
-        assert!((0..c.w).any(|x| px(x, y75) == [40, 40, 40]));
+        assert!((0..c.width).any(|x| px(x, y75) == [40, 40, 40]));
     }
 
     #[test]
