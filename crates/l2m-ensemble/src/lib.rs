@@ -24,7 +24,7 @@ pub use models::{
     Ensemble, EnsemblePrediction, FinetuneInfo, ImageSegmenter, Manifest, MapPredictor,
     MemberProbs, Segmenter, TrainingInfo,
 };
-pub use preset::{Preset, PresetConfig};
+pub use preset::{LrSchedule, Preset, PresetConfig};
 pub use stats::EnsembleStats;
 pub use train::{
     InitWeights, ModelKind, TrainOptions, TrainOutcome, project_dataset, train_model,

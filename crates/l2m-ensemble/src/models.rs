@@ -90,6 +90,10 @@ pub struct TrainingInfo {
     /// the best validation epoch (absent: the last epoch's weights).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub selected_epoch: Option<usize>,
+    /// The learning-rate schedule when it was not the paper's exponential
+    /// one (absent: exponential).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lr_schedule: Option<crate::preset::LrSchedule>,
     /// The training dataset file.
     pub dataset: String,
     /// Wall-clock seconds of training (summed over resumed runs).

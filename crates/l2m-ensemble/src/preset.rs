@@ -29,7 +29,11 @@ pub enum Preset {
     /// with chair and never output toilet, counter or tv_monitor (9-class
     /// pixel IoU 29.9 %); 30 epochs give 74.6 % (docs/results.md).
     /// Predictor: a 27-channel segmentation squeeze, a class-weighted
-    /// semantic loss (floor 0.05), batches of 2 sequences, 6 epochs. Every
+    /// semantic loss (floor 0.02), batches of 2 sequences, 10 epochs
+    /// with the paper's exponential schedule (6 epochs were the setting
+    /// until 2026-12-22: one member's semantic mIoU rose from 25.1 to 26.5 %
+    /// with 10 epochs, while a cosine schedule or the lower floor alone
+    /// moved it by less than a point; docs/results.md). Every
     /// collected sequence (the pipeline collects 12 per training house, 672
     /// in all). It gives up capacity
     /// (about 1/64 of the parameters), data (a few thousand frames instead
@@ -80,6 +84,7 @@ impl Preset {
                 balanced_semantic_loss: false,
                 semantic_weight_floor: 0.25,
                 predictor_batch_sequences: 12,
+                member_lr_schedule: LrSchedule::Exponential,
                 epochs: 10,
                 checkpoint_every: 30_000,
                 max_sequences: None,
@@ -100,9 +105,10 @@ impl Preset {
                 segmenter_epochs: 30,
                 segmenter_select_best: true,
                 balanced_semantic_loss: true,
-                semantic_weight_floor: 0.05,
+                semantic_weight_floor: 0.02,
                 predictor_batch_sequences: 2,
-                epochs: 6,
+                member_lr_schedule: LrSchedule::Exponential,
+                epochs: 10,
                 checkpoint_every: 50,
                 max_sequences: None,
                 finetune_lr: 2e-4,
@@ -123,6 +129,55 @@ impl std::str::FromStr for Preset {
             "small" => Ok(Preset::Small),
             other => Err(EnsembleError::Invalid(format!(
                 "preset `{other}`: expected `paper` or `small`"
+            ))),
+        }
+    }
+}
+
+/// How the map-predictor members' learning rate moves during offline
+/// training.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LrSchedule {
+    /// lr × `lr_decay` after each epoch (the paper's; torch `ExponentialLR`).
+    #[default]
+    Exponential,
+    /// Per optimiser step: the epoch's exponential lr times a half cosine
+    /// that falls from 1 at the first step towards 0 at the last,
+    /// `0.5 · (1 + cos(π · step / total_steps))`.
+    Cosine,
+}
+
+impl LrSchedule {
+    /// The schedule's name (`exponential`, `cosine`).
+    pub fn name(self) -> &'static str {
+        match self {
+            LrSchedule::Exponential => "exponential",
+            LrSchedule::Cosine => "cosine",
+        }
+    }
+    /// The learning rate of step `step` (0-based, of `total_steps`) in
+    /// epoch `epoch` (0-based) for the optimiser settings `adam`.
+    pub fn lr(self, adam: &AdamConfig, epoch: usize, step: u64, total_steps: u64) -> f32 {
+        let epoch_lr = adam.lr * adam.lr_decay.powi(epoch as i32);
+        match self {
+            LrSchedule::Exponential => epoch_lr,
+            LrSchedule::Cosine => {
+                let t = step as f64 / total_steps.max(1) as f64;
+                (epoch_lr as f64 * 0.5 * (1.0 + (std::f64::consts::PI * t.min(1.0)).cos())) as f32
+            }
+        }
+    }
+}
+
+impl std::str::FromStr for LrSchedule {
+    type Err = EnsembleError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "exponential" => Ok(LrSchedule::Exponential),
+            "cosine" => Ok(LrSchedule::Cosine),
+            other => Err(EnsembleError::Invalid(format!(
+                "learning-rate schedule `{other}`: expected `exponential` or `cosine`"
             ))),
         }
     }
@@ -164,6 +219,9 @@ pub struct PresetConfig {
     pub semantic_weight_floor: f32,
     /// Map-predictor batch, in sequences (all T frames of each).
     pub predictor_batch_sequences: usize,
+    /// The members' offline learning-rate schedule (the segmenter and
+    /// fine-tuning keep the exponential one).
+    pub member_lr_schedule: LrSchedule,
     /// Epochs per model.
     pub epochs: usize,
     /// Checkpoint interval in optimiser steps (plus one at the end).
@@ -181,4 +239,31 @@ pub struct PresetConfig {
     pub finetune_epochs: usize,
     /// Fine-tuning checkpoint interval in optimiser steps (plus one at the end).
     pub finetune_checkpoint_every: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_schedules_give_the_hand_computed_learning_rates() {
+        let adam = AdamConfig {
+            lr: 1e-3,
+            lr_decay: 0.99,
+            ..AdamConfig::default()
+        };
+        let e = LrSchedule::Exponential;
+        assert_eq!(e.lr(&adam, 0, 7, 100), 1e-3);
+        assert!((e.lr(&adam, 2, 250, 300) - 1e-3 * 0.9801).abs() < 1e-9);
+        let c = LrSchedule::Cosine;
+        // Step 0: the full rate; a quarter of the way: (1 + cos(pi/4)) / 2;
+        // half way (epoch 1 of 2): 0.99 * 1/2; the last step of 4: 0.5 (1 + cos(3 pi / 4)).
+        assert!((c.lr(&adam, 0, 0, 400) - 1e-3).abs() < 1e-9);
+        assert!((c.lr(&adam, 0, 100, 400) - 1e-3 * 0.853_553_4).abs() < 1e-9);
+        assert!((c.lr(&adam, 1, 200, 400) - 1e-3 * 0.99 * 0.5).abs() < 1e-9);
+        assert!((c.lr(&adam, 0, 3, 4) - 1e-3 * 0.146_446_6).abs() < 1e-9);
+        assert_eq!("cosine".parse::<LrSchedule>().unwrap(), c);
+        let err = "linear".parse::<LrSchedule>().unwrap_err().to_string();
+        assert!(err.contains("linear") && err.contains("cosine"), "{err}");
+    }
 }

@@ -49,7 +49,7 @@ use crate::models::{
     SEGMENTER_MANIFEST, SEM_CLASSES, Segmenter, TrainingInfo, member_file, member_info_file,
     predictor_config_with, save_model_atomic, segmenter_config, write_atomic,
 };
-use crate::preset::{Preset, PresetConfig};
+use crate::preset::{LrSchedule, Preset, PresetConfig};
 
 /// Which model a training run produces.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -113,6 +113,9 @@ pub struct TrainOptions {
     /// segmenter's weights keep `[0.25, 4]`). Lower values let the rare
     /// object classes outweigh floor and void more.
     pub semantic_weight_floor: f32,
+    /// How the learning rate moves ([`LrSchedule`]): the preset's
+    /// `member_lr_schedule` for offline members, exponential otherwise.
+    pub lr_schedule: LrSchedule,
     /// Use at most this many training sequences (file order); `None`: all.
     pub max_sequences: Option<usize>,
     /// Checkpoint interval in steps (also one at the end).
@@ -166,6 +169,10 @@ impl TrainOptions {
             balanced_semantic_loss: matches!(kind, ModelKind::Member(_))
                 && p.balanced_semantic_loss,
             semantic_weight_floor: p.semantic_weight_floor,
+            lr_schedule: match kind {
+                ModelKind::Segmenter => LrSchedule::Exponential,
+                ModelKind::Member(_) => p.member_lr_schedule,
+            },
             max_sequences: p.max_sequences,
             checkpoint_every: p.checkpoint_every,
             stop_after_steps: None,
@@ -191,6 +198,7 @@ impl TrainOptions {
         o.select_best = false;
         o.checkpoint_every = p.finetune_checkpoint_every;
         o.loss_scale = p.finetune_loss_scale;
+        o.lr_schedule = LrSchedule::Exponential;
         o.max_sequences = None;
         o
     }
@@ -273,6 +281,9 @@ pub struct CheckpointState {
     /// [`TrainOptions::semantic_weight_floor`] (0.25 when absent).
     #[serde(default = "default_weight_floor")]
     pub semantic_weight_floor: f32,
+    /// The learning-rate schedule (absent in older checkpoints: exponential).
+    #[serde(default)]
+    pub lr_schedule: LrSchedule,
 }
 
 fn default_weight_floor() -> f32 {
@@ -848,6 +859,7 @@ pub fn train_model(
         best_val: None,
         balanced_semantic_loss: opts.balanced_semantic_loss,
         semantic_weight_floor: opts.semantic_weight_floor,
+        lr_schedule: opts.lr_schedule,
     };
     let (mut opt, mut state) = if opts.resume && ckpt.is_file() {
         let (o, s) = load_checkpoint(&ckpt, &mut model, opts.preset.adam)?;
@@ -894,6 +906,13 @@ pub fn train_model(
                 "semantic weight floor",
                 s.semantic_weight_floor.to_string(),
                 opts.semantic_weight_floor.to_string(),
+            ));
+        }
+        if s.lr_schedule != opts.lr_schedule {
+            return Err(mismatch(
+                "learning-rate schedule",
+                s.lr_schedule.name().to_string(),
+                opts.lr_schedule.name().to_string(),
             ));
         }
         if s.frame_stride != stride {
@@ -1016,6 +1035,11 @@ pub fn train_model(
                 frames.extend(seq.into_iter().skip(offset).step_by(stride));
             }
             let (x, y) = make_batch(kind, &frames)?;
+            if opts.lr_schedule != LrSchedule::Exponential {
+                opt.lr =
+                    opts.lr_schedule
+                        .lr(&opts.preset.adam, state.epoch, state.step, total_steps);
+            }
             let (_, loss, grads) =
                 forward_backward_scaled(&mut model, &x, &y, &ce, opts.loss_scale)?;
             if !loss.is_finite() {
@@ -1098,6 +1122,7 @@ pub fn train_model(
             _ => state.last_val_loss,
         },
         selected_epoch: state.best_val.filter(|_| opts.select_best).map(|(e, _)| e),
+        lr_schedule: (opts.lr_schedule != LrSchedule::Exponential).then_some(opts.lr_schedule),
         dataset: data.display().to_string(),
         seconds: state.seconds,
         finetune: match (&opts.init, init_digest) {

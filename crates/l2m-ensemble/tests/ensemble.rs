@@ -11,8 +11,8 @@ use l2m_core::image::Image;
 use l2m_ensemble::models::{member_file, predictor_config, predictor_config_with};
 use l2m_ensemble::train::{checkpoint_path, load_checkpoint};
 use l2m_ensemble::{
-    Ensemble, EnsembleStats, ImageSegmenter, MapPredictor, ModelKind, Preset, Segmenter,
-    TrainOptions, project_dataset, train_model, write_ensemble_manifest,
+    Ensemble, EnsembleStats, ImageSegmenter, LrSchedule, MapPredictor, ModelKind, Preset,
+    Segmenter, TrainOptions, project_dataset, train_model, write_ensemble_manifest,
 };
 use l2m_nn::model::Model;
 use l2m_nn::{Device, backend_for};
@@ -344,6 +344,37 @@ fn resume_equals_uninterrupted_run() {
     assert!(
         msg.contains("training data") && msg.contains("other.mcap"),
         "{msg}"
+    );
+
+    // The cosine schedule: its rate is a function of the step, so it also
+    // resumes to the same weights; it trains other weights than the
+    // exponential schedule; and a checkpoint of one schedule does not
+    // resume with the other.
+    let mut cos = opts.clone();
+    cos.lr_schedule = LrSchedule::Cosine;
+    let d = dir.join("d");
+    train_model(kind, &data, None, &d, &cos, cpu.clone()).unwrap();
+    assert_ne!(final_params(&a), final_params(&d));
+    let e = dir.join("e");
+    let mut stop_cos = cos.clone();
+    stop_cos.stop_after_steps = Some(4);
+    stop_cos.checkpoint_every = 0;
+    train_model(kind, &data, None, &e, &stop_cos, cpu.clone()).unwrap();
+    let err = train_model(kind, &data, None, &e, &resume, cpu.clone())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("learning-rate schedule") && err.contains("cosine"),
+        "{err}"
+    );
+    let mut resume_cos = cos.clone();
+    resume_cos.resume = true;
+    let re = train_model(kind, &data, None, &e, &resume_cos, cpu.clone()).unwrap();
+    assert!(re.finished && re.steps == 6);
+    assert_eq!(
+        final_params(&d),
+        final_params(&e),
+        "resumed cosine run differs"
     );
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -103,6 +103,11 @@ pub struct Common {
     /// model, 27 the paper's description).
     #[arg(long)]
     segm_channels: Option<usize>,
+    /// Members' learning-rate schedule: `exponential` (lr x 0.99 per epoch,
+    /// the paper's) or `cosine` (that, times a half cosine over all steps
+    /// falling to 0 at the last). Default: the preset's.
+    #[arg(long)]
+    lr_schedule: Option<String>,
 }
 
 impl Common {
@@ -130,6 +135,13 @@ impl Common {
                 "--semantic-weight-floor {f}: expected a number in (0, 4]"
             );
             o.semantic_weight_floor = f;
+        }
+        if let Some(sched) = &self.lr_schedule {
+            anyhow::ensure!(
+                kind != ModelKind::Segmenter,
+                "--lr-schedule applies to the map-predictor members only"
+            );
+            o.lr_schedule = sched.parse()?;
         }
         if let Some(k) = self.segm_channels {
             anyhow::ensure!(k >= 1, "--segm-channels {k}: expected at least 1");
