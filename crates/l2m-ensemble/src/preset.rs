@@ -121,16 +121,19 @@ impl Preset {
     }
 }
 
+/// The value of `all` whose `name` is `s`, or an error naming `what`, `s`
+/// and every accepted name.
+fn parse_named<T: Copy>(s: &str, all: &[T], name: fn(T) -> &'static str, what: &str) -> Result<T> {
+    all.iter().copied().find(|&v| name(v) == s).ok_or_else(|| {
+        let names: Vec<String> = all.iter().map(|&v| format!("`{}`", name(v))).collect();
+        EnsembleError::Invalid(format!("{what} `{s}`: expected {}", names.join(" or ")))
+    })
+}
+
 impl std::str::FromStr for Preset {
     type Err = EnsembleError;
     fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "paper" => Ok(Preset::Paper),
-            "small" => Ok(Preset::Small),
-            other => Err(EnsembleError::Invalid(format!(
-                "preset `{other}`: expected `paper` or `small`"
-            ))),
-        }
+        parse_named(s, &[Preset::Paper, Preset::Small], Preset::name, "preset")
     }
 }
 
@@ -173,13 +176,12 @@ impl LrSchedule {
 impl std::str::FromStr for LrSchedule {
     type Err = EnsembleError;
     fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "exponential" => Ok(LrSchedule::Exponential),
-            "cosine" => Ok(LrSchedule::Cosine),
-            other => Err(EnsembleError::Invalid(format!(
-                "learning-rate schedule `{other}`: expected `exponential` or `cosine`"
-            ))),
-        }
+        parse_named(
+            s,
+            &[LrSchedule::Exponential, LrSchedule::Cosine],
+            LrSchedule::name,
+            "learning-rate schedule",
+        )
     }
 }
 

@@ -8,8 +8,8 @@ use anyhow::{Context, bail};
 use clap::Parser;
 use l2m_ensemble::finetune::finetune_member_of;
 use l2m_ensemble::{
-    ImageSegmenter, ModelKind, OfflineEnsemble, Preset, TrainOptions, project_dataset, train_model,
-    write_ensemble_manifest,
+    ImageSegmenter, LrSchedule, ModelKind, OfflineEnsemble, Preset, TrainOptions, project_dataset,
+    train_model, write_ensemble_manifest,
 };
 use l2m_nn::{Device, backend_for};
 use l2m_record::DatasetReader;
@@ -107,7 +107,7 @@ pub struct Common {
     /// the paper's) or `cosine` (that, times a half cosine over all steps
     /// falling to 0 at the last). Default: the preset's.
     #[arg(long)]
-    lr_schedule: Option<String>,
+    lr_schedule: Option<LrSchedule>,
 }
 
 impl Common {
@@ -136,12 +136,12 @@ impl Common {
             );
             o.semantic_weight_floor = f;
         }
-        if let Some(sched) = &self.lr_schedule {
+        if let Some(sched) = self.lr_schedule {
             anyhow::ensure!(
                 kind != ModelKind::Segmenter,
                 "--lr-schedule applies to the map-predictor members only"
             );
-            o.lr_schedule = sched.parse()?;
+            o.lr_schedule = sched;
         }
         if let Some(k) = self.segm_channels {
             anyhow::ensure!(k >= 1, "--segm-channels {k}: expected at least 1");
