@@ -556,6 +556,37 @@ pub fn load_checkpoint(
     Ok((opt, state))
 }
 
+/// One training batch, read and converted ahead of its step.
+struct LoadedBatch {
+    x: Vec<Tensor>,
+    y: Vec<Labels>,
+    /// Frames in it.
+    frames: usize,
+}
+
+/// Reads the sequences at `chunk` (every `stride`-th frame, starting at an
+/// offset that moves with the epoch) and makes their batch.
+fn load_batch(
+    reader: &mut DatasetReader,
+    kind: ModelKind,
+    chunk: &[usize],
+    epoch: usize,
+    stride: usize,
+) -> Result<LoadedBatch> {
+    let mut frames = Vec::new();
+    for &pos in chunk {
+        let seq = reader.read_sequence(pos)?;
+        let offset = (pos + epoch) % stride.min(seq.len().max(1));
+        frames.extend(seq.into_iter().skip(offset).step_by(stride));
+    }
+    let (x, y) = make_batch(kind, &frames)?;
+    Ok(LoadedBatch {
+        x,
+        y,
+        frames: frames.len(),
+    })
+}
+
 /// Builds the network inputs and targets of a batch of frames.
 pub fn make_batch(kind: ModelKind, frames: &[FrameSample]) -> Result<(Vec<Tensor>, Vec<Labels>)> {
     let b = frames.len();
@@ -1014,69 +1045,110 @@ pub fn train_model(
     while state.epoch < opts.epochs {
         let mut order: Vec<usize> = (0..n_seq).collect();
         Rng::derive(seed, 1_000 + state.epoch as u64).shuffle(&mut order);
-        while state.batch < n_batches {
-            if opts.stop_after_steps.is_some_and(|s| state.step >= s) {
-                save(&model, &opt, &mut state)?;
-                return Ok(TrainOutcome {
-                    finished: false,
-                    steps: state.step,
-                    epoch_losses,
-                    val_losses,
-                    samples_per_second: run_samples as f64 / run_compute.max(1e-9),
-                    weights: None,
+        let (epoch, first_batch) = (state.epoch, state.batch);
+        let chunk = |b: usize| &order[b * bs..((b + 1) * bs).min(n_seq)];
+        // When the model trains on one thread (a lane of `--member all`),
+        // the epoch's batches are read and decoded one or two ahead on a
+        // thread of their own (the same batches in the same order), so the
+        // decoding overlaps the step: 56 -> 58-59 samples/s per lane with two
+        // lanes on two cores. With a multi-threaded pool the loader's thread
+        // preempts the pool's workers and every parallel op waits for the
+        // preempted one (the segmenter went from 56 to 48-52 samples/s), so
+        // there each batch is read in the loop. The loader stops at the first
+        // error (which the loop returns) or when the loop stops receiving.
+        let ahead = l2m_nn::pool_threads() == 1;
+        let stopped_early = std::thread::scope(|scope| -> Result<bool> {
+            let reader = &mut reader;
+            let mut direct = None;
+            let rx = if ahead {
+                let (tx, rx) = std::sync::mpsc::sync_channel::<Result<LoadedBatch>>(2);
+                scope.spawn(move || {
+                    for b in first_batch..n_batches {
+                        let batch = load_batch(reader, kind, chunk(b), epoch, stride);
+                        let failed = batch.is_err();
+                        if tx.send(batch).is_err() || failed {
+                            break;
+                        }
+                    }
                 });
+                Some(rx)
+            } else {
+                direct = Some(reader);
+                None
+            };
+            while state.batch < n_batches {
+                if opts.stop_after_steps.is_some_and(|s| state.step >= s) {
+                    save(&model, &opt, &mut state)?;
+                    return Ok(true);
+                }
+                let ts = Instant::now();
+                let LoadedBatch { x, y, frames } = match (&rx, direct.as_deref_mut()) {
+                    (Some(rx), _) => rx.recv().map_err(|_| {
+                        EnsembleError::Invalid(format!(
+                            "[{}] the batch loader stopped",
+                            kind.name()
+                        ))
+                    })??,
+                    (None, Some(r)) => load_batch(r, kind, chunk(state.batch), epoch, stride)?,
+                    (None, None) => unreachable!("one batch source is set"),
+                };
+                if opts.lr_schedule != LrSchedule::Exponential {
+                    opt.lr = opts.lr_schedule.lr(
+                        &opts.preset.adam,
+                        state.epoch,
+                        state.step,
+                        total_steps,
+                    );
+                }
+                let (_, loss, grads) =
+                    forward_backward_scaled(&mut model, &x, &y, &ce, opts.loss_scale)?;
+                if !loss.is_finite() {
+                    return Err(EnsembleError::Invalid(format!(
+                        "[{}] loss became {loss} at step {}",
+                        kind.name(),
+                        state.step
+                    )));
+                }
+                opt.step(backend.as_ref(), &mut model, &grads)?;
+                state.step += 1;
+                state.batch += 1;
+                state.samples += frames as u64;
+                state.epoch_loss_sum += loss;
+                state.epoch_loss_n += 1;
+                run_samples += frames as u64;
+                run_compute += ts.elapsed().as_secs_f64();
+                if opts.progress && (last_print.elapsed().as_secs_f64() >= 2.0 || state.step == 1) {
+                    last_print = Instant::now();
+                    let sps = run_samples as f64 / run_compute.max(1e-9);
+                    let step_s = run_compute / run_samples.max(1) as f64 * (frames as f64);
+                    let eta = (total_steps.saturating_sub(state.step)) as f64 * step_s;
+                    eprintln!(
+                        "[{}] epoch {}/{} step {}/{} loss {:.4} {:.1} samples/s ETA {}",
+                        kind.name(),
+                        state.epoch + 1,
+                        opts.epochs,
+                        state.step,
+                        total_steps,
+                        loss,
+                        sps,
+                        fmt_secs(eta)
+                    );
+                }
+                if opts.checkpoint_every > 0 && state.step % opts.checkpoint_every == 0 {
+                    save(&model, &opt, &mut state)?;
+                }
             }
-            let ts = Instant::now();
-            let chunk = &order[state.batch * bs..((state.batch + 1) * bs).min(n_seq)];
-            let mut frames = Vec::new();
-            for &pos in chunk {
-                let seq = reader.read_sequence(pos)?;
-                let offset = (pos + state.epoch) % stride.min(seq.len().max(1));
-                frames.extend(seq.into_iter().skip(offset).step_by(stride));
-            }
-            let (x, y) = make_batch(kind, &frames)?;
-            if opts.lr_schedule != LrSchedule::Exponential {
-                opt.lr =
-                    opts.lr_schedule
-                        .lr(&opts.preset.adam, state.epoch, state.step, total_steps);
-            }
-            let (_, loss, grads) =
-                forward_backward_scaled(&mut model, &x, &y, &ce, opts.loss_scale)?;
-            if !loss.is_finite() {
-                return Err(EnsembleError::Invalid(format!(
-                    "[{}] loss became {loss} at step {}",
-                    kind.name(),
-                    state.step
-                )));
-            }
-            opt.step(backend.as_ref(), &mut model, &grads)?;
-            state.step += 1;
-            state.batch += 1;
-            state.samples += frames.len() as u64;
-            state.epoch_loss_sum += loss;
-            state.epoch_loss_n += 1;
-            run_samples += frames.len() as u64;
-            run_compute += ts.elapsed().as_secs_f64();
-            if opts.progress && (last_print.elapsed().as_secs_f64() >= 2.0 || state.step == 1) {
-                last_print = Instant::now();
-                let sps = run_samples as f64 / run_compute.max(1e-9);
-                let step_s = run_compute / run_samples.max(1) as f64 * (frames.len() as f64);
-                let eta = (total_steps.saturating_sub(state.step)) as f64 * step_s;
-                eprintln!(
-                    "[{}] epoch {}/{} step {}/{} loss {:.4} {:.1} samples/s ETA {}",
-                    kind.name(),
-                    state.epoch + 1,
-                    opts.epochs,
-                    state.step,
-                    total_steps,
-                    loss,
-                    sps,
-                    fmt_secs(eta)
-                );
-            }
-            if opts.checkpoint_every > 0 && state.step % opts.checkpoint_every == 0 {
-                save(&model, &opt, &mut state)?;
-            }
+            Ok(false)
+        })?;
+        if stopped_early {
+            return Ok(TrainOutcome {
+                finished: false,
+                steps: state.step,
+                epoch_losses,
+                val_losses,
+                samples_per_second: run_samples as f64 / run_compute.max(1e-9),
+                weights: None,
+            });
         }
         let mean = state.epoch_loss_sum / state.epoch_loss_n.max(1) as f64;
         state.last_epoch_loss = Some(mean);

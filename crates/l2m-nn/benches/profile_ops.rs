@@ -1,9 +1,11 @@
 //! Where the time of one hierarchical training step goes: a delegating
 //! backend that accumulates wall time per op family.
 //!
-//! Run: `cargo bench -p l2m-nn --bench profile_ops -- [width] [--reps N]`
-//! (default width 1.0, 5 timed steps after one warm-up; the figures are
-//! means per step). With `RAYON_NUM_THREADS=1` and `=2` the two runs show
+//! Run: `cargo bench -p l2m-nn --bench profile_ops -- [width] [--reps N]
+//! [--batch N] [--segm-channels C]` (default width 1.0, batch 8, one
+//! segmentation channel, 5 timed steps after one warm-up; the figures are
+//! means per step; the small preset's members are `0.125 --batch 20
+//! --segm-channels 27`). With `RAYON_NUM_THREADS=1` and `=2` the two runs show
 //! which op families do not scale with the cores.
 
 #[path = "common/args.rs"]
@@ -186,9 +188,29 @@ fn main() {
     // As in `train_step`: before rayon's pool starts.
     l2m_nn::cpu::alloc::retain_freed_memory();
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let (reps, widths) = args::reps_and_numbers(&args, 5);
+    // `--batch N` (default 8) and `--segm-channels C` (default 1, the
+    // published code; the small preset uses 27).
+    let flag = |name: &str, default: usize| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .map_or(default, |v| {
+                v.parse().expect("--batch and --segm-channels take a count")
+            })
+    };
+    let rest: Vec<String> = args
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| {
+            let named = |j: usize| matches!(args[j].as_str(), "--batch" | "--segm-channels");
+            !named(i) && (i == 0 || !named(i - 1))
+        })
+        .map(|(_, a)| a.clone())
+        .collect();
+    let (reps, widths) = args::reps_and_numbers(&rest, 5);
     let w = widths.first().copied().unwrap_or(1.0);
-    let (b, s) = (8, 64);
+    let (b, s) = (flag("--batch", 8), 64);
+    let segm_channels = flag("--segm-channels", 1);
     let mut rng = SplitMix64::new(3);
     let occ = Tensor::new(
         &[b, 3, s, s],
@@ -216,7 +238,7 @@ fn main() {
         arch: Architecture::Hierarchical {
             n_occ: 3,
             n_sem: 27,
-            segm_channels: 1,
+            segm_channels,
         },
         width: w,
     };
@@ -240,7 +262,7 @@ fn main() {
     let m = timed.times.lock().unwrap();
     let ops: f64 = m.values().map(|v| v.0).sum::<f64>() / r;
     println!(
-        "hierarchical w={w}, batch {b}, {s}x{s}, {} threads, mean of {reps} steps: \
+        "hierarchical w={w}, segm_channels {segm_channels}, batch {b}, {s}x{s}, {} threads, mean of {reps} steps: \
          step {:.1} ms, in backend ops {:.1} ms",
         rayon::current_num_threads(),
         total * 1e3,

@@ -54,3 +54,10 @@ pub mod tensor;
 pub use backend::{Backend, Device, backend_for};
 pub use error::{NnError, Result};
 pub use tensor::{Labels, Tensor};
+
+/// Threads of the rayon pool the CPU backend's ops run on from the calling
+/// thread (the global pool, or the pool of an enclosing `install`, such as
+/// a training lane's).
+pub fn pool_threads() -> usize {
+    rayon::current_num_threads()
+}

@@ -199,8 +199,8 @@ pub struct Args {
     /// `all` or a member index.
     #[arg(long, default_value = "all")]
     member: String,
-    /// Members trained at once (each a thread sharing the CPU backend's
-    /// pool; results do not depend on it). 0: one per core.
+    /// Members trained at once, each on its own share of the cores (a
+    /// rayon pool of cores / lanes threads). 0: one per core.
     #[arg(long, default_value_t = 0)]
     lanes: usize,
     /// Ensemble size (default: the preset's).
@@ -209,9 +209,18 @@ pub struct Args {
 }
 
 /// Runs `job` for every member, `lanes` members at a time (0: one lane per
-/// core), each lane a thread taking members in order; the first error stops
-/// the lane that hit it and is returned once the others finish (their
-/// checkpoints stay, so `--resume` continues).
+/// core), each lane taking members in order on a rayon pool of its own with
+/// an equal share of the global pool's threads (at least one); the first
+/// error stops the lane that hit it and is returned once the others finish
+/// (their checkpoints stay, so `--resume` continues).
+///
+/// Lanes used to share the global pool: every op of both members was split
+/// across the same two workers, and two lanes trained at 46.5 samples/s
+/// each where two single-threaded processes gave 54-56 (docs/benchmarks.md).
+/// A member's numbers depend on how many threads it trains on (the CPU
+/// backend splits a batch into one range per thread and sums their weight
+/// gradients), so a member trained alone reproduces its `--member all` run
+/// when given that lane's threads (`RAYON_NUM_THREADS`).
 fn in_lanes<F>(members: &[usize], lanes: usize, job: F) -> anyhow::Result<()>
 where
     F: Fn(usize) -> anyhow::Result<()> + Sync,
@@ -226,16 +235,24 @@ where
             .iter()
             .try_for_each(|&k| job(k).with_context(|| format!("member {k}")));
     }
+    let threads = (rayon::current_num_threads() / lanes).max(1);
     let results: Vec<anyhow::Result<()>> = std::thread::scope(|s| {
         let handles: Vec<_> = (0..lanes)
             .map(|lane| {
                 let job = &job;
                 s.spawn(move || {
-                    members
-                        .iter()
-                        .skip(lane)
-                        .step_by(lanes)
-                        .try_for_each(|&k| job(k).with_context(|| format!("member {k}")))
+                    let pool = rayon::ThreadPoolBuilder::new()
+                        .num_threads(threads)
+                        .thread_name(move |i| format!("lane{lane}-{i}"))
+                        .build()
+                        .with_context(|| format!("starting lane {lane}'s {threads} threads"))?;
+                    pool.install(|| {
+                        members
+                            .iter()
+                            .skip(lane)
+                            .step_by(lanes)
+                            .try_for_each(|&k| job(k).with_context(|| format!("member {k}")))
+                    })
                 })
             })
             .collect();
@@ -546,5 +563,22 @@ mod lane_tests {
         })
         .unwrap_err();
         assert!(format!("{err:#}").contains("member 2: boom"), "{err:#}");
+    }
+
+    #[test]
+    fn each_lane_gets_its_share_of_the_threads() {
+        let share = (rayon::current_num_threads() / 2).max(1);
+        let seen = Mutex::new(Vec::new());
+        in_lanes(&[0, 1, 2, 3], 2, |k| {
+            seen.lock().unwrap().push((k, rayon::current_num_threads()));
+            Ok(())
+        })
+        .unwrap();
+        let seen = seen.into_inner().unwrap();
+        assert_eq!(seen.len(), 4);
+        assert!(
+            seen.iter().all(|&(_, t)| t == share),
+            "{seen:?}, share {share}"
+        );
     }
 }

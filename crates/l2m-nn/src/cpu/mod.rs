@@ -8,6 +8,7 @@
 pub mod alloc;
 pub mod gemm;
 mod implicit;
+mod phased;
 mod winograd;
 
 use std::sync::Mutex;
@@ -21,6 +22,7 @@ use crate::error::{NnError, Result};
 use crate::tensor::{Labels, Tensor, check_same};
 use gemm::gemm;
 use implicit::Implicit;
+use phased::Phased;
 use winograd::Winograd;
 
 /// Convolutions with fewer multiply-adds per sample than this always split
@@ -38,7 +40,9 @@ pub enum ConvAlgo {
     /// input and output channels and at least 16 × 16 outputs, or at least 64
     /// channels and 64 × 64 outputs; implicit GEMM for the other stride-1
     /// convolutions with k > 1, at least 8 input channels and outputs at
-    /// least 8 wide; im2col otherwise.
+    /// least 8 wide; stride-2 convolutions with k ≥ 5 as stride-1 implicit
+    /// GEMM over the input's 2 × 2 phases (`phased`) when that form
+    /// qualifies for implicit GEMM; im2col otherwise.
     #[default]
     Auto,
     /// Always im2col (+ a direct GEMM for 1×1 stride-1).
@@ -48,8 +52,9 @@ pub enum ConvAlgo {
     /// Winograd F(2×2, 3×3) for every 3×3 stride-1 convolution with padding
     /// at most 2; the `Auto` rules otherwise.
     Winograd,
-    /// The `Auto` rules without Winograd (implicit GEMM or im2col): the
-    /// lowering before Winograd existed, kept to compare against.
+    /// The `Auto` rules without Winograd and without the phase split of
+    /// stride-2 convolutions (implicit GEMM or im2col): the lowering before
+    /// either existed, kept to compare against.
     GemmOnly,
 }
 
@@ -180,6 +185,24 @@ impl CpuBackend {
             w: g.w,
             p: g.p,
         })
+    }
+    /// The phase split of a stride-2 convolution with k ≥ 5 (`phased`), when
+    /// its stride-1 form runs on implicit GEMM.
+    fn phased(&self, g: &ConvGeom) -> Option<Phased> {
+        if !matches!(self.algo, ConvAlgo::Auto | ConvAlgo::Winograd) || g.s != 2 || g.k < 5 {
+            return None;
+        }
+        let ph = Phased::new(g.n, g.ci, g.h, g.w, g.co, g.k, g.p, (g.ho, g.wo))?;
+        let stride1 = ConvGeom {
+            ci: 4 * g.ci,
+            h: ph.hq,
+            w: ph.wq,
+            k: ph.kq,
+            s: 1,
+            p: 0,
+            ..*g
+        };
+        self.implicit(&stride1).map(|_| ph)
     }
     fn implicit(&self, g: &ConvGeom) -> Option<Implicit> {
         let fits = g.s == 1 && g.k > 1;
@@ -342,6 +365,12 @@ fn col2im_add(g: &ConvGeom, col: &[f32], dx: &mut [f32]) {
     }
 }
 
+/// The stride-1 form of a phase-split convolution (`phased`).
+const STRIDE1_UNPADDED: ConvParams = ConvParams {
+    stride: 1,
+    padding: 0,
+};
+
 /// Element counts below which element-wise ops stay on the calling thread
 /// (and the smallest piece a parallel op hands to one rayon task).
 pub const PAR_MIN_LEN: usize = 1 << 14;
@@ -378,24 +407,52 @@ fn map_indices<T: Send>(n: usize, par: bool, f: impl Fn(usize) -> T + Sync + Sen
     }
 }
 
+/// Independent partial sums of the f64 reductions below, combined in a
+/// fixed order: one running sum made every add wait for the previous one
+/// (about 6 % of a small-preset training step in batch norm and bias
+/// gradients); eight of them pipeline and vectorise. The result does not
+/// depend on threads or timing.
+const SUM_LANES: usize = 8;
+
+/// Σ over the terms `f(a, b)` of the paired elements of `x` and `y` (equal
+/// lengths) in f64, in [`SUM_LANES`] interleaved partial sums.
+#[inline(always)]
+fn lane_sum2(x: &[f32], y: &[f32], f: impl Fn(f32, f32) -> f64) -> f64 {
+    let mut acc = [0.0f64; SUM_LANES];
+    let (xc, yc) = (x.chunks_exact(SUM_LANES), y.chunks_exact(SUM_LANES));
+    let (xr, yr) = (xc.remainder(), yc.remainder());
+    for (xs, ys) in xc.zip(yc) {
+        for l in 0..SUM_LANES {
+            acc[l] += f(xs[l], ys[l]);
+        }
+    }
+    let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    for (&a, &b) in xr.iter().zip(yr) {
+        s += f(a, b);
+    }
+    s
+}
+
 /// Σ v in f64.
 fn sum_f64(p: &[f32]) -> f64 {
-    p.iter().map(|&v| v as f64).sum()
+    lane_sum2(p, p, |v, _| v as f64)
 }
 
 /// Σ (v − m)² in f64.
 fn sum_sq_dev(p: &[f32], m: f64) -> f64 {
-    p.iter().map(|&v| (v as f64 - m) * (v as f64 - m)).sum()
+    lane_sum2(p, p, |v, _| {
+        let d = v as f64 - m;
+        d * d
+    })
 }
 
 /// (Σ dy, Σ dy·(x − m)) in f64.
 fn dy_sums(x: &[f32], dy: &[f32], m: f64) -> (f64, f64) {
-    let (mut a, mut b) = (0.0f64, 0.0f64);
-    for (&xv, &d) in x.iter().zip(dy) {
-        a += d as f64;
-        b += d as f64 * (xv as f64 - m);
-    }
-    (a, b)
+    let dy = &dy[..x.len()];
+    (
+        sum_f64(dy),
+        lane_sum2(x, dy, |xv, d| d as f64 * (xv as f64 - m)),
+    )
 }
 
 /// y = x·scale[ch] + shift[ch] over the `hw`-long planes of an NCHW tensor with `c` channels.
@@ -670,6 +727,9 @@ impl Backend for CpuBackend {
         if let Some(b) = b {
             check_vec(b, g.co, "conv2d bias")?;
         }
+        if let Some(ph) = self.phased(&g) {
+            return self.conv2d(&ph.input(x), &ph.weight(w), b, STRIDE1_UNPADDED);
+        }
         let run = self.conv_run(g, x, w);
         let per_sample = g.co * g.ho * g.wo;
         let mut out = vec![0.0f32; g.n * per_sample];
@@ -702,6 +762,15 @@ impl Backend for CpuBackend {
     ) -> Result<ConvGrads> {
         let g = ConvGeom::new(x, w, p)?;
         check_same(&[g.n, g.co, g.ho, g.wo], dy.shape(), "conv2d backward dy")?;
+        if let Some(ph) = self.phased(&g) {
+            let (xq, wq) = (ph.input(x), ph.weight(w));
+            let r = self.conv2d_backward(&xq, &wq, dy, STRIDE1_UNPADDED, has_bias, need_dx)?;
+            return Ok(ConvGrads {
+                dx: r.dx.map(|d| ph.input_grad(&d)),
+                dw: ph.weight_grad(&r.dw),
+                db: r.db,
+            });
+        }
         // Stride 1, k > 1: dx is the convolution of dy with the flipped,
         // transposed kernel (padding k − 1 − p), a GEMM of depth Co·k² rather
         // than the depth-Co products (+ col2im) of the transposed lowering.
@@ -784,11 +853,7 @@ impl Backend for CpuBackend {
             let mut db = vec![0.0f64; g.co];
             for bi in 0..g.n {
                 for c in 0..g.co {
-                    let s: f64 = dy.data()[(bi * g.co + c) * hw..(bi * g.co + c + 1) * hw]
-                        .iter()
-                        .map(|&v| v as f64)
-                        .sum();
-                    db[c] += s;
+                    db[c] += sum_f64(&dy.data()[(bi * g.co + c) * hw..(bi * g.co + c + 1) * hw]);
                 }
             }
             Some(Tensor::new(
@@ -1586,6 +1651,73 @@ mod tests {
         }
     }
 
+    /// The phase split of stride-2 convolutions (k ≥ 5) agrees with im2col
+    /// on forward, dx, dw and db: the small predictor's 7 × 7 stem, odd and
+    /// non-square inputs, padding 0 and an even kernel; the geometries it
+    /// must not take stay on im2col.
+    #[test]
+    fn phase_split_stride2_matches_im2col() {
+        let (im2col, auto) = (
+            CpuBackend::with_conv_algo(ConvAlgo::Im2col),
+            CpuBackend::new(),
+        );
+        let mut rng = SplitMix64::new(23);
+        for &(n, ci, co, h, w, k, p, takes) in &[
+            (2, 30, 8, 64, 64, 7, 3, true),
+            (3, 3, 8, 33, 20, 7, 3, true),
+            (1, 4, 5, 17, 18, 5, 2, true),
+            (2, 2, 3, 19, 21, 5, 0, true),
+            (1, 2, 4, 20, 16, 6, 2, true),
+            (1, 2, 4, 19, 19, 6, 2, false),
+            (2, 8, 8, 16, 16, 3, 1, false),
+            (1, 1, 4, 16, 16, 7, 3, false),
+        ] {
+            let cp = ConvParams {
+                stride: 2,
+                padding: p,
+            };
+            let x = randn(&[n, ci, h, w], &mut rng);
+            let wt = randn(&[co, ci, k, k], &mut rng);
+            let b = randn(&[co], &mut rng);
+            let g = ConvGeom::new(&x, &wt, cp).unwrap();
+            let what = format!("n{n} ci{ci} co{co} {h}x{w} k{k} p{p}");
+            assert_eq!(
+                auto.phased(&g).is_some(),
+                takes,
+                "{what}: phase split taken"
+            );
+            let y = auto.conv2d(&x, &wt, Some(&b), cp).unwrap();
+            close(
+                &y,
+                &im2col.conv2d(&x, &wt, Some(&b), cp).unwrap(),
+                &format!("{what} y"),
+            );
+            let dy = randn(y.shape(), &mut rng);
+            for need_dx in [true, false] {
+                let a = auto
+                    .conv2d_backward(&x, &wt, &dy, cp, true, need_dx)
+                    .unwrap();
+                let r = im2col
+                    .conv2d_backward(&x, &wt, &dy, cp, true, need_dx)
+                    .unwrap();
+                assert_eq!(a.dx.is_some(), need_dx);
+                if need_dx {
+                    close(
+                        a.dx.as_ref().unwrap(),
+                        r.dx.as_ref().unwrap(),
+                        &format!("{what} dx"),
+                    );
+                }
+                close(&a.dw, &r.dw, &format!("{what} dw"));
+                close(
+                    a.db.as_ref().unwrap(),
+                    r.db.as_ref().unwrap(),
+                    &format!("{what} db"),
+                );
+            }
+        }
+    }
+
     /// im2col against a direct six-loop convolution.
     #[test]
     fn im2col_conv_matches_direct_loops() {
@@ -1658,6 +1790,7 @@ mod tests {
                 (8, 9, 9, 9, 3, 1, 2),
                 (2, 3, 9, 11, 5, 1, 2),
                 (3, 2, 9, 8, 3, 2, 1),
+                (4, 3, 11, 20, 5, 2, 2),
                 (4, 3, 6, 6, 1, 1, 0),
             ] {
                 let n = 3;
