@@ -23,8 +23,9 @@ pub enum Preset {
     /// Segmenter: batches of 8 sequences × every 5th frame (16 frames from
     /// 8 rooms: with one sequence per batch, batch-norm statistics were a
     /// single room's and the validation loss swung by 2× between epochs),
-    /// 30 epochs over those frames (2 520 steps, about 22 min at 30
-    /// samples/s on 2 cores), keeping the epoch with the lowest validation
+    /// 30 epochs over those frames (2 520 steps; 19.5 min with validation
+    /// at 47 samples/s on 2 cores, 2026-12-22), keeping the epoch with the
+    /// lowest validation
     /// loss: after 8 epochs it still confused bed with sofa and cushion
     /// with chair and never output toilet, counter or tv_monitor (9-class
     /// pixel IoU 29.9 %); 30 epochs give 74.6 % (docs/results.md).

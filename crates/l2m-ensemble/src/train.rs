@@ -670,14 +670,20 @@ pub fn eval_loss(model: &mut Model, inputs: &[Tensor], targets: &[Labels]) -> Re
     Ok(total)
 }
 
-/// Mean eval-mode loss over the first `max_sequences` sequences of `path`,
-/// batched like training.
+/// Mean eval-mode loss over every `frame_stride`-th frame (from the first)
+/// of the first `max_sequences` sequences of `path`, batched like training.
+///
+/// The trainer passes its own frame stride: the small segmenter trains on
+/// every 5th frame, and scoring all ten frames of each validation window
+/// took about 5 s of its 33 s epochs (2.5 of the pipeline's minutes) for
+/// near-duplicate frames.
 pub fn validation_loss(
     model: &mut Model,
     kind: ModelKind,
     path: &Path,
     batch_sequences: usize,
     max_sequences: Option<usize>,
+    frame_stride: usize,
 ) -> Result<f64> {
     let mut reader = DatasetReader::open(path)?;
     let n = max_sequences.map_or(reader.len(), |m| m.min(reader.len()));
@@ -689,7 +695,7 @@ pub fn validation_loss(
         if i >= n {
             break;
         }
-        frames.extend(seq?);
+        frames.extend(seq?.into_iter().step_by(frame_stride.max(1)));
         in_batch += 1;
         if in_batch == batch_sequences.max(1) {
             let (x, y) = make_batch(kind, &frames)?;
@@ -1047,19 +1053,23 @@ pub fn train_model(
         Rng::derive(seed, 1_000 + state.epoch as u64).shuffle(&mut order);
         let (epoch, first_batch) = (state.epoch, state.batch);
         let chunk = |b: usize| &order[b * bs..((b + 1) * bs).min(n_seq)];
-        // When the model trains on one thread (a lane of `--member all`),
-        // the epoch's batches are read and decoded one or two ahead on a
-        // thread of their own (the same batches in the same order), so the
-        // decoding overlaps the step: 56 -> 58-59 samples/s per lane with two
-        // lanes on two cores. With a multi-threaded pool the loader's thread
-        // preempts the pool's workers and every parallel op waits for the
-        // preempted one (the segmenter went from 56 to 48-52 samples/s), so
-        // there each batch is read in the loop. The loader stops at the first
-        // error (which the loop returns) or when the loop stops receiving.
+        // The epoch's batches are read and decoded ahead of their steps (the
+        // same batches in the same order), so that decoding does not leave
+        // cores idle. On a one-thread pool (a lane of `--member all`) a loader
+        // thread reads one or two ahead: 56 -> 58-59 samples/s per lane with
+        // two lanes on two cores. On a larger pool a thread of its own would
+        // preempt the pool's workers, and every parallel op would wait for
+        // the preempted one (the segmenter went from 56 to 48-52 samples/s),
+        // so there the next batch is read as the second half of a
+        // `rayon::join` with the step: a worker that picks it up leaves the
+        // step's ops to the others until it is done. The loader stops at the
+        // first error (which the loop returns) or when the loop stops
+        // receiving.
         let ahead = l2m_nn::pool_threads() == 1;
         let stopped_early = std::thread::scope(|scope| -> Result<bool> {
             let reader = &mut reader;
             let mut direct = None;
+            let mut next: Option<Result<LoadedBatch>> = None;
             let rx = if ahead {
                 let (tx, rx) = std::sync::mpsc::sync_channel::<Result<LoadedBatch>>(2);
                 scope.spawn(move || {
@@ -1082,15 +1092,25 @@ pub fn train_model(
                     return Ok(true);
                 }
                 let ts = Instant::now();
-                let LoadedBatch { x, y, frames } = match (&rx, direct.as_deref_mut()) {
-                    (Some(rx), _) => rx.recv().map_err(|_| {
+                let LoadedBatch { x, y, frames } = match &rx {
+                    Some(rx) => rx.recv().map_err(|_| {
                         EnsembleError::Invalid(format!(
                             "[{}] the batch loader stopped",
                             kind.name()
                         ))
                     })??,
-                    (None, Some(r)) => load_batch(r, kind, chunk(state.batch), epoch, stride)?,
-                    (None, None) => unreachable!("one batch source is set"),
+                    None => match next.take() {
+                        Some(b) => b?,
+                        None => load_batch(
+                            direct
+                                .as_deref_mut()
+                                .expect("a reader when there is no loader"),
+                            kind,
+                            chunk(state.batch),
+                            epoch,
+                            stride,
+                        )?,
+                    },
                 };
                 if opts.lr_schedule != LrSchedule::Exponential {
                     opt.lr = opts.lr_schedule.lr(
@@ -1100,8 +1120,18 @@ pub fn train_model(
                         total_steps,
                     );
                 }
-                let (_, loss, grads) =
-                    forward_backward_scaled(&mut model, &x, &y, &ce, opts.loss_scale)?;
+                let mut fb = || forward_backward_scaled(&mut model, &x, &y, &ce, opts.loss_scale);
+                let fb = match direct.as_deref_mut() {
+                    Some(r) if state.batch + 1 < n_batches => {
+                        let following = chunk(state.batch + 1);
+                        let (fb, b) =
+                            l2m_nn::join(fb, || load_batch(r, kind, following, epoch, stride));
+                        next = Some(b);
+                        fb
+                    }
+                    _ => fb(),
+                };
+                let (_, loss, grads) = fb?;
                 if !loss.is_finite() {
                     return Err(EnsembleError::Invalid(format!(
                         "[{}] loss became {loss} at step {}",
@@ -1154,7 +1184,7 @@ pub fn train_model(
         state.last_epoch_loss = Some(mean);
         epoch_losses.push(mean);
         if let Some(v) = val {
-            let vl = validation_loss(&mut model, kind, v, bs, None)?;
+            let vl = validation_loss(&mut model, kind, v, bs, None, stride)?;
             state.last_val_loss = Some(vl);
             val_losses.push(vl);
             if opts.select_best && state.best_val.is_none_or(|(_, b)| vl < b) {

@@ -61,3 +61,15 @@ pub use tensor::{Labels, Tensor};
 pub fn pool_threads() -> usize {
     rayon::current_num_threads()
 }
+
+/// Runs `a` and `b`, in parallel when a worker of that pool is free (`b`
+/// may wait until one is), and returns both results.
+pub fn join<A, B, RA, RB>(a: A, b: B) -> (RA, RB)
+where
+    A: FnOnce() -> RA + Send,
+    B: FnOnce() -> RB + Send,
+    RA: Send,
+    RB: Send,
+{
+    rayon::join(a, b)
+}

@@ -431,7 +431,9 @@ fn adam_weight_decay_is_added_to_the_gradient() {
 /// The CPU preset (w = 0.25: the bundled segmenter at 128 × 128 and the
 /// map predictor at 64 × 64) has no layer wide enough for the default's
 /// Winograd path, so its arithmetic, and with it every result computed from
-/// the bundled models, is bit for bit that of the GEMM lowerings.
+/// the bundled models, is bit for bit that of the GEMM lowerings (implicit
+/// GEMM, im2col, and since 2026-12-22 the phase split of the 7 × 7 stride-2
+/// stems, which changed those stems' last bits).
 #[test]
 fn the_cpu_preset_models_compute_exactly_as_with_the_gemm_lowerings() {
     use l2m_nn::cpu::ConvAlgo;

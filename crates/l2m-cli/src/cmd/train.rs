@@ -401,8 +401,8 @@ pub struct FinetuneArgs {
     /// `all` or a member index.
     #[arg(long, default_value = "all")]
     member: String,
-    /// Members trained at once (each a thread sharing the CPU backend's
-    /// pool; results do not depend on it). 0: one per core.
+    /// Members fine-tuned at once, each on its own share of the cores (a
+    /// rayon pool of cores / lanes threads). 0: one per core.
     #[arg(long, default_value_t = 0)]
     lanes: usize,
     /// `small` or `paper` (default: the preset the ensemble was trained with).

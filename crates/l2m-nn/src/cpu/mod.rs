@@ -52,9 +52,8 @@ pub enum ConvAlgo {
     /// Winograd F(2×2, 3×3) for every 3×3 stride-1 convolution with padding
     /// at most 2; the `Auto` rules otherwise.
     Winograd,
-    /// The `Auto` rules without Winograd and without the phase split of
-    /// stride-2 convolutions (implicit GEMM or im2col): the lowering before
-    /// either existed, kept to compare against.
+    /// The `Auto` rules without Winograd (implicit GEMM, the phase split of
+    /// stride-2 convolutions, or im2col), kept to compare against.
     GemmOnly,
 }
 
@@ -189,7 +188,11 @@ impl CpuBackend {
     /// The phase split of a stride-2 convolution with k ≥ 5 (`phased`), when
     /// its stride-1 form runs on implicit GEMM.
     fn phased(&self, g: &ConvGeom) -> Option<Phased> {
-        if !matches!(self.algo, ConvAlgo::Auto | ConvAlgo::Winograd) || g.s != 2 || g.k < 5 {
+        let on = matches!(
+            self.algo,
+            ConvAlgo::Auto | ConvAlgo::Winograd | ConvAlgo::GemmOnly
+        );
+        if !on || g.s != 2 || g.k < 5 {
             return None;
         }
         let ph = Phased::new(g.n, g.ci, g.h, g.w, g.co, g.k, g.p, (g.ho, g.wo))?;
@@ -850,16 +853,17 @@ impl Backend for CpuBackend {
             dw = wg.weight_grad_out(&dw);
         }
         let db = if has_bias {
-            let mut db = vec![0.0f64; g.co];
-            for bi in 0..g.n {
-                for c in 0..g.co {
-                    db[c] += sum_f64(&dy.data()[(bi * g.co + c) * hw..(bi * g.co + c + 1) * hw]);
+            // One task per channel, its planes summed in batch order (as
+            // before, when the channels were summed on the calling thread).
+            let dyd = dy.data();
+            let db = map_indices(g.co, par_worth(dyd.len()), |c| {
+                let mut s = 0.0f64;
+                for bi in 0..g.n {
+                    s += sum_f64(&dyd[(bi * g.co + c) * hw..(bi * g.co + c + 1) * hw]);
                 }
-            }
-            Some(Tensor::new(
-                &[g.co],
-                db.into_iter().map(|v| v as f32).collect(),
-            )?)
+                s as f32
+            });
+            Some(Tensor::new(&[g.co], db)?)
         } else {
             None
         };
