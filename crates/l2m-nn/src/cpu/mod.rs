@@ -1510,6 +1510,19 @@ mod tests {
         }
     }
 
+    /// `close` on dx (when either has it: both must), dw and db (likewise).
+    fn close_grads(a: &ConvGrads, r: &ConvGrads, what: &str) {
+        assert_eq!(a.dx.is_some(), r.dx.is_some(), "{what} dx present");
+        if let (Some(x), Some(y)) = (&a.dx, &r.dx) {
+            close(x, y, &format!("{what} dx"));
+        }
+        close(&a.dw, &r.dw, &format!("{what} dw"));
+        assert_eq!(a.db.is_some(), r.db.is_some(), "{what} db present");
+        if let (Some(x), Some(y)) = (&a.db, &r.db) {
+            close(x, y, &format!("{what} db"));
+        }
+    }
+
     /// The default picks Winograd on wide layers: forward, dx, dw and db
     /// agree with the GEMM lowerings, for batches the workers split evenly
     /// and unevenly, and for odd output sizes (partial tiles).
@@ -1558,17 +1571,8 @@ mod tests {
             let dy = randn(yw.shape(), &mut rng);
             let a = wino.conv2d_backward(&x, &w, &dy, p, true, true).unwrap();
             let r = gemm.conv2d_backward(&x, &w, &dy, p, true, true).unwrap();
-            close(
-                a.dx.as_ref().unwrap(),
-                r.dx.as_ref().unwrap(),
-                &format!("{what} dx"),
-            );
-            close(&a.dw, &r.dw, &format!("{what} dw"));
-            close(
-                a.db.as_ref().unwrap(),
-                r.db.as_ref().unwrap(),
-                &format!("{what} db"),
-            );
+            assert!(a.dx.is_some() && a.db.is_some());
+            close_grads(&a, &r, &what);
         }
     }
 
@@ -1649,9 +1653,8 @@ mod tests {
             let dy = randn(ya.shape(), &mut rng);
             let ga = a.conv2d_backward(&x, &wt, &dy, cp, true, true).unwrap();
             let gb = b.conv2d_backward(&x, &wt, &dy, cp, true, true).unwrap();
-            close(gb.dx.as_ref().unwrap(), ga.dx.as_ref().unwrap(), "dx");
-            close(&gb.dw, &ga.dw, "dw");
-            close(gb.db.as_ref().unwrap(), ga.db.as_ref().unwrap(), "db");
+            assert!(gb.dx.is_some() && gb.db.is_some());
+            close_grads(&gb, &ga, "implicit against im2col");
         }
     }
 
@@ -1705,19 +1708,8 @@ mod tests {
                     .conv2d_backward(&x, &wt, &dy, cp, true, need_dx)
                     .unwrap();
                 assert_eq!(a.dx.is_some(), need_dx);
-                if need_dx {
-                    close(
-                        a.dx.as_ref().unwrap(),
-                        r.dx.as_ref().unwrap(),
-                        &format!("{what} dx"),
-                    );
-                }
-                close(&a.dw, &r.dw, &format!("{what} dw"));
-                close(
-                    a.db.as_ref().unwrap(),
-                    r.db.as_ref().unwrap(),
-                    &format!("{what} db"),
-                );
+                assert!(a.db.is_some());
+                close_grads(&a, &r, &what);
             }
         }
     }
