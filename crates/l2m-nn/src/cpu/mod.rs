@@ -195,17 +195,8 @@ impl CpuBackend {
         if !on || g.s != 2 || g.k < 5 {
             return None;
         }
-        let ph = Phased::new(g.n, g.ci, g.h, g.w, g.co, g.k, g.p, (g.ho, g.wo))?;
-        let stride1 = ConvGeom {
-            ci: 4 * g.ci,
-            h: ph.hq,
-            w: ph.wq,
-            k: ph.kq,
-            s: 1,
-            p: 0,
-            ..*g
-        };
-        self.implicit(&stride1).map(|_| ph)
+        let ph = Phased::new(g)?;
+        self.implicit(&ph.stride1()).map(|_| ph)
     }
     fn implicit(&self, g: &ConvGeom) -> Option<Implicit> {
         let fits = g.s == 1 && g.k > 1;

@@ -20,18 +20,14 @@
 //! back through the same index maps: dx is dxq read at the phases, dw is
 //! dwq read at the real taps.
 
+use super::ConvGeom;
 use crate::tensor::Tensor;
 
 /// The phase split of one stride-2 convolution geometry.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Phased {
-    pub n: usize,
-    pub ci: usize,
-    pub h: usize,
-    pub w: usize,
-    pub co: usize,
-    pub k: usize,
-    pub p: usize,
+    /// The stride-2 convolution.
+    g: ConvGeom,
     /// Phase planes: ⌈(H + 2p)/2⌉ × ⌈(W + 2p)/2⌉.
     pub hq: usize,
     pub wq: usize,
@@ -40,47 +36,38 @@ pub(super) struct Phased {
 }
 
 impl Phased {
-    /// The split for a stride-2 convolution of an `h × w` input with a `k × k`
-    /// kernel and padding `p` whose output is `ho × wo`, or `None` when the
+    /// The split of the stride-2 convolution `g`, or `None` when the
     /// stride-1 form would give another output size (an even kernel with an
     /// odd padded size).
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        n: usize,
-        ci: usize,
-        h: usize,
-        w: usize,
-        co: usize,
-        k: usize,
-        p: usize,
-        (ho, wo): (usize, usize),
-    ) -> Option<Self> {
+    pub fn new(g: &ConvGeom) -> Option<Self> {
         let (hq, wq, kq) = (
-            (h + 2 * p).div_ceil(2),
-            (w + 2 * p).div_ceil(2),
-            k.div_ceil(2),
+            (g.h + 2 * g.p).div_ceil(2),
+            (g.w + 2 * g.p).div_ceil(2),
+            g.k.div_ceil(2),
         );
-        let fits = (hq + 1).checked_sub(kq) == Some(ho) && (wq + 1).checked_sub(kq) == Some(wo);
-        fits.then_some(Self {
-            n,
-            ci,
-            h,
-            w,
-            co,
-            k,
-            p,
-            hq,
-            wq,
-            kq,
-        })
+        let fits = (hq + 1).checked_sub(kq) == Some(g.ho) && (wq + 1).checked_sub(kq) == Some(g.wo);
+        fits.then_some(Self { g: *g, hq, wq, kq })
+    }
+
+    /// The geometry of the stride-1, unpadded form.
+    pub fn stride1(&self) -> ConvGeom {
+        ConvGeom {
+            ci: 4 * self.g.ci,
+            h: self.hq,
+            w: self.wq,
+            k: self.kq,
+            s: 1,
+            p: 0,
+            ..self.g
+        }
     }
 
     /// The four phases of the zero-padded input: [N, 4·Ci, Hq, Wq].
     pub fn input(&self, x: &Tensor) -> Tensor {
-        let (h, w, p, hq, wq) = (self.h, self.w, self.p, self.hq, self.wq);
+        let (h, w, p, hq, wq) = (self.g.h, self.g.w, self.g.p, self.hq, self.wq);
         let plane = 4 * hq * wq;
         let xd = x.data();
-        let mut out = vec![0.0f32; self.n * self.ci * plane];
+        let mut out = vec![0.0f32; self.g.n * self.g.ci * plane];
         let par = super::par_worth(out.len());
         super::for_planes(&mut out, plane, par, |pl, d| {
             let src = &xd[pl * h * w..(pl + 1) * h * w];
@@ -103,16 +90,16 @@ impl Phased {
                 }
             }
         });
-        Tensor::new(&[self.n, 4 * self.ci, hq, wq], out).expect("phase element count")
+        Tensor::new(&[self.g.n, 4 * self.g.ci, hq, wq], out).expect("phase element count")
     }
 
     /// The gradient of the input from that of its phases: every input
     /// element is exactly one phase element (padding elements are dropped).
     pub fn input_grad(&self, dq: &Tensor) -> Tensor {
-        let (h, w, p, hq, wq) = (self.h, self.w, self.p, self.hq, self.wq);
+        let (h, w, p, hq, wq) = (self.g.h, self.g.w, self.g.p, self.hq, self.wq);
         let plane = 4 * hq * wq;
         let dd = dq.data();
-        let mut dx = vec![0.0f32; self.n * self.ci * h * w];
+        let mut dx = vec![0.0f32; self.g.n * self.g.ci * h * w];
         let par = super::par_worth(dx.len());
         super::for_planes(&mut dx, h * w, par, |pl, d| {
             let src = &dd[pl * plane..(pl + 1) * plane];
@@ -126,43 +113,45 @@ impl Phased {
                 }
             }
         });
-        Tensor::new(&[self.n, self.ci, h, w], dx).expect("input element count")
+        Tensor::new(&[self.g.n, self.g.ci, h, w], dx).expect("input element count")
     }
 
     /// The phase kernel [Co, 4·Ci, kq, kq] (zero at the taps past k).
     pub fn weight(&self, w: &Tensor) -> Tensor {
-        let (k, kq) = (self.k, self.kq);
+        let (k, kq) = (self.g.k, self.kq);
         let wd = w.data();
-        let mut out = vec![0.0f32; self.co * 4 * self.ci * kq * kq];
-        for o in 0..self.co {
-            for c in 0..self.ci {
+        let mut out = vec![0.0f32; self.g.co * 4 * self.g.ci * kq * kq];
+        for o in 0..self.g.co {
+            for c in 0..self.g.ci {
                 for ky in 0..k {
                     for kx in 0..k {
-                        let q = (o * 4 * self.ci + c * 4 + 2 * (ky % 2) + kx % 2) * kq * kq;
-                        out[q + (ky / 2) * kq + kx / 2] = wd[((o * self.ci + c) * k + ky) * k + kx];
+                        let q = (o * 4 * self.g.ci + c * 4 + 2 * (ky % 2) + kx % 2) * kq * kq;
+                        out[q + (ky / 2) * kq + kx / 2] =
+                            wd[((o * self.g.ci + c) * k + ky) * k + kx];
                     }
                 }
             }
         }
-        Tensor::new(&[self.co, 4 * self.ci, kq, kq], out).expect("phase kernel element count")
+        Tensor::new(&[self.g.co, 4 * self.g.ci, kq, kq], out).expect("phase kernel element count")
     }
 
     /// The kernel gradient [Co, Ci, k, k] from that of the phase kernel (its
     /// zero taps are not parameters and are dropped).
     pub fn weight_grad(&self, dwq: &Tensor) -> Tensor {
-        let (k, kq) = (self.k, self.kq);
+        let (k, kq) = (self.g.k, self.kq);
         let dd = dwq.data();
-        let mut dw = vec![0.0f32; self.co * self.ci * k * k];
-        for o in 0..self.co {
-            for c in 0..self.ci {
+        let mut dw = vec![0.0f32; self.g.co * self.g.ci * k * k];
+        for o in 0..self.g.co {
+            for c in 0..self.g.ci {
                 for ky in 0..k {
                     for kx in 0..k {
-                        let q = (o * 4 * self.ci + c * 4 + 2 * (ky % 2) + kx % 2) * kq * kq;
-                        dw[((o * self.ci + c) * k + ky) * k + kx] = dd[q + (ky / 2) * kq + kx / 2];
+                        let q = (o * 4 * self.g.ci + c * 4 + 2 * (ky % 2) + kx % 2) * kq * kq;
+                        dw[((o * self.g.ci + c) * k + ky) * k + kx] =
+                            dd[q + (ky / 2) * kq + kx / 2];
                     }
                 }
             }
         }
-        Tensor::new(&[self.co, self.ci, k, k], dw).expect("kernel element count")
+        Tensor::new(&[self.g.co, self.g.ci, k, k], dw).expect("kernel element count")
     }
 }
