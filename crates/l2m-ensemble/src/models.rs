@@ -282,28 +282,7 @@ pub fn softmax_planes(logits: &[f32], classes: usize, cells: usize) -> Vec<f32> 
     out
 }
 
-/// `exp(x)` for `x <= 0` as `2^i * 2^f` with a degree-6 polynomial for
-/// `2^f` on `[-1/2, 1/2]`: relative error below `2e-7 (1 + |x|)` (the f32
-/// argument reduction dominates); branch-free so loops
-/// vectorise. Arguments below -87 give 0 (the probability underflows in
-/// f32 anyway); NaN stays NaN.
-#[inline]
-pub fn exp_nonpositive(x: f32) -> f32 {
-    let xc = x.clamp(-87.0, 0.0);
-    let t = xc * std::f32::consts::LOG2_E;
-    // Round to nearest so that f lies in [-0.5, 0.5], where the degree-6
-    // Taylor polynomial of 2^f is accurate to about 1e-7.
-    let fi = t.round();
-    let f = t - fi;
-    let p = 1.0
-        + f * (std::f32::consts::LN_2
-            + f * (0.240_226_5
-                + f * (0.055_504_11
-                    + f * (0.009_618_129 + f * (0.001_333_355_8 + f * 0.000_154_035_3)))));
-    let scale = f32::from_bits(((fi as i32 + 127).max(0) as u32) << 23);
-    let v = if xc <= -87.0 { 0.0 } else { scale * p };
-    if x.is_nan() { f32::NAN } else { v }
-}
+pub use l2m_nn::math::exp_nonpositive;
 
 /// RGB -> per-pixel class probabilities.
 pub trait Segmenter {
@@ -550,29 +529,6 @@ impl MapPredictor for Ensemble {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn fast_exp_matches_libm() {
-        let mut worst = 0.0f64;
-        // Relative error down to -80; below, results approach f32's
-        // subnormal range (absolute error only), and from -87 they are 0.
-        for i in 0..=86_900 {
-            let x = -(i as f32) * 1e-3;
-            let want = (x as f64).exp();
-            let got = exp_nonpositive(x) as f64;
-            if x >= -80.0 {
-                // The f32 argument reduction `x * log2(e)` carries an
-                // absolute error of about 6e-8 |x|, so the bound grows with |x|.
-                worst = worst.max(((got - want) / want).abs() / (1.0 + x.abs() as f64));
-            } else {
-                assert!((got - want).abs() < 1e-36, "x = {x}: {got} vs {want}");
-            }
-        }
-        assert!(worst < 2e-7, "worst scaled relative error {worst}");
-        assert_eq!(exp_nonpositive(-100.0), 0.0);
-        assert_eq!(exp_nonpositive(0.0), 1.0);
-        assert!(exp_nonpositive(f32::NAN).is_nan());
-    }
 
     #[test]
     fn softmax_planes_matches_the_definition() {

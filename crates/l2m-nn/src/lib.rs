@@ -44,6 +44,7 @@ pub mod cpu;
 pub mod error;
 pub mod gpu;
 pub mod gpu_backend;
+pub mod math;
 pub mod model;
 pub mod modules;
 pub mod optim;

@@ -19,6 +19,7 @@ use crate::backend::{
     AdamStep, Backend, BnBatchStats, CeOptions, ConvGrads, ConvParams, Device, PoolParams,
 };
 use crate::error::{NnError, Result};
+use crate::math::exp_nonpositive;
 use crate::tensor::{Labels, Tensor, check_same};
 use gemm::gemm;
 use implicit::Implicit;
@@ -40,8 +41,9 @@ pub enum ConvAlgo {
     /// input and output channels and at least 16 × 16 outputs, or at least 64
     /// channels and 64 × 64 outputs; implicit GEMM for the other stride-1
     /// convolutions with k > 1, at least 8 input channels and outputs at
-    /// least 8 wide; stride-2 convolutions with k ≥ 5 as stride-1 implicit
-    /// GEMM over the input's 2 × 2 phases (`phased`) when that form
+    /// least 8 wide, unless they have at most 16 input channels and at least
+    /// twice as many outputs; stride-2 convolutions with k ≥ 5 as stride-1
+    /// implicit GEMM over the input's 2 × 2 phases (`phased`) when that form
     /// qualifies for implicit GEMM; im2col otherwise.
     #[default]
     Auto,
@@ -200,7 +202,19 @@ impl CpuBackend {
     }
     fn implicit(&self, g: &ConvGeom) -> Option<Implicit> {
         let fits = g.s == 1 && g.k > 1;
-        let pays = g.ci >= 8 && g.wo >= 8;
+        // Implicit GEMM runs k² products of depth Ci, each reading and
+        // writing the whole output; im2col one product of depth Ci·k² after
+        // copying the input k² times. With few input channels and at least
+        // twice as many outputs, the output traffic costs more than the
+        // copies: the input gradients of the small members' wide layers
+        // (Ci 8 -> Co 24, 30 and 120, as convolutions) took 7.0, 9.0 and
+        // 17.3 ms on implicit GEMM against 5.4, 6.3 and 10.2 ms on im2col
+        // (batch 20, one thread; `docs/benchmarks.md`), while Ci 8 -> Co 12
+        // and Ci 16 -> Co 24 were faster on implicit GEMM.
+        // (The w = 1 stem's phase form, Ci 12 -> Co 64, is one of these, so
+        // that stem stays on im2col at stride 2: 7.1 ms against 7.6-8.0 on
+        // its phases with im2col and about 11 with implicit GEMM.)
+        let pays = g.ci >= 8 && g.wo >= 8 && !(g.ci <= 16 && g.co >= 2 * g.ci);
         let take = match self.algo {
             ConvAlgo::Auto | ConvAlgo::Winograd | ConvAlgo::GemmOnly => fits && pays,
             ConvAlgo::Im2col => false,
@@ -953,22 +967,25 @@ impl Backend for CpuBackend {
         });
         let dg: Vec<f32> = sums.iter().map(|s| s.1 as f32).collect();
         let db: Vec<f32> = sums.iter().map(|s| s.0 as f32).collect();
-        // dx = k·(dy − a − x̂·bq) per channel, in f64, with k = γ·invstd,
-        // a = Σdy / count, bq = Σdy·x̂ / count.
-        let coef: Vec<[f64; 5]> = (0..c)
+        // dx = k·(dy − a − x̂·bq) per channel, with k = γ·invstd,
+        // a = Σdy / count, bq = Σdy·x̂ / count, x̂ = (x − m)·invstd: the
+        // coefficients in f64, then per element k·dy − k·a − (k·bq·invstd)·(x − m)
+        // in f32 (as PyTorch's CPU kernel computes it), which vectorises four
+        // wide where the f64 form ran two wide.
+        let coef: Vec<[f32; 4]> = (0..c)
             .map(|ch| {
                 let (m, is) = (st.mean[ch] as f64, st.invstd[ch] as f64);
                 let k = gamma.data()[ch] as f64 * is;
-                [k, m, is, sums[ch].0 / cnt, sums[ch].1 / cnt]
+                let (a, bq) = (sums[ch].0 / cnt, sums[ch].1 / cnt);
+                [k as f32, (k * a) as f32, (k * bq * is) as f32, m as f32]
             })
             .collect();
         let mut dx = vec![0.0f32; x.len()];
         for_planes(&mut dx, hw, par, |pl, o| {
-            let [k, m, is, a, bq] = coef[pl % c];
+            let [k, ka, kb, m] = coef[pl % c];
             let r = pl * hw..(pl + 1) * hw;
             for ((o, &xv), &d) in o.iter_mut().zip(&xd[r.clone()]).zip(&dyd[r]) {
-                let xh = (xv as f64 - m) * is;
-                *o = (k * (d as f64 - a - xh * bq)) as f32;
+                *o = k * d - ka - kb * (xv - m);
             }
         });
         Ok((
@@ -1340,68 +1357,80 @@ impl Backend for CpuBackend {
             });
         }
         let z = logits.data();
+        let tg = target.data();
+        for (i, &t) in tg.iter().enumerate() {
+            if opts.ignore_index != Some(t) && (t < 0 || t as usize >= c) {
+                return Err(NnError::Invalid(format!(
+                    "cross_entropy: target {t} at position {i} outside 0..{c}"
+                )));
+            }
+        }
+        // Position weights (0 when ignored) and their sum, in batch and
+        // position order, before the logits: the gradient is then scaled by
+        // 1 / Σw in the same pass that writes it.
+        let weight = |t: i64| -> f64 {
+            if opts.ignore_index == Some(t) {
+                0.0
+            } else {
+                opts.class_weights
+                    .as_ref()
+                    .map_or(1.0, |w| w[t as usize] as f64)
+            }
+        };
+        let wsum: f64 = tg.iter().map(|&t| weight(t)).sum();
+        let inv = if wsum == 0.0 { 0.0 } else { 1.0 / wsum };
         let mut grad = vec![0.0f32; z.len()];
         // One task per batch item (its [C, S] block of logits and gradient);
         // partial sums are added in batch order, so the result does not depend
-        // on the thread count.
-        // Planes are walked contiguously (a per-position loop over classes
-        // would stride by a whole plane); exp in f32 (within an ulp, terms
-        // below e^-87 flushed to 0), sums and the loss in f64.
-        let item = |bi: usize, gb: &mut [f32]| -> Result<(f64, f64)> {
+        // on the thread count. Planes are walked contiguously (a per-position
+        // loop over classes would stride by a whole plane); exp in f32
+        // ([`exp_nonpositive`], relative error below 2e-7 (1 + |x|), terms
+        // below e^-87 flushed to 0) and the softmax sums in f32 (C terms of
+        // at most 1, one of them 1: relative error below C · 6e-8), so that
+        // the loop vectorises (14.1 -> 9.7 ms for [20, 27, 64, 64] on one
+        // thread, with libm's expf and f64 sums before); the loss in f64.
+        let item = |bi: usize, gb: &mut [f32]| -> f64 {
             let zb = &z[bi * c * s..(bi + 1) * c * s];
-            let tb = &target.data()[bi * s..(bi + 1) * s];
-            for (si, &t) in tb.iter().enumerate() {
-                if opts.ignore_index != Some(t) && (t < 0 || t as usize >= c) {
-                    return Err(NnError::Invalid(format!(
-                        "cross_entropy: target {t} at position {} outside 0..{c}",
-                        bi * s + si
-                    )));
-                }
-            }
+            let tb = &tg[bi * s..(bi + 1) * s];
             let mut mx = vec![f32::NEG_INFINITY; s];
             for plane in zb.chunks(s) {
                 for (m, &v) in mx.iter_mut().zip(plane) {
                     *m = m.max(v);
                 }
             }
-            let mut se = vec![0.0f64; s];
+            let mut se = vec![0.0f32; s];
             for (plane, gp) in zb.chunks(s).zip(gb.chunks_mut(s)) {
                 for (((g, &v), &m), acc) in gp.iter_mut().zip(plane).zip(&mx).zip(se.iter_mut()) {
-                    let d = v - m;
-                    let e = if d < -87.0 { 0.0 } else { d.exp() };
+                    let e = exp_nonpositive(v - m);
                     *g = e;
-                    *acc += e as f64;
+                    *acc += e;
                 }
             }
-            let (mut total, mut wsum) = (0.0f64, 0.0f64);
-            // Per position: weight (0 when ignored), loss term, then grad = wt·(p − onehot).
-            let mut wpos = vec![0.0f64; s];
+            // Per position: the loss term, then grad = w·(p − onehot) / Σw as
+            // e · (w / (se · Σw)) − [c = t] · w / Σw.
+            let mut total = 0.0f64;
+            let (mut cp, mut ct) = (vec![0.0f32; s], vec![0.0f32; s]);
             for (si, &t) in tb.iter().enumerate() {
-                if opts.ignore_index == Some(t) {
+                let wt = weight(t);
+                if wt == 0.0 {
                     continue;
                 }
-                let t = t as usize;
-                let wt = opts.class_weights.as_ref().map_or(1.0, |w| w[t] as f64);
-                let lse = mx[si] as f64 + se[si].ln();
-                total += wt * (lse - zb[t * s + si] as f64);
-                wsum += wt;
-                wpos[si] = wt;
+                let sum = se[si] as f64;
+                let lse = mx[si] as f64 + sum.ln();
+                total += wt * (lse - zb[t as usize * s + si] as f64);
+                cp[si] = (wt * inv / sum) as f32;
+                ct[si] = (wt * inv) as f32;
             }
             for (ci, gp) in gb.chunks_mut(s).enumerate() {
-                for (si, g) in gp.iter_mut().enumerate() {
-                    let t = tb[si];
-                    let oh = if t == ci as i64 { 1.0 } else { 0.0 };
-                    *g = if wpos[si] == 0.0 {
-                        0.0
-                    } else {
-                        (wpos[si] * (*g as f64 / se[si] - oh)) as f32
-                    };
+                let ci = ci as i64;
+                for (((g, &t), &p), &q) in gp.iter_mut().zip(tb).zip(&cp).zip(&ct) {
+                    *g = *g * p - if t == ci { q } else { 0.0 };
                 }
             }
-            Ok((total, wsum))
+            total
         };
         let block = c * s;
-        let parts: Vec<Result<(f64, f64)>> = if block == 0 {
+        let parts: Vec<f64> = if block == 0 {
             Vec::new()
         } else if par_worth(z.len()) {
             grad.par_chunks_mut(block)
@@ -1414,23 +1443,10 @@ impl Backend for CpuBackend {
                 .map(|(bi, gb)| item(bi, gb))
                 .collect()
         };
-        let (mut total, mut wsum) = (0.0f64, 0.0f64);
-        for p in parts {
-            let (t, w) = p?;
-            total += t;
-            wsum += w;
-        }
         if wsum == 0.0 {
-            return Ok((0.0, Tensor::new(sh, grad)?));
+            return Ok((0.0, Tensor::new(sh, vec![0.0f32; z.len()])?));
         }
-        let inv = (1.0 / wsum) as f32;
-        if par_worth(grad.len()) {
-            grad.par_iter_mut()
-                .with_min_len(PAR_MIN_LEN)
-                .for_each(|g| *g *= inv);
-        } else {
-            grad.iter_mut().for_each(|g| *g *= inv);
-        }
+        let total: f64 = parts.iter().sum();
         Ok((total / wsum, Tensor::new(sh, grad)?))
     }
 
