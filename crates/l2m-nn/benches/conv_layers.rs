@@ -7,6 +7,10 @@
 //!
 //! Run: `cargo bench -p l2m-nn --bench conv_layers -- [repetitions] [--width w]`
 //! (`--width` scales the channel counts as the models' width factor does).
+//! `--members` instead times the wide layers of the small preset's members
+//! (w = 1/8, batch 20, 27 segmentation channels) and the convolutions their
+//! input gradients run as (dy with the flipped, transposed kernel), where
+//! `Auto` chooses between implicit GEMM and im2col by channel counts.
 
 use std::time::Instant;
 
@@ -65,18 +69,40 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .and_then(|v| v.parse().ok())
         .unwrap_or(1.0);
-    let scale = |c: usize| ((c as f64 * width).round() as usize).max(1);
-    let batch = 8;
+    let members = args.iter().any(|a| a == "--members");
+    let scale = |c: usize| {
+        if members {
+            c
+        } else {
+            ((c as f64 * width).round() as usize).max(1)
+        }
+    };
+    let batch = if members { 20 } else { 8 };
     // (name, c_in, c_out, k, stride, pad, input H = W)
-    let shapes = [
-        ("conv_original_size1", 64, 64, 3, 1, 1, 64),
-        ("conv_original_size2", 192, 64, 3, 1, 1, 64),
-        ("conv_up0", 320, 128, 3, 1, 1, 32),
-        ("conv_up1", 320, 256, 3, 1, 1, 16),
-        ("conv_up2", 384, 256, 3, 1, 1, 8),
-        ("layer1 block conv", 64, 64, 3, 1, 1, 16),
-        ("layer3 block conv", 256, 256, 3, 1, 1, 4),
-    ];
+    let shapes: &[(&str, usize, usize, usize, usize, usize, usize)] = if members {
+        &[
+            ("unet2 stem (7x7 s2)", 30, 8, 7, 2, 3, 64),
+            ("stem dx (its phases)", 8, 120, 4, 1, 3, 32),
+            ("unet2 orig_size0", 30, 8, 3, 1, 1, 64),
+            ("orig_size0 dx", 8, 30, 3, 1, 1, 64),
+            ("orig_size2", 24, 8, 3, 1, 1, 64),
+            ("orig_size2 dx", 8, 24, 3, 1, 1, 64),
+            ("orig_size1", 8, 8, 3, 1, 1, 64),
+            ("conv_up0", 40, 16, 3, 1, 1, 32),
+            ("conv_up0 dx", 16, 40, 3, 1, 1, 32),
+            ("unet1 stem dx", 8, 12, 4, 1, 3, 32),
+        ]
+    } else {
+        &[
+            ("conv_original_size1", 64, 64, 3, 1, 1, 64),
+            ("conv_original_size2", 192, 64, 3, 1, 1, 64),
+            ("conv_up0", 320, 128, 3, 1, 1, 32),
+            ("conv_up1", 320, 256, 3, 1, 1, 16),
+            ("conv_up2", 384, 256, 3, 1, 1, 8),
+            ("layer1 block conv", 64, 64, 3, 1, 1, 16),
+            ("layer3 block conv", 256, 256, 3, 1, 1, 4),
+        ]
+    };
     let configs: [(&str, CpuBackend); 5] = [
         ("auto", CpuBackend::new()),
         ("winograd", CpuBackend::with_conv_algo(ConvAlgo::Winograd)),
@@ -88,15 +114,20 @@ fn main() {
         ),
     ];
     println!(
-        "threads: {}, batch {batch}, min of {reps}, width {width}",
-        rayon::current_num_threads()
+        "threads: {}, batch {batch}, min of {reps}, {}",
+        rayon::current_num_threads(),
+        if members {
+            "the small members' layers".to_string()
+        } else {
+            format!("width {width}")
+        }
     );
     println!(
         "{:<22} {:<20} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
         "layer", "config", "fwd ms", "GF/s", "GF/cpu-s", "bwd ms", "GF/s", "GF/cpu-s"
     );
     let mut rng = SplitMix64::new(7);
-    for (name, ci, co, k, s, p, hw) in shapes {
+    for &(name, ci, co, k, s, p, hw) in shapes {
         let (ci, co) = (scale(ci), scale(co));
         let x = randn(&[batch, ci, hw, hw], &mut rng);
         let w = randn(&[co, ci, k, k], &mut rng);

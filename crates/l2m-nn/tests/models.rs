@@ -428,8 +428,9 @@ fn adam_weight_decay_is_added_to_the_gradient() {
     assert!((p[1] - (-2.0 + 2e-4)).abs() < 1e-7, "{}", p[1]);
 }
 
-/// The CPU preset (w = 0.25: the bundled segmenter at 128 × 128 and the
-/// map predictor at 64 × 64) has no layer wide enough for the default's
+/// The CPU widths (w = 1/8, the small preset: the bundled segmenter at
+/// 128 × 128 and the members at 64 × 64 with 27 segmentation channels; and
+/// w = 0.25) have no layer wide enough for the default's
 /// Winograd path, so its arithmetic, and with it every result computed from
 /// the bundled models, is bit for bit that of the GEMM lowerings (implicit
 /// GEMM, im2col, and since 2026-12-22 the phase split of the 7 × 7 stride-2
@@ -437,15 +438,21 @@ fn adam_weight_decay_is_added_to_the_gradient() {
 #[test]
 fn the_cpu_preset_models_compute_exactly_as_with_the_gemm_lowerings() {
     use l2m_nn::cpu::ConvAlgo;
-    let hier = Architecture::Hierarchical {
+    let hier = |segm_channels| Architecture::Hierarchical {
         n_occ: 3,
         n_sem: 27,
-        segm_channels: 1,
+        segm_channels,
     };
     let seg = Architecture::ResnetUnet { n_in: 3, n_out: 27 };
-    for (arch, shapes) in [
-        (hier, vec![vec![2, 3, 64, 64], vec![2, 27, 64, 64]]),
-        (seg, vec![vec![2, 3, 128, 128]]),
+    let (crops, image) = (
+        vec![vec![2, 3, 64, 64], vec![2, 27, 64, 64]],
+        vec![vec![2, 3, 128, 128]],
+    );
+    for (arch, shapes, width) in [
+        (hier(27), crops.clone(), 0.125),
+        (seg, image.clone(), 0.125),
+        (hier(1), crops, 0.25),
+        (seg, image, 0.25),
     ] {
         let mut rng = 12345u64;
         let inputs: Vec<Tensor> = shapes
@@ -465,13 +472,17 @@ fn the_cpu_preset_models_compute_exactly_as_with_the_gemm_lowerings() {
             .collect();
         let run = |algo: ConvAlgo| {
             let be: Arc<dyn Backend> = Arc::new(CpuBackend::with_conv_algo(algo));
-            let cfg = ModelConfig { arch, width: 0.25 };
+            let cfg = ModelConfig { arch, width };
             Model::new(cfg, 7, be).unwrap().predict(&inputs).unwrap()
         };
         let (auto, gemm) = (run(ConvAlgo::Auto), run(ConvAlgo::GemmOnly));
         assert_eq!(auto.len(), gemm.len());
         for (a, g) in auto.iter().zip(&gemm) {
-            assert_eq!(a.data(), g.data(), "{arch:?}: outputs differ");
+            assert_eq!(
+                a.data(),
+                g.data(),
+                "{arch:?} at w = {width}: outputs differ"
+            );
         }
     }
 }
