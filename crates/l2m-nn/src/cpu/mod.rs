@@ -207,13 +207,12 @@ impl CpuBackend {
         // copying the input k² times. With few input channels and at least
         // twice as many outputs, the output traffic costs more than the
         // copies: the input gradients of the small members' wide layers
-        // (Ci 8 -> Co 24, 30 and 120, as convolutions) took 7.0, 9.0 and
-        // 17.3 ms on implicit GEMM against 5.4, 6.3 and 10.2 ms on im2col
-        // (batch 20, one thread; `docs/benchmarks.md`), while Ci 8 -> Co 12
-        // and Ci 16 -> Co 24 were faster on implicit GEMM.
-        // (The w = 1 stem's phase form, Ci 12 -> Co 64, is one of these, so
-        // that stem stays on im2col at stride 2: 7.1 ms against 7.6-8.0 on
-        // its phases with im2col and about 11 with implicit GEMM.)
+        // (Ci 8 -> Co 24, 30 and 120, as convolutions) take 6.6, 8.3 and
+        // 16.8 ms on implicit GEMM against 4.7, 5.7 and 10.0 ms on im2col,
+        // while Ci 8 -> Co 12 is faster on implicit GEMM (`conv_layers --
+        // --members`, `docs/benchmarks.md`). The w = 1 stem's phase form
+        // (Ci 12 -> Co 64) is one of these, so that stem stays on im2col at
+        // stride 2.
         let pays = g.ci >= 8 && g.wo >= 8 && !(g.ci <= 16 && g.co >= 2 * g.ci);
         let take = match self.algo {
             ConvAlgo::Auto | ConvAlgo::Winograd | ConvAlgo::GemmOnly => fits && pays,
@@ -1378,7 +1377,11 @@ impl Backend for CpuBackend {
             }
         };
         let wsum: f64 = tg.iter().map(|&t| weight(t)).sum();
-        let inv = if wsum == 0.0 { 0.0 } else { 1.0 / wsum };
+        if wsum == 0.0 {
+            // Every position ignored or weighted 0: no loss, no gradient.
+            return Ok((0.0, Tensor::zeros(sh)));
+        }
+        let inv = 1.0 / wsum;
         let mut grad = vec![0.0f32; z.len()];
         // One task per batch item (its [C, S] block of logits and gradient);
         // partial sums are added in batch order, so the result does not depend
@@ -1443,9 +1446,6 @@ impl Backend for CpuBackend {
                 .map(|(bi, gb)| item(bi, gb))
                 .collect()
         };
-        if wsum == 0.0 {
-            return Ok((0.0, Tensor::new(sh, vec![0.0f32; z.len()])?));
-        }
         let total: f64 = parts.iter().sum();
         Ok((total / wsum, Tensor::new(sh, grad)?))
     }
