@@ -207,8 +207,10 @@ impl Args {
                 .map(|n| n.to_string_lossy().to_string())
                 .unwrap_or_default()
         ))?;
-        let mut writer = DatasetWriter::create(&out, meta)?;
+        // The models first: a bad predictor or segmenter folder fails
+        // before anything is written.
         let mut source = Some(load_source(&models)?);
+        let mut writer = DatasetWriter::create(&out, meta)?;
         let agent_cfg = MapAgentConfig {
             goal: GoalKind::Active(ActiveGoalConfig {
                 objective: self.objective,

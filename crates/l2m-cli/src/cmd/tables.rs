@@ -40,12 +40,14 @@ use l2m_ensemble::train::file_digest;
 #[derive(clap::Args)]
 pub struct Args {
     /// Episodes per run, evenly spaced over the validation file (keeps the
-    /// category and difficulty mix); 0 runs all of them.
-    #[arg(long, default_value_t = 44)]
+    /// category and difficulty mix); 0 runs all of them. The default (22,
+    /// two per category) is what `docs/results.md` is generated with: about
+    /// an hour on 2 cores for every table.
+    #[arg(long, default_value_t = 22)]
     limit: usize,
     /// Hard episodes in the error analysis (evenly spaced over the hard
     /// ones); 0 runs all of them.
-    #[arg(long, default_value_t = 22)]
+    #[arg(long, default_value_t = 6)]
     hard_limit: usize,
     /// Folder of the bundled models (segmenter, offline, entropy, bald, active).
     #[arg(long)]
@@ -60,7 +62,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     threads: usize,
     /// Episodes used by map-eval for the map-prediction table.
-    #[arg(long, default_value_t = 44)]
+    #[arg(long, default_value_t = 22)]
     map_limit: usize,
     /// Skip the map-prediction table.
     #[arg(long)]
