@@ -106,7 +106,10 @@ fn collect_active_writes_a_seeded_dataset_and_names_a_missing_manifest() {
     std::fs::create_dir_all(&empty).unwrap();
     let bad = dir.join("bad.mcap");
     let o = collect(&empty, &bad, &[]);
-    assert!(!o.status.success(), "a folder without ensemble.json was accepted");
+    assert!(
+        !o.status.success(),
+        "a folder without ensemble.json was accepted"
+    );
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("ensemble.json") && err.contains("no-ensemble"),
