@@ -13,17 +13,18 @@
 //!
 //! # Candidates
 //!
-//! By default ([`Candidates::ObservedOrPredicted`]) the candidates are the
-//! paper's "map regions the agent has observed or hallucinated" (D6): the
-//! cells explored by depth and the unexplored cells the map predictor has
-//! covered ([`MapView::coverage`]); cells neither seen nor predicted are
-//! out, and without a learned map every cell competes ([`Candidates::All`]).
-//! [`Candidates::Predicted`] keeps only the unexplored part of that set and
-//! [`Candidates::Unexplored`] every unexplored cell (quirk Q4 fixed:
-//! explored cells *excluded*). Under the latter, cells no prediction has
-//! reached sit at the prior and tie, and the raster-order tie rule sends the
-//! agent to the map's corner (see [`Candidates::Predicted`]). The
-//! published code multiplies the score by `1 - explored`
+//! By default ([`Candidates::Predicted`]) the candidates are the cells not
+//! yet observed by depth (the reference code's rule and issue 6's, with
+//! quirk Q4 fixed: explored cells are *excluded*, not zeroed) that the map
+//! predictor has covered at least once ([`MapView::coverage`]): goals lie
+//! beyond what the agent has seen but inside what it has predicted. Without
+//! a learned map it is [`Candidates::Unexplored`], every unexplored cell;
+//! there, cells no prediction has reached sit at the prior and tie, and the
+//! raster-order tie rule sends the agent to the map's corner (see
+//! [`Candidates::Predicted`]). [`Candidates::ObservedOrPredicted`] is the
+//! paper's wording, "map regions the agent has observed or hallucinated"
+//! (D6): the explored cells compete as well, so a target already seen stays
+//! a goal. The published code multiplies the score by `1 - explored`
 //! ([`Candidates::UnexploredZeroed`]): with LowerBound or Mixed every
 //! candidate can score below 0, and the goal becomes the first explored cell
 //! in raster order.
@@ -161,6 +162,10 @@ pub enum Candidates {
     /// order is the map's corner, cell `(0, 0)`: the agent walks toward the
     /// top-left of its map until walls stop it, then scans the top row one
     /// rejected disk at a time (seen in recorded validation episodes).
+    ///
+    /// The default: the cells not yet observed by depth, as the reference
+    /// code and issue 6 have it, less the never-predicted ones.
+    #[default]
     Predicted,
     /// Cells not explored by depth; explored cells are excluded (Q4 fixed).
     Unexplored,
@@ -181,9 +186,10 @@ pub enum Candidates {
     /// never came within the stop distance (most of the 500-step timeouts
     /// of L2M-Active-UpperBound on the validation episodes).
     ///
-    /// The default: on the 22 validation episodes of the tables it raised
-    /// L2M-Active-UpperBound from 8 successes ([`Self::Predicted`]) to 12.
-    #[default]
+    /// With the 6-epoch ensembles of 2026-12-18 it raised
+    /// L2M-Active-UpperBound from 8 successes ([`Self::Predicted`]) to 12 on
+    /// the 22 validation episodes of the tables, and it was the default
+    /// until 2026-12-22; `docs/results.md` compares the two rules.
     ObservedOrPredicted,
 }
 
@@ -649,7 +655,7 @@ mod tests {
         };
         assert_eq!(
             UncertaintyGoalConfig::for_strategy(Strategy::UpperBound).candidates,
-            Candidates::ObservedOrPredicted
+            Candidates::Predicted
         );
         let pick = |m: &Owned, cand: Candidates| {
             let mut cfg = ub;
@@ -768,8 +774,9 @@ mod tests {
         let mut view = m2.view();
         view.agent_cell = (10, 10);
         cfg.reachable_only = true;
-        // (Under the default candidates the explored cells outside would
-        // compete too; the unexplored rule leaves only the walled-in ones.)
+        // (Under the observed-or-predicted candidates the explored cells
+        // outside would compete too; the unexplored rule leaves only the
+        // walled-in ones.)
         cfg.candidates = Candidates::Unexplored;
         assert_eq!(UncertaintyGoal::new(cfg).best(&view, TARGET), Some((5, 3)));
     }
@@ -792,8 +799,16 @@ mod tests {
         m.explore((1, 1));
         m.explore((3, 0));
         let mut cfg = UncertaintyGoalConfig::for_strategy(Strategy::LowerBound);
-        // The default without a coverage layer lets every cell compete:
-        // the explored cell with the best own score.
+        // The default without a coverage layer is the unexplored rule (Q4
+        // fixed): the best unexplored cell, negative as it is.
+        assert_eq!(
+            UncertaintyGoal::new(cfg).select(&m.view(), TARGET, 0),
+            Some((2, 2))
+        );
+        // The paper's observed-or-hallucinated rule without a coverage
+        // layer lets every cell compete: the explored cell with the best
+        // own score.
+        cfg.candidates = Candidates::ObservedOrPredicted;
         assert_eq!(
             UncertaintyGoal::new(cfg).select(&m.view(), TARGET, 0),
             Some((3, 0))

@@ -196,12 +196,13 @@ pub struct Args {
     /// The stop rule's target-probability threshold (reference 0.75).
     #[arg(long, default_value_t = l2m_policy::StopRule::default().threshold)]
     stop_threshold: f32,
-    /// Which cells the four L2M policies may choose as goals:
-    /// `observed-or-predicted` (default: the paper's "observed or
-    /// hallucinated" regions, cells explored by depth or covered by a
-    /// prediction), `predicted` (only the unexplored ones of those),
-    /// `unexplored` (every cell not explored by depth), `unexplored-zeroed`
-    /// (the published code: explored cells score 0) or `all`.
+    /// Which cells the four L2M policies may choose as goals: `predicted`
+    /// (default: cells not yet explored by depth that a prediction has
+    /// covered; explored cells excluded), `unexplored` (every cell not
+    /// explored by depth), `observed-or-predicted` (the paper's "observed or
+    /// hallucinated" regions: the explored cells compete too),
+    /// `unexplored-zeroed` (the published code: explored cells score 0) or
+    /// `all`.
     #[arg(long, default_value_t = l2m_policy::Candidates::default())]
     candidates: l2m_policy::Candidates,
     /// Frontier policy: head for the nearest reachable cell of target

@@ -870,7 +870,7 @@ mod tests {
         assert_eq!(run_settings(&b).unwrap(), a);
         // A different goal rule is a different run.
         assert_ne!(
-            run_settings(&plan(l2m_policy::Candidates::Predicted)).unwrap(),
+            run_settings(&plan(l2m_policy::Candidates::ObservedOrPredicted)).unwrap(),
             a
         );
         // Model files by content, not by path.
