@@ -69,7 +69,7 @@ pub struct Args {
     no_map: bool,
     /// Only these runs (comma-separated keys: offline-ub, entropy-ub,
     /// bald-ub, active-ub, random, offline-fbe, offline-fbe-target,
-    /// active-mean, active-lb,
+    /// offline-ub-oop, active-ub-oop, active-mean, active-lb,
     /// active-mixed, hard-l2m, hard-gtpath, hard-oraclestop, hard-both);
     /// tables whose runs were all left out say so. Default: every run.
     #[arg(long, value_delimiter = ',')]
@@ -89,6 +89,8 @@ struct RunSpec {
     hard_only: bool,
     /// Frontier runs: head for a detected target before frontiers.
     target_first: bool,
+    /// L2M runs: the goal candidates, when not the default rule.
+    candidates: Option<l2m_policy::Candidates>,
 }
 
 fn spec(
@@ -114,6 +116,37 @@ fn spec(
         oracle_stop,
         hard_only,
         target_first: false,
+        candidates: None,
+    }
+}
+
+impl RunSpec {
+    /// The `eval` plan of this run: the policy's agent with the run's
+    /// ablations (GtPath, OracleStop), frontier and candidate settings.
+    fn plan(&self, models: Option<crate::cmd::eval::Models>, threads: usize) -> EvalPlan {
+        let mut agent = agent_config(self.policy, self.map);
+        if self.gt_path {
+            agent.local = l2m_agent::LocalKind::GtPath;
+        }
+        if self.oracle_stop {
+            agent.stop = None;
+        }
+        if self.policy == Policy::Frontier {
+            agent.frontier.target_first = self.target_first;
+        }
+        if let (Some(c), l2m_agent::GoalKind::Uncertainty(g)) = (self.candidates, &mut agent.goal) {
+            g.candidates = c;
+        }
+        EvalPlan {
+            agent,
+            run: RunConfig {
+                oracle_stop: self.oracle_stop,
+                ..RunConfig::default()
+            },
+            gt_path: self.gt_path,
+            threads,
+            models,
+        }
     }
 }
 
@@ -173,6 +206,30 @@ fn runs() -> Vec<RunSpec> {
                 "L2M-Offline-FBE + TargetFirst",
                 Frontier,
                 Some("offline"),
+                false,
+                false,
+                false,
+            )
+        },
+        RunSpec {
+            candidates: Some(l2m_policy::Candidates::ObservedOrPredicted),
+            ..spec(
+                "offline-ub-oop",
+                "L2M-Offline-UpperBound, observed-or-predicted candidates",
+                UpperBound,
+                Some("offline"),
+                false,
+                false,
+                false,
+            )
+        },
+        RunSpec {
+            candidates: Some(l2m_policy::Candidates::ObservedOrPredicted),
+            ..spec(
+                "active-ub-oop",
+                "L2M-Active-UpperBound, observed-or-predicted candidates",
+                UpperBound,
+                Some("active"),
                 false,
                 false,
                 false,
@@ -338,26 +395,7 @@ impl Args {
             ),
             None => None,
         };
-        let mut agent = agent_config(r.policy, r.map);
-        if r.gt_path {
-            agent.local = l2m_agent::LocalKind::GtPath;
-        }
-        if r.oracle_stop {
-            agent.stop = None;
-        }
-        if r.policy == Policy::Frontier {
-            agent.frontier.target_first = r.target_first;
-        }
-        let plan = EvalPlan {
-            agent,
-            run: RunConfig {
-                oracle_stop: r.oracle_stop,
-                ..RunConfig::default()
-            },
-            gt_path: r.gt_path,
-            threads,
-            models,
-        };
+        let plan = r.plan(models, threads);
         let stamp = run_settings(&plan)?;
         if file.is_file() {
             let recs = read_jsonl(&file)?;
@@ -595,9 +633,20 @@ fn render(
                 "active-mean",
                 "active-lb",
                 "active-mixed",
-                "active-ub"
+                "active-ub",
+                "offline-ub-oop",
+                "active-ub-oop"
             ]
         )
+    );
+    let _ = writeln!(
+        md,
+        "Goal candidates: every L2M row of every table uses the default rule, cells not yet \
+         observed by depth (explored cells excluded) less the cells no prediction has covered \
+         (issue 6 and the reference code; `eval --candidates predicted`), except the two rows \
+         marked observed-or-predicted, which use the paper's description (explored cells and \
+         the predicted unexplored ones compete; reference D6; `eval --candidates \
+         observed-or-predicted`).\n"
     );
     let _ = writeln!(
         md,
@@ -897,6 +946,45 @@ mod tests {
         std::fs::write(p2.join("member_0.safetensors"), b"weightz").unwrap();
         assert_ne!(with(&p2), m1);
         std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn observed_or_predicted_runs_change_only_the_goal_candidates() {
+        let all = runs();
+        let get = |k: &str| all.iter().find(|r| r.key == k).unwrap().plan(None, 1);
+        for (base, oop) in [
+            ("offline-ub", "offline-ub-oop"),
+            ("active-ub", "active-ub-oop"),
+        ] {
+            let (b, o) = (get(base), get(oop));
+            let cand = |p: &EvalPlan| match &p.agent.goal {
+                l2m_agent::GoalKind::Uncertainty(g) => g.candidates,
+                other => panic!("{base}: an uncertainty goal, not {other:?}"),
+            };
+            assert_eq!(cand(&b), l2m_policy::Candidates::default());
+            assert_eq!(cand(&o), l2m_policy::Candidates::ObservedOrPredicted);
+            assert_ne!(run_settings(&b).unwrap(), run_settings(&o).unwrap());
+            // Everything else is the default run's, so the two rows differ
+            // in the candidate rule alone.
+            let mut o = o;
+            if let l2m_agent::GoalKind::Uncertainty(g) = &mut o.agent.goal {
+                g.candidates = l2m_policy::Candidates::default();
+            }
+            assert_eq!(run_settings(&b).unwrap(), run_settings(&o).unwrap());
+        }
+        // The default runs keep the default rule (their records stay reusable).
+        let ub = get("active-ub");
+        assert_eq!(
+            run_settings(&ub).unwrap(),
+            run_settings(&EvalPlan {
+                agent: agent_config(Policy::UpperBound, MapKind::Learned),
+                run: RunConfig::default(),
+                gt_path: false,
+                threads: 1,
+                models: None,
+            })
+            .unwrap()
+        );
     }
 
     #[test]
