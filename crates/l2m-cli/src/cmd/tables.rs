@@ -150,6 +150,22 @@ impl RunSpec {
     }
 }
 
+/// An UpperBound run under the paper's goal candidates (reference D6).
+fn observed_or_predicted(key: &str, label: &str, ensemble: &'static str) -> RunSpec {
+    RunSpec {
+        candidates: Some(l2m_policy::Candidates::ObservedOrPredicted),
+        ..spec(
+            key,
+            &format!("{label}, observed-or-predicted candidates"),
+            Policy::UpperBound,
+            Some(ensemble),
+            false,
+            false,
+            false,
+        )
+    }
+}
+
 fn runs() -> Vec<RunSpec> {
     use Policy::*;
     vec![
@@ -211,30 +227,8 @@ fn runs() -> Vec<RunSpec> {
                 false,
             )
         },
-        RunSpec {
-            candidates: Some(l2m_policy::Candidates::ObservedOrPredicted),
-            ..spec(
-                "offline-ub-oop",
-                "L2M-Offline-UpperBound, observed-or-predicted candidates",
-                UpperBound,
-                Some("offline"),
-                false,
-                false,
-                false,
-            )
-        },
-        RunSpec {
-            candidates: Some(l2m_policy::Candidates::ObservedOrPredicted),
-            ..spec(
-                "active-ub-oop",
-                "L2M-Active-UpperBound, observed-or-predicted candidates",
-                UpperBound,
-                Some("active"),
-                false,
-                false,
-                false,
-            )
-        },
+        observed_or_predicted("offline-ub-oop", "L2M-Offline-UpperBound", "offline"),
+        observed_or_predicted("active-ub-oop", "L2M-Active-UpperBound", "active"),
         spec(
             "active-mean",
             "L2M-Active-Mean",
