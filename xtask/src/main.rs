@@ -1,11 +1,12 @@
 //! `xtask`: the l2m orchestrator, invoked as `cargo xtask <command>`.
 //!
 //! It stays thin and std-only so that it compiles in seconds. Project
-//! commands (`scenes`, `episodes`, `render`, `demo`, and later `train`,
-//! `finetune`, `eval`, ...) are forwarded to the release build of the
-//! `l2m` binary of `l2m-cli`, so heavy work always runs optimised. The
-//! `test` command sets the machine up (Mesa's software Vulkan driver for the
-//! wgpu tests) and runs the whole test suite.
+//! commands (`demo`, `scenes`, `episodes`, `train`, `eval`, ...) are
+//! forwarded to the release build of the `l2m` binary of `l2m-cli`, so heavy
+//! work always runs optimised; the rerun SDK is compiled in only for a
+//! command that asks for a rerun recording or viewer (`--rrd`, `--connect`).
+//! The `test` command sets the machine up (Mesa's software Vulkan driver for
+//! the wgpu tests, the Python readers) and runs the whole test suite.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
@@ -16,8 +17,9 @@ const HELP: &str = "\
 cargo xtask <command> [args...]
 
 Orchestrator commands:
-  test [cargo test args]   install what the tests need (Mesa lavapipe for wgpu),
-                           then run the whole workspace test suite
+  test [cargo test args]   install what the tests need (Mesa lavapipe for wgpu,
+                           the Python readers), then run the whole workspace
+                           test suite, and the rerun tests with rerun built in
   lint                     rustfmt --check and clippy -D warnings
   help                     this text
 
@@ -79,21 +81,26 @@ fn run(mut c: Command) -> Result<(), String> {
     }
 }
 
-/// Runs `l2m <args>` from the release build.
+/// True if the `l2m` command line `args` asks for a rerun recording or a
+/// live viewer (`--rrd`, `--connect`), the only uses of the rerun SDK.
+fn wants_rerun(args: &[String]) -> bool {
+    args.iter().any(|a| {
+        let flag = a.split_once('=').map_or(a.as_str(), |(f, _)| f);
+        flag == "--rrd" || flag == "--connect"
+    })
+}
+
+/// Runs `l2m <args>` from the release build, with the rerun SDK compiled
+/// in only when the command asks for a recording (it is most of the build).
+/// Cargo shows its progress while it builds.
 fn forward(args: &[String]) -> Result<(), String> {
     let mut c = cargo();
     c.current_dir(root())
-        .args([
-            "run",
-            "--quiet",
-            "--release",
-            "--package",
-            "l2m-cli",
-            "--bin",
-            "l2m",
-            "--",
-        ])
-        .args(args);
+        .args(["run", "--release", "--package", "l2m-cli", "--bin", "l2m"]);
+    if wants_rerun(args) {
+        c.args(["--features", "rerun"]);
+    }
+    c.arg("--").args(args);
     run(c)
 }
 
@@ -209,13 +216,49 @@ fn ensure_python_packages() -> Result<(), String> {
     Ok(())
 }
 
+/// The test runs of `cargo xtask test`: the workspace without rerun, then
+/// the test targets that need it (`required-features = ["rerun"]`), which
+/// the first run skips. Arguments for the test binaries (after `--`) go to
+/// both; cargo arguments before `--` (a package, a filter) make it one run
+/// of the workspace with them, as `cargo test --workspace ARGS` would.
+fn test_runs(rest: &[String]) -> Vec<Vec<String>> {
+    let own = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let mut runs = vec![own(&["test", "--workspace"])];
+    if rest.first().is_some_and(|a| a != "--") {
+        runs[0].extend(rest.iter().cloned());
+        return runs;
+    }
+    runs.push(own(&[
+        "test",
+        "--package",
+        "l2m-viz",
+        "--package",
+        "l2m-cli",
+        "--features",
+        "l2m-viz/rerun,l2m-cli/rerun",
+        "--test",
+        "viz",
+        "--test",
+        "python",
+    ]));
+    for r in &mut runs {
+        r.extend(rest.iter().cloned());
+    }
+    runs
+}
+
 fn test(rest: &[String]) -> Result<(), String> {
     ensure_system_packages()?;
     ensure_python_packages()?;
+    for args in test_runs(rest) {
+        run(test_command(&args))?;
+    }
+    Ok(())
+}
+
+fn test_command(args: &[String]) -> Command {
     let mut c = cargo();
-    c.current_dir(root())
-        .args(["test", "--workspace"])
-        .args(rest);
+    c.current_dir(root()).args(args);
     if vulkan_icd_present() {
         // A driver is installed, so the wgpu tests must find an adapter.
         c.env("L2M_REQUIRE_GPU_ADAPTER", "1");
@@ -237,5 +280,37 @@ fn test(rest: &[String]) -> Result<(), String> {
         // Likewise for the rerun SDK that reads our .rrd files.
         c.env("L2M_REQUIRE_PYTHON_RERUN", "1");
     }
-    run(c)
+    c
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v(a: &[&str]) -> Vec<String> {
+        a.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn rerun_is_built_only_when_a_recording_is_asked_for() {
+        assert!(!wants_rerun(&v(&["demo"])));
+        assert!(!wants_rerun(&v(&["eval", "--record", "out/rec"])));
+        assert!(wants_rerun(&v(&["eval", "--rrd", "out/ep.rrd"])));
+        assert!(wants_rerun(&v(&["eval", "--rrd=out/ep.rrd"])));
+        assert!(wants_rerun(&v(&["collect", "--connect"])));
+        assert!(wants_rerun(&v(&["replay", "x.mcap", "--rrd", "y.rrd"])));
+        assert!(!wants_rerun(&v(&["replay", "x.mcap", "--png", "strips"])));
+    }
+
+    #[test]
+    fn test_runs_add_the_rerun_targets_unless_cargo_args_narrow_the_run() {
+        let runs = test_runs(&[]);
+        assert_eq!(runs.len(), 2);
+        assert_eq!(runs[0], v(&["test", "--workspace"]));
+        assert!(runs[1].contains(&"l2m-viz/rerun,l2m-cli/rerun".to_string()));
+        let runs = test_runs(&v(&["--", "--nocapture"]));
+        assert!(runs.iter().all(|r| r.ends_with(&v(&["--", "--nocapture"]))));
+        let runs = test_runs(&v(&["-p", "l2m-nn"]));
+        assert_eq!(runs, vec![v(&["test", "--workspace", "-p", "l2m-nn"])]);
+    }
 }

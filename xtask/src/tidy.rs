@@ -80,6 +80,125 @@ fn heavy_dependencies_stay_in_their_crates() {
     }
 }
 
+/// The resolved graph of `cargo metadata` (all features on): for each
+/// package name, the names of its normal (non-dev, non-build) dependencies.
+fn resolved_normal_graph() -> std::collections::BTreeMap<String, Vec<String>> {
+    use serde_json::Value;
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = std::process::Command::new(cargo)
+        .current_dir(root())
+        .args(["metadata", "--format-version", "1", "--all-features"])
+        .output()
+        .expect("cargo metadata runs");
+    assert!(
+        out.status.success(),
+        "cargo metadata failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let meta: Value = serde_json::from_slice(&out.stdout).expect("cargo metadata gives JSON");
+    let name_of: std::collections::BTreeMap<&str, &str> = meta["packages"]
+        .as_array()
+        .expect("packages")
+        .iter()
+        .map(|p| (p["id"].as_str().unwrap(), p["name"].as_str().unwrap()))
+        .collect();
+    let mut graph = std::collections::BTreeMap::new();
+    for node in meta["resolve"]["nodes"].as_array().expect("resolve.nodes") {
+        let id = node["id"].as_str().unwrap();
+        let deps: Vec<String> = node["deps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|d| {
+                d["dep_kinds"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .any(|k| k["kind"].is_null())
+            })
+            .map(|d| name_of[d["pkg"].as_str().unwrap()].to_string())
+            .collect();
+        graph
+            .entry(name_of[id].to_string())
+            .or_insert_with(Vec::new)
+            .extend(deps);
+    }
+    graph
+}
+
+/// Every package `name` reaches through normal dependencies.
+fn reachable(graph: &std::collections::BTreeMap<String, Vec<String>>, name: &str) -> Vec<String> {
+    let mut seen = std::collections::BTreeSet::new();
+    let mut todo = vec![name.to_string()];
+    while let Some(n) = todo.pop() {
+        for d in graph.get(&n).into_iter().flatten() {
+            if seen.insert(d.clone()) {
+                todo.push(d.clone());
+            }
+        }
+    }
+    seen.into_iter().collect()
+}
+
+/// The transitive rules of the design: a robot that uses only the
+/// sensor-projection map (`l2m-agent`) builds no neural network, GPU or
+/// recording stack; the visualiser builds no neural network or GPU stack;
+/// wgpu is reached only through `l2m-nn`, rerun only through `l2m-viz`.
+#[test]
+fn transitive_dependencies_match_the_roles() {
+    let graph = resolved_normal_graph();
+    let forbidden = [
+        (
+            "l2m-agent",
+            &[
+                "faer",
+                "wgpu",
+                "mcap",
+                "l2m-nn",
+                "l2m-ensemble",
+                "l2m-record",
+                "re_sdk",
+            ][..],
+        ),
+        (
+            "l2m-viz",
+            &["faer", "wgpu", "l2m-nn", "l2m-ensemble", "l2m-agent"][..],
+        ),
+        ("l2m-core", &["faer", "wgpu", "mcap", "re_sdk"][..]),
+        ("l2m-map", &["faer", "wgpu", "mcap", "re_sdk"][..]),
+        ("l2m-policy", &["faer", "wgpu", "mcap", "re_sdk"][..]),
+        ("l2m-projection", &["faer", "wgpu", "mcap", "re_sdk"][..]),
+        ("l2m-runner", &["faer", "wgpu", "mcap", "re_sdk"][..]),
+        ("l2m-ensemble", &["re_sdk", "l2m-world"][..]),
+    ];
+    for (krate, bad) in forbidden {
+        assert!(
+            graph.contains_key(krate),
+            "{krate} is not in the workspace graph"
+        );
+        let reach = reachable(&graph, krate);
+        for b in bad {
+            assert!(
+                !reach.iter().any(|r| r == b),
+                "{krate} reaches {b} through its normal dependencies (`cargo tree -p {krate} -e normal -i {b}` shows how)"
+            );
+        }
+    }
+    // Which of our crates depend on the heavy stacks directly.
+    for (heavy, owner) in [
+        ("wgpu", "l2m-nn"),
+        ("re_sdk", "l2m-viz"),
+        ("re_sdk_types", "l2m-viz"),
+    ] {
+        let direct: Vec<&String> = graph
+            .iter()
+            .filter(|(n, deps)| n.starts_with("l2m-") && deps.iter().any(|d| d == heavy))
+            .map(|(n, _)| n)
+            .collect();
+        assert_eq!(direct, [owner], "only {owner} may depend on {heavy}");
+    }
+}
+
 #[test]
 fn nn_depends_on_no_other_l2m_crate() {
     let l2m: Vec<String> = deps_of("l2m-nn")

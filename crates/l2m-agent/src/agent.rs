@@ -14,6 +14,7 @@ use l2m_core::{
     Action, CameraIntrinsics, EgoGrid, GoalCategory, Observation, Pose2, Rng, SemanticClass,
     StepOutcome, wrap_angle,
 };
+use l2m_core::{Agent, EgoLayers, FrameSource, MapLayers, StepFrame};
 use l2m_map::{GlobalMap, MapConfig, MapFrame, Window, ego_to_global};
 use l2m_policy::{
     Frontier, FrontierConfig, GoalPolicy, GoalScheduler, GridPlanner, LocalPolicy, MapView,
@@ -21,11 +22,12 @@ use l2m_policy::{
     UncertaintyGoalConfig,
 };
 use l2m_projection::{ProjectionParams, occupancy_crop};
-use l2m_runner::Agent;
 
 use crate::error::AgentError;
 use crate::oracle::{ArcOracle, SharedGtPath};
-use crate::source::{SemanticInput, SemanticSource, SensorProjection};
+use l2m_core::{SemanticInput, SemanticSource};
+
+use crate::source::SensorProjection;
 
 /// Which goal policy picks the long-term goal.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -409,7 +411,7 @@ struct EpisodeState {
 }
 
 /// The semantic source's outputs of the last step, kept for inspection and
-/// visualisation ([`SensorMapAgent::snapshot`]).
+/// visualisation (the [`StepFrame`] of [`FrameSource::step_frame`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct FrameOutputs {
     /// The crop geometry.
@@ -428,38 +430,6 @@ pub struct FrameOutputs {
     pub segmentation: Option<LabelImage>,
     /// The blurred active-training uncertainty crop `u_t` (`G x G`), active goals only.
     pub active_uncertainty: Option<Vec<f32>>,
-}
-
-/// A borrowed view of the agent after its last step: everything the
-/// visualiser and the episode recorder show.
-#[derive(Clone, Debug)]
-pub struct StepSnapshot<'a> {
-    /// The step just taken (0 for the first observation).
-    pub step: usize,
-    /// The pose of the observation.
-    pub pose: Pose2,
-    /// The episode's start pose (the map frame's origin).
-    pub start: Pose2,
-    /// The target class.
-    pub target: SemanticClass,
-    /// The global map (occupancy `P`, semantic `M`, uncertainty `V`).
-    pub map: &'a GlobalMap,
-    /// The semantic layer the agent decides on (`27 x N x N`).
-    pub semantic_layer: &'a [f32],
-    /// The explored mask handed to the goal policy (`N x N`).
-    pub explored: &'a [bool],
-    /// A copy of the scalar uncertainty `U` (`N x N`), active goals only.
-    pub active_uncertainty: Option<Vec<f32>>,
-    /// The agent's map cell `(row, col)`.
-    pub agent_cell: Option<(usize, usize)>,
-    /// The current long-term goal cell.
-    pub goal: Option<(usize, usize)>,
-    /// The local policy's planned path from the agent cell (may be empty).
-    pub path: Vec<(usize, usize)>,
-    /// True if the stop rule ended the episode at this step.
-    pub stopped: bool,
-    /// The semantic source's outputs of this step.
-    pub outputs: Option<&'a FrameOutputs>,
 }
 
 impl EpisodeState {
@@ -616,33 +586,6 @@ impl<'s> SensorMapAgent<'s> {
         self.state.as_ref().and_then(|s| s.navigator.goal())
     }
 
-    /// Everything about the last step a visualiser or recorder shows;
-    /// `None` before the first step. Costs a copy of the planned path (and
-    /// of `U` for active goals), so call it only when something listens.
-    pub fn snapshot(&self) -> Option<StepSnapshot<'_>> {
-        let st = self.state.as_ref()?;
-        let (cell, _) = st.last?;
-        let semantic_layer = match &st.single {
-            Some(sv) => sv.layer.as_slice(),
-            None => st.map.semantic(),
-        };
-        Some(StepSnapshot {
-            step: st.step.saturating_sub(1),
-            pose: st.last_pose,
-            start: st.start,
-            target: st.target,
-            map: &st.map,
-            semantic_layer,
-            explored: &st.known,
-            active_uncertainty: st.active_u.as_ref().map(|u| u.borrow().values().to_vec()),
-            agent_cell: Some(cell),
-            goal: st.navigator.goal(),
-            path: st.navigator.local.planned_path(cell),
-            stopped: st.stopped,
-            outputs: st.outputs.as_ref(),
-        })
-    }
-
     fn record(&mut self, e: AgentError) {
         self.stats.errors += 1;
         if self.stats.first_error.is_none() {
@@ -767,7 +710,8 @@ impl<'s> SensorMapAgent<'s> {
         let frame = self
             .source
             .frame(&input)
-            .and_then(|f| f.validate(self.source.name(), step).map(|()| f));
+            .and_then(|f| f.validate(self.source.name(), step).map(|()| f))
+            .map_err(AgentError::from);
         let t3 = Instant::now();
         self.stats.timings.project_s += (t3 - t2).as_secs_f64();
         st.outputs = None;
@@ -860,6 +804,54 @@ fn update_known(st: &mut EpisodeState, cfg: &MapAgentConfig, agent: (usize, usiz
                 known[i] = explored[i] || swept[i] || void[i] < occupied[i].max(free[i]);
             }
         }
+    }
+}
+
+impl FrameSource for SensorMapAgent<'_> {
+    /// Everything about the last step a visualiser or recorder shows;
+    /// `None` before the first step. Costs a copy of the planned path (and
+    /// of `U` for active goals), so call it only when something listens.
+    fn step_frame(&self) -> Option<StepFrame<'_>> {
+        let st = self.state.as_ref()?;
+        let (cell, _) = st.last?;
+        let semantic = match &st.single {
+            Some(sv) => sv.layer.as_slice(),
+            None => st.map.semantic(),
+        };
+        let ego = st.outputs.as_ref().map(|o| EgoLayers {
+            grid: o.grid,
+            occupancy_input: o.occupancy_input.as_deref(),
+            predicted_occupancy: o.predicted_occupancy.as_deref(),
+            semantic_mean: &o.semantic_mean,
+            semantic_variance: o.semantic_variance.as_deref(),
+            segmentation: o.segmentation.as_ref(),
+            active_uncertainty: o.active_uncertainty.as_deref(),
+        });
+        let with_variance = st
+            .outputs
+            .as_ref()
+            .is_some_and(|o| o.semantic_variance.is_some());
+        Some(StepFrame {
+            step: st.step.saturating_sub(1),
+            pose: st.last_pose,
+            start: st.start,
+            target: st.target,
+            obs: None,
+            action: None,
+            map: MapLayers {
+                size: st.map.size(),
+                occupancy: st.map.occupancy(),
+                semantic,
+                uncertainty: with_variance.then(|| st.map.uncertainty()),
+                explored: &st.known,
+                active_uncertainty: st.active_u.as_ref().map(|u| u.borrow().values().to_vec()),
+            },
+            ego,
+            agent_cell: Some(cell),
+            goal: st.navigator.goal(),
+            path: st.navigator.local.planned_path(cell),
+            stopped: st.stopped,
+        })
     }
 }
 
@@ -972,7 +964,7 @@ fn register_active(
     u: &SharedUncertainty,
     frame_geo: &MapFrame,
     pose: &Pose2,
-    frame: &crate::source::SemanticFrame,
+    frame: &l2m_core::SemanticFrame,
 ) -> Result<Vec<f32>, AgentError> {
     let active_err = |message: String| AgentError::Config {
         field: "goal (active)",

@@ -1,5 +1,6 @@
 //! Errors of the agent.
 
+use l2m_core::SourceError;
 use l2m_map::MapError;
 use l2m_projection::ProjectionError;
 
@@ -28,34 +29,10 @@ pub enum AgentError {
         #[source]
         source: MapError,
     },
-    /// The observation lacks the semantic sensor image the sensor projection needs.
-    #[error(
-        "step {step}: the observation has no semantic image; the semantic-sensor projection needs the simulator's semantic sensor turned on"
-    )]
-    MissingSemantic {
-        /// The agent step.
-        step: usize,
-    },
-    /// A semantic source returned a frame of the wrong shape.
-    #[error(
-        "semantic source `{source_name}` returned {field} with {got} values at step {step}; expected {expected} ({classes} x {size} x {size})"
-    )]
-    FrameShape {
-        /// The source's name.
-        source_name: String,
-        /// `mean` or `variance`.
-        field: &'static str,
-        /// Its length.
-        got: usize,
-        /// The expected length.
-        expected: usize,
-        /// Classes expected.
-        classes: usize,
-        /// Crop side expected.
-        size: usize,
-        /// The agent step.
-        step: usize,
-    },
+    /// The semantic source could not give a frame (missing sensor, wrong
+    /// shape, failed projection or model).
+    #[error(transparent)]
+    Source(#[from] SourceError),
     /// The agent left the global map (its cell is outside the grid).
     #[error("step {step}: the agent at ({x:.2}, {y:.2}) is outside the {size} x {size} global map")]
     OutsideMap {
@@ -74,14 +51,6 @@ pub enum AgentError {
         /// The field.
         field: &'static str,
         /// What was expected.
-        message: String,
-    },
-    /// Loading or running a learned model failed.
-    #[error("{what}: {message}")]
-    Model {
-        /// Which model and where (`segmenter in DIR`, `map predictor at step 3`).
-        what: String,
-        /// What went wrong.
         message: String,
     },
 }

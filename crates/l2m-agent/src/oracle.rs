@@ -6,6 +6,7 @@
 //! borrow it. Here the oracle lives in an [`Arc`]: [`SharedOracle`] hands it
 //! to the runner and [`SharedGtPath`] drives the agent with it.
 
+#[cfg(doc)]
 use std::sync::Arc;
 
 use glam::Vec2;
@@ -13,8 +14,7 @@ use l2m_core::{Action, Oracle, Pose2, StepOutcome};
 use l2m_map::MapFrame;
 use l2m_policy::{Cell, LocalPolicy, MapView, PlanError};
 
-/// An oracle shared between threads of ownership.
-pub type ArcOracle = Arc<dyn Oracle + Send + Sync>;
+pub use l2m_core::ArcOracle;
 
 /// An [`Oracle`] that forwards to a shared one (give it to the runner's
 /// `EpisodeParts` while the agent holds a clone of the same [`Arc`]).

@@ -18,7 +18,7 @@ fn fixture_path() -> PathBuf {
         .unwrap_or_else(|| {
             PathBuf::from(concat!(
                 env!("CARGO_MANIFEST_DIR"),
-                "/../../../shared/fixtures"
+                "/../../datasets/fixtures"
             ))
         });
     let f = dir.join(FIXTURE);

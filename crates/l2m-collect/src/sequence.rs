@@ -5,7 +5,6 @@
 use std::sync::OnceLock;
 
 use l2m_core::classes::NUM_SEMANTIC;
-use l2m_core::image::Image;
 use l2m_core::{Action, Environment, Observation, Pose2, Rng, wrap_angle};
 use l2m_map::{GlobalMap, Layer};
 use l2m_projection::{gt_crop, occupancy_crop, resize_nearest};
@@ -187,28 +186,6 @@ pub struct CollectedSequence {
 
 pub use l2m_projection::downsample_area;
 
-/// Nearest-neighbour resize of any image with PyTorch's `nearest` rule
-/// (the rule of [`l2m_projection::resize_nearest`]): output pixel `(u, v)`
-/// takes input pixel `(floor(u W_in / W_out), floor(v H_in / H_out))`.
-pub fn resize_nearest_any<T: Copy + Default>(
-    img: &Image<T>,
-    width: usize,
-    height: usize,
-) -> Image<T> {
-    let c = img.channels;
-    let mut out = Image::new(width, height, c, T::default());
-    for v in 0..height {
-        let sv = (v * img.height / height.max(1)).min(img.height.saturating_sub(1));
-        for u in 0..width {
-            let su = (u * img.width / width.max(1)).min(img.width.saturating_sub(1));
-            let src = (sv * img.width + su) * c;
-            let dst = (v * width + u) * c;
-            out.data[dst..dst + c].copy_from_slice(&img.data[src..src + c]);
-        }
-    }
-    out
-}
-
 /// Collects the sequence `spec` in a fresh simulator over `scene`.
 /// `render_threads` is passed to [`SimEnv::set_render_threads`]. Returns
 /// `None` when the spec is a random pair and no pair qualified.
@@ -363,7 +340,7 @@ pub fn frame_sample(
     let (rgb, labels) = match cfg.image_mode {
         ImageMode::Downsample => (
             downsample_area(&obs.rgb, n, n),
-            resize_nearest_any(semantic, n, n),
+            resize_nearest(semantic, n, n),
         ),
         ImageMode::Render => {
             let small = env.renderer().render(

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use glam::Vec3;
 use l2m_collect::plan::plan;
-use l2m_collect::sequence::{downsample_area, random_pair, resize_nearest_any};
+use l2m_collect::sequence::{downsample_area, random_pair};
 use l2m_collect::{
     CollectConfig, CollectError, RunOptions, SceneData, SequenceSource, SequenceSpec,
     TrajectorySource, collect, collect_sequence, window_start,
@@ -14,6 +14,7 @@ use l2m_collect::{
 use l2m_core::geometry::habitat;
 use l2m_core::image::Image;
 use l2m_core::{Action, Pose2, Rng};
+use l2m_projection::resize_nearest;
 use l2m_projection::semantic_histogram;
 use l2m_record::{DatasetReader, Shard, merge_shards};
 use l2m_world::Scene;
@@ -574,7 +575,7 @@ fn image_resizing_rules() {
     assert_eq!(out.data, vec![2, 12, 255, 102, 0, 0]);
     // Nearest neighbour takes pixels 0 and 2 of each axis.
     let labels = Image::from_vec(4, 2, 1, vec![1u8, 2, 3, 4, 5, 6, 7, 8]);
-    assert_eq!(resize_nearest_any(&labels, 2, 1).data, vec![1, 3]);
+    assert_eq!(resize_nearest(&labels, 2, 1).data, vec![1, 3]);
 }
 
 #[test]

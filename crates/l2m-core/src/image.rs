@@ -63,3 +63,39 @@ pub type RgbImage = Image<u8>;
 pub type DepthImage = Image<f32>;
 /// Semantic class indices (0..27), one channel.
 pub type LabelImage = Image<u8>;
+
+/// Per-cell argmax of `classes` channel-major planes (`classes x n`
+/// values), taking the first maximum on ties (as `torch.argmax` does); an
+/// empty result when `classes` is 0 or does not divide the length.
+pub fn channel_argmax(planes: &[f32], classes: usize) -> Vec<u8> {
+    if classes == 0 || !planes.len().is_multiple_of(classes) {
+        return Vec::new();
+    }
+    let n = planes.len() / classes;
+    let mut best = vec![0u8; n];
+    let mut val = planes[..n].to_vec();
+    for k in 1..classes {
+        let p = &planes[k * n..(k + 1) * n];
+        for i in 0..n {
+            if p[i] > val[i] {
+                val[i] = p[i];
+                best[i] = k as u8;
+            }
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn channel_argmax_takes_the_first_maximum() {
+        // 3 planes of 3 cells: cell 0 -> 1, cell 1 ties 0 and 2 -> 0, cell 2 -> 2.
+        let p = [0.2, 0.5, 0.1, 0.7, 0.0, 0.2, 0.1, 0.5, 0.7];
+        assert_eq!(channel_argmax(&p, 3), vec![1, 0, 2]);
+        assert!(channel_argmax(&p, 2).is_empty());
+        assert!(channel_argmax(&p, 0).is_empty());
+    }
+}

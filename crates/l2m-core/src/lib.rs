@@ -5,7 +5,8 @@
 //! coordinate convention ([`geometry`], [`grid`]), the camera model
 //! ([`camera`]), images, observations and actions ([`obs`]), a seeded
 //! deterministic random generator ([`rng`]), and the narrow traits
-//! ([`traits`]) that join the other crates.
+//! ([`traits`]) that join the other crates, with the per-step frame that
+//! observers consume ([`frame`]).
 //!
 //! Dependency rule: this crate depends only on `glam`, `serde` and
 //! `thiserror`. Every other l2m crate may depend on it; it depends on none.
@@ -32,6 +33,7 @@
 
 pub mod camera;
 pub mod classes;
+pub mod frame;
 pub mod geometry;
 pub mod grid;
 pub mod image;
@@ -41,9 +43,13 @@ pub mod traits;
 
 pub use camera::CameraIntrinsics;
 pub use classes::{GoalCategory, OccupancyClass, SemanticClass};
+pub use frame::{EgoLayers, FrameSource, MapLayers, StepFrame};
 pub use geometry::{Pose2, wrap_angle};
 pub use grid::{EgoGrid, Grid, GridSpec};
 pub use image::Image;
 pub use obs::{Action, Observation, StepOutcome};
 pub use rng::Rng;
-pub use traits::{EnvError, Environment, Oracle};
+pub use traits::{
+    Agent, ArcOracle, BoxError, EnvError, Environment, MapPredictor, MemberProbs, ModelError,
+    Oracle, Segmenter, SemanticFrame, SemanticInput, SemanticSource, SourceError,
+};

@@ -10,6 +10,9 @@ pub enum EnsembleError {
     /// An error of the network library (shapes, checkpoint tensors, devices).
     #[error(transparent)]
     Nn(#[from] l2m_nn::NnError),
+    /// A model behind a core trait failed with an error that is not ours.
+    #[error(transparent)]
+    Model(l2m_core::BoxError),
     /// An error reading or writing a dataset file.
     #[error(transparent)]
     Record(#[from] l2m_record::Error),
@@ -76,3 +79,13 @@ impl EnsembleError {
 
 /// Result alias.
 pub type Result<T> = std::result::Result<T, EnsembleError>;
+
+impl From<l2m_core::ModelError> for EnsembleError {
+    /// Our own errors come back unwrapped; others are kept as the source.
+    fn from(e: l2m_core::ModelError) -> Self {
+        match e.downcast::<EnsembleError>() {
+            Ok(ours) => ours,
+            Err(other) => EnsembleError::Model(other.0),
+        }
+    }
+}

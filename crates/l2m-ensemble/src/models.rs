@@ -233,21 +233,15 @@ pub fn rgb_tensor(rgb: &RgbImage) -> Result<Tensor> {
     Ok(Tensor::new(&[1, 3, h, w], data)?)
 }
 
-/// Per-pixel argmax of channel-major probabilities `[C * H * W]`.
+/// Per-pixel argmax labels of channel-major class scores `[C * H * W]`
+/// (first maximum on ties).
 pub fn argmax_labels(probs: &[f32], classes: usize, width: usize, height: usize) -> LabelImage {
-    let n = width * height;
-    let data = (0..n)
-        .map(|i| {
-            let mut best = 0;
-            for c in 1..classes {
-                if probs[c * n + i] > probs[best * n + i] {
-                    best = c;
-                }
-            }
-            best as u8
-        })
-        .collect();
-    LabelImage::from_vec(width, height, 1, data)
+    LabelImage::from_vec(
+        width,
+        height,
+        1,
+        l2m_core::image::channel_argmax(probs, classes),
+    )
 }
 
 /// Softmax over the classes of one channel-major `classes x cells` logit
@@ -284,38 +278,11 @@ pub fn softmax_planes(logits: &[f32], classes: usize, cells: usize) -> Vec<f32> 
 
 pub use l2m_nn::math::exp_nonpositive;
 
-/// RGB -> per-pixel class probabilities.
-pub trait Segmenter {
-    /// Number of classes (27).
-    fn classes(&self) -> usize;
-    /// Class probabilities of every pixel, channel-major `[C * H * W]`.
-    fn segment(&mut self, rgb: &RgbImage) -> Result<Vec<f32>>;
-    /// The argmax labels of [`Segmenter::segment`].
-    fn segment_labels(&mut self, rgb: &RgbImage) -> Result<LabelImage> {
-        let p = self.segment(rgb)?;
-        Ok(argmax_labels(&p, self.classes(), rgb.width, rgb.height))
-    }
-}
+pub use l2m_core::{MapPredictor, MemberProbs, ModelError, Segmenter};
 
-/// Per-member class probabilities of one crop.
-#[derive(Clone, Debug, PartialEq)]
-pub struct MemberProbs {
-    /// Crop side G.
-    pub size: usize,
-    /// Occupancy probabilities per member, `[N][3 * G * G]`.
-    pub occ: Vec<Vec<f32>>,
-    /// Semantic probabilities per member, `[N][27 * G * G]`.
-    pub sem: Vec<Vec<f32>>,
-}
-
-/// A map predictor: per-member class probabilities for an egocentric crop.
-pub trait MapPredictor {
-    /// Number of members N.
-    fn n_members(&self) -> usize;
-    /// Runs every member on one crop: `occ` is the accumulated occupancy
-    /// `3 * G * G`, `segm` the projected segmentation `27 * G * G`, both
-    /// channel-major.
-    fn predict_members(&mut self, occ: &[f32], segm: &[f32], size: usize) -> Result<MemberProbs>;
+/// The ensemble statistics of any [`MapPredictor`]'s members (provided for
+/// every predictor).
+pub trait PredictStats: MapPredictor {
     /// Member probabilities plus the ensemble statistics of both heads
     /// (all of them: mean, variance, entropy, BALD, variance objective).
     fn predict(&mut self, occ: &[f32], segm: &[f32], size: usize) -> Result<EnsemblePrediction> {
@@ -344,6 +311,8 @@ pub trait MapPredictor {
         })
     }
 }
+
+impl<T: MapPredictor + ?Sized> PredictStats for T {}
 
 /// The ensemble's output for one crop.
 #[derive(Clone, Debug, PartialEq)]
@@ -397,18 +366,14 @@ impl ImageSegmenter {
     }
 }
 
-impl Segmenter for ImageSegmenter {
-    fn classes(&self) -> usize {
-        SEM_CLASSES
-    }
-    fn segment(&mut self, rgb: &RgbImage) -> Result<Vec<f32>> {
+impl ImageSegmenter {
+    fn probs(&mut self, rgb: &RgbImage) -> Result<Vec<f32>> {
         let x = rgb_tensor(rgb)?;
         let out = self.model.predict_probs(&[x])?;
         Ok(out[0].data().to_vec())
     }
-    /// The argmax of the logits (the same labels as the argmax of the
-    /// softmax, without computing it).
-    fn segment_labels(&mut self, rgb: &RgbImage) -> Result<LabelImage> {
+
+    fn labels(&mut self, rgb: &RgbImage) -> Result<LabelImage> {
         let x = rgb_tensor(rgb)?;
         let out = self.model.predict(&[x])?;
         Ok(argmax_labels(
@@ -417,6 +382,20 @@ impl Segmenter for ImageSegmenter {
             rgb.width,
             rgb.height,
         ))
+    }
+}
+
+impl Segmenter for ImageSegmenter {
+    fn classes(&self) -> usize {
+        SEM_CLASSES
+    }
+    fn segment(&mut self, rgb: &RgbImage) -> std::result::Result<Vec<f32>, ModelError> {
+        self.probs(rgb).map_err(ModelError::new)
+    }
+    /// The argmax of the logits (the same labels as the argmax of the
+    /// softmax, without computing it).
+    fn segment_labels(&mut self, rgb: &RgbImage) -> std::result::Result<LabelImage, ModelError> {
+        self.labels(rgb).map_err(ModelError::new)
     }
 }
 
@@ -492,7 +471,18 @@ impl MapPredictor for Ensemble {
     fn n_members(&self) -> usize {
         self.members.len()
     }
-    fn predict_members(&mut self, occ: &[f32], segm: &[f32], size: usize) -> Result<MemberProbs> {
+    fn predict_members(
+        &mut self,
+        occ: &[f32],
+        segm: &[f32],
+        size: usize,
+    ) -> std::result::Result<MemberProbs, ModelError> {
+        self.run_members(occ, segm, size).map_err(ModelError::new)
+    }
+}
+
+impl Ensemble {
+    fn run_members(&mut self, occ: &[f32], segm: &[f32], size: usize) -> Result<MemberProbs> {
         let cells = size * size;
         if occ.len() != OCC_CLASSES * cells {
             return Err(EnsembleError::Shape {

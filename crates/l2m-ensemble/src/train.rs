@@ -30,6 +30,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
+use crate::source::{SegmProjection, projected_segmentation};
 use l2m_core::Rng;
 use l2m_core::camera::CameraIntrinsics;
 use l2m_core::grid::EgoGrid;
@@ -39,7 +40,6 @@ use l2m_nn::model::{Model, ModelConfig};
 use l2m_nn::optim::AdamConfig;
 use l2m_nn::params::{ParamKind, write_safetensors};
 use l2m_nn::{Backend, Labels, Tensor};
-use l2m_projection::{ProjectionParams, semantic_histogram};
 use l2m_record::{DatasetReader, DatasetWriter, FrameSample};
 use serde::{Deserialize, Serialize};
 
@@ -1329,11 +1329,11 @@ pub fn write_ensemble_manifest(
 }
 
 /// Copies the first `max_sequences` sequences of `input` to `output`, adding
-/// the projected segmentation of every frame: the segmenter's argmax labels
-/// and the frame's depth through `l2m_projection::semantic_histogram`
-/// (default camera of §3.1 at the image size, default projection
-/// parameters, a G × G grid of 0.1 m cells with G the crop size). Frames
-/// that already carry `segm_proj` are replaced. Returns the frames written.
+/// the projected segmentation `s_t` of every frame by
+/// [`crate::projected_segmentation`] (the agent's recipe; the default camera
+/// of §3.1 at the frame's size, default projection parameters, a G × G grid
+/// of 0.1 m cells with G the crop size). Frames that already carry
+/// `segm_proj` are replaced. Returns the frames written.
 pub fn project_dataset(
     input: &Path,
     output: &Path,
@@ -1343,7 +1343,6 @@ pub fn project_dataset(
     let mut reader = DatasetReader::open(input)?;
     let n = max_sequences.map_or(reader.len(), |m| m.min(reader.len()));
     let mut writer = DatasetWriter::create(output, reader.info().meta.clone())?;
-    let params = ProjectionParams::default();
     let mut frames_written = 0u64;
     for (i, seq) in reader.sequences()?.enumerate() {
         if i >= n {
@@ -1352,18 +1351,25 @@ pub fn project_dataset(
         let mut seq = seq?;
         for f in &mut seq {
             let g = f.occ_accum.shape().get(1).copied().unwrap_or(0);
-            let grid = EgoGrid::new(g, l2m_core::grid::CELL_SIZE);
+            let how = SegmProjection {
+                image_size: f.rgb.width,
+                grid: EgoGrid::new(g, l2m_core::grid::CELL_SIZE),
+                ..SegmProjection::default()
+            };
             let camera = CameraIntrinsics::default().with_size(f.depth.width, f.depth.height);
-            let labels = segmenter.segment_labels(&f.rgb)?;
-            let crop = semantic_histogram(&labels, &f.depth, &camera, &params, &grid, SEM_CLASSES)
-                .map_err(|e| EnsembleError::Projection {
-                    what: format!("{}/{} of {}", f.sequence_id, f.step, input.display()),
-                    message: e.to_string(),
-                })?;
+            let crop = projected_segmentation(segmenter, &f.rgb, &f.depth, &camera, &how)
+                .map_err(|e| match e {
+                    EnsembleError::Projection { message, .. } => EnsembleError::Projection {
+                        what: format!("{}/{} of {}", f.sequence_id, f.step, input.display()),
+                        message,
+                    },
+                    e => e,
+                })?
+                .crop;
             f.segm_proj = Some(
-                l2m_record::tensor::Array::new(vec![SEM_CLASSES, g, g], crop.data).ok_or_else(
-                    || EnsembleError::Invalid("projected crop has the wrong size".into()),
-                )?,
+                l2m_record::tensor::Array::new(vec![SEM_CLASSES, g, g], crop).ok_or_else(|| {
+                    EnsembleError::Invalid("projected crop has the wrong size".into())
+                })?,
             );
             frames_written += 1;
         }

@@ -11,7 +11,7 @@ use l2m_core::image::Image;
 use l2m_ensemble::models::{member_file, predictor_config, predictor_config_with};
 use l2m_ensemble::train::{checkpoint_path, load_checkpoint};
 use l2m_ensemble::{
-    Ensemble, EnsembleStats, ImageSegmenter, LrSchedule, MapPredictor, ModelKind, Preset,
+    Ensemble, EnsembleStats, ImageSegmenter, LrSchedule, ModelKind, PredictStats, Preset,
     Segmenter, TrainOptions, project_dataset, train_model, write_ensemble_manifest,
 };
 use l2m_nn::model::Model;

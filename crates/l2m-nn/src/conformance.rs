@@ -1,4 +1,4 @@
-//! Conformance against the PyTorch fixtures of `shared/fixtures/` (format in
+//! Conformance against the PyTorch fixtures of `datasets/fixtures/` (format in
 //! its README): [`run_fixture`] reads a fixture, recomputes every expected
 //! key with our code, writes them to a safetensors file and compares them
 //! with the fixture using the README's tolerance rule ([`compare`]).

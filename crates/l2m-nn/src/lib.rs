@@ -17,7 +17,7 @@
 //! - [`model::Model`]: build from a [`model::ModelConfig`], forward in train
 //!   or eval mode, loss, backward, [`optim::Adam`] step, save/load
 //!   ([`params::ParamStore`], safetensors).
-//! - [`conformance`]: runs and checks the PyTorch fixtures of `shared/fixtures/`.
+//! - [`conformance`]: runs and checks the PyTorch fixtures of `datasets/fixtures/`.
 //!
 //! ```
 //! use l2m_nn::model::{Architecture, Model, ModelConfig};

@@ -2,7 +2,7 @@
 //! BasicBlock, the ResNet18 encoder, the ResNet-UNet (image segmenter, with
 //! layer4) and its map-predictor variant that stops at layer3, and the
 //! two-stage hierarchical map predictor. Parameter names are PyTorch's
-//! state-dict keys (see `shared/fixtures/README.md` §5).
+//! state-dict keys (see `datasets/fixtures/README.md` §5).
 
 use crate::autograd::{Graph, Var};
 use crate::backend::{ConvParams, PoolParams};

@@ -1,27 +1,12 @@
 //! Runs `conformance::run_fixture` on every shared PyTorch fixture and
 //! checks every expected key against the README's tolerances.
 
+mod common;
+use common::fixtures_dir;
 use std::path::PathBuf;
 
 use l2m_nn::Device;
 use l2m_nn::conformance::{Fixture, run_fixture};
-
-fn fixtures_dir() -> PathBuf {
-    let dir = std::env::var_os("L2M_FIXTURES_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/../../../shared/fixtures"
-            ))
-        });
-    assert!(
-        dir.is_dir(),
-        "fixture folder {} not found: put the shared fixtures beside the repository (shared/fixtures) or set L2M_FIXTURES_DIR",
-        dir.display()
-    );
-    dir
-}
 
 fn fixtures(prefix: &str) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(fixtures_dir())

@@ -1,4 +1,4 @@
-//! The wgpu kernels against the PyTorch fixtures `../shared/fixtures/op_*.safetensors`
+//! The wgpu kernels against the PyTorch fixtures `datasets/fixtures/op_*.safetensors`
 //! (float64 references stored as float32), with the tolerance rule of the fixture
 //! README §6: per element `|cand − ref| ≤ atol + rtol·|ref|`,
 //! `atol = max(abs_floor, scale_rel·S, global_rel·G)`. Every expected key of each
@@ -10,23 +10,14 @@
 //! when `L2M_REQUIRE_GPU_ADAPTER=1`. A missing fixture folder fails the test.
 
 mod common;
-use common::ctx;
+use common::{ctx, fixtures_dir};
 use std::collections::{BTreeMap, BTreeSet, HashMap};
-use std::path::PathBuf;
 
 use l2m_nn::gpu::ops::{
     self, AdamConfig, Conv2dOpts, CrossEntropyOpts, MaxPool2dOpts, RunningStats,
 };
 use l2m_nn::gpu::{DType, GpuContext, GpuTensor};
 use safetensors::SafeTensors;
-
-fn fixture_dir() -> PathBuf {
-    // crates/l2m-nn -> workspace root -> ../shared/fixtures
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let dir = root.join("../shared/fixtures");
-    assert!(dir.is_dir(), "fixture folder {} is missing", dir.display());
-    dir
-}
 
 struct Fixture {
     name: String,
@@ -38,7 +29,7 @@ struct Fixture {
 
 impl Fixture {
     fn load(name: &str) -> Fixture {
-        let path = fixture_dir().join(format!("{name}.safetensors"));
+        let path = fixtures_dir().join(format!("{name}.safetensors"));
         let bytes =
             std::fs::read(&path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
         let (_, md) = SafeTensors::read_metadata(&bytes)
@@ -258,7 +249,7 @@ fn conv_opts(fx: &Fixture) -> Conv2dOpts {
 #[test]
 fn fixture_conv2d() {
     let Some(c) = ctx() else { return };
-    let mut names: Vec<String> = std::fs::read_dir(fixture_dir())
+    let mut names: Vec<String> = std::fs::read_dir(fixtures_dir())
         .unwrap()
         .filter_map(|e| e.ok())
         .map(|e| e.file_name().to_string_lossy().into_owned())

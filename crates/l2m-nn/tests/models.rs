@@ -1,6 +1,7 @@
 //! Model construction (parameter counts against the fixtures README §5.7),
 //! checkpoints (round trip and typed errors), and hand-computed op values.
 
+mod common;
 use std::sync::Arc;
 
 use l2m_nn::backend::{Backend, CeOptions, PoolParams};
@@ -295,10 +296,7 @@ fn adam_first_step_is_lr_sign_and_decay_scales_lr() {
 
 #[test]
 fn comparison_flags_a_perturbed_key() {
-    let path = std::env::var_os("L2M_FIXTURES_DIR")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/fixtures").into())
-        .join("op_conv2d_k3_s1_p1_bias.safetensors");
+    let path = common::fixtures_dir().join("op_conv2d_k3_s1_p1_bias.safetensors");
     assert!(
         path.is_file(),
         "fixture {} not found (set L2M_FIXTURES_DIR)",

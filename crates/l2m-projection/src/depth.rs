@@ -315,19 +315,3 @@ pub fn occupancy_crop(
 ) -> Result<EgoCrop, ProjectionError> {
     Ok(occupancy_counts(depth, camera, params, grid)?.probabilities())
 }
-
-/// Resizes a one-channel image by nearest neighbour with PyTorch's
-/// `nearest` rule: output pixel `(u, v)` takes input pixel
-/// `(floor(u * W_in / W_out), floor(v * H_in / H_out))`. For 256 to 128 that
-/// is every second pixel starting at 0.
-pub fn resize_nearest(image: &DepthImage, width: usize, height: usize) -> DepthImage {
-    let mut out = DepthImage::new(width, height, 1, 0.0);
-    for v in 0..height {
-        let sv = (v * image.height / height.max(1)).min(image.height.saturating_sub(1));
-        for u in 0..width {
-            let su = (u * image.width / width.max(1)).min(image.width.saturating_sub(1));
-            out.data[v * width + u] = image.data[(sv * image.width + su) * image.channels];
-        }
-    }
-    out
-}

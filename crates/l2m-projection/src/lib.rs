@@ -37,9 +37,9 @@ pub mod semantic;
 pub use crop::EgoCrop;
 pub use depth::{
     CameraPoint, OccupancyCounts, OutOfGrid, ProjectionParams, camera_points, ego_offsets,
-    filtered_points, is_return, occupancy_counts, occupancy_crop, resize_nearest,
+    filtered_points, is_return, occupancy_counts, occupancy_crop,
 };
 pub use error::ProjectionError;
 pub use gt::{GtCropOptions, gt_crop, gt_crop_i64};
-pub use resize::downsample_area;
+pub use resize::{downsample_area, resize_nearest};
 pub use semantic::{ClassProbabilities, semantic_histogram, semantic_probabilities};

@@ -6,8 +6,9 @@ use l2m_core::image::{DepthImage, LabelImage};
 use l2m_core::{CameraIntrinsics, EgoGrid};
 
 use crate::crop::EgoCrop;
-use crate::depth::{COUNT_EPS, ProjectionParams, check_depth, filtered_points, resize_nearest};
+use crate::depth::{COUNT_EPS, ProjectionParams, check_depth, filtered_points};
 use crate::error::ProjectionError;
+use crate::resize::resize_nearest;
 
 /// A borrowed `classes x height x width` image of per-pixel class
 /// probabilities, channel-major: the value of class `k` at pixel `(u, v)` is

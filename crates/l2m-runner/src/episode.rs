@@ -21,9 +21,7 @@
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use l2m_core::{
-    Action, EnvError, Environment, GoalCategory, Observation, Oracle, Pose2, Rng, StepOutcome,
-};
+use l2m_core::{Action, EnvError, Environment, GoalCategory, Oracle, Pose2, Rng};
 use serde::{Deserialize, Serialize};
 
 use crate::metrics::{EpisodeRecord, SuccessRule};
@@ -174,20 +172,7 @@ impl RunConfig {
     }
 }
 
-/// An ObjectNav agent: everything between observations and actions.
-pub trait Agent {
-    /// Starts an episode from the first observation, for `target`; `seed`
-    /// is the episode's seed (derive all randomness from it).
-    fn reset(&mut self, obs: &Observation, target: GoalCategory, seed: u64);
-
-    /// The next action for the latest observation.
-    fn act(&mut self, obs: &Observation) -> Action;
-
-    /// What the last action did.
-    fn notify(&mut self, outcome: &StepOutcome) {
-        let _ = outcome;
-    }
-}
+pub use l2m_core::Agent;
 
 /// The seed of episode `id` under base seed `seed`: a stream of
 /// [`Rng::derive`] keyed by the FNV-1a hash of the id, so it depends only

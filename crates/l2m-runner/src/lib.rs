@@ -2,8 +2,8 @@
 //! metrics, episode records and summary tables.
 //!
 //! It joins the pieces only through the traits of `l2m-core`
-//! ([`l2m_core::Environment`], [`l2m_core::Oracle`]) and its own [`Agent`]
-//! trait, so it depends on `l2m-core` (plus `serde`, `serde_json` and
+//! ([`l2m_core::Environment`], [`l2m_core::Oracle`], [`l2m_core::Agent`],
+//! re-exported here as [`Agent`]), so it depends on `l2m-core` (plus `serde`, `serde_json` and
 //! `thiserror`) and on no other l2m crate. The oracle is used for metrics
 //! and for the OracleStop option only.
 //!

@@ -1,8 +1,8 @@
-//! From the live agent ([`l2m_agent::StepSnapshot`]) to the named map
+//! From a live agent's [`StepFrame`] to the named map
 //! arrays and step extras of [`crate::frame`]. Called only when something
 //! listens (a rerun recording or an episode recording's snapshot).
 
-use l2m_agent::StepSnapshot;
+use l2m_core::StepFrame;
 use l2m_core::classes::NUM_SEMANTIC;
 use l2m_record::Array;
 
@@ -14,26 +14,17 @@ fn put(out: &mut MapSet, name: &str, shape: Vec<usize>, data: Vec<f32>) {
 }
 
 /// Per-cell argmax over the `c` planes of `layer` (channel-major), as f32
-/// class indices.
+/// class indices (first maximum on ties).
 pub fn argmax_planes(layer: &[f32], c: usize) -> Vec<f32> {
     assert!(
         c > 0 && layer.len().is_multiple_of(c),
         "a layer of {} values has no {c} planes",
         layer.len()
     );
-    let plane = layer.len() / c;
-    let mut best = vec![0.0f32; plane];
-    let mut val = layer[..plane].to_vec();
-    for k in 1..c {
-        let p = &layer[k * plane..(k + 1) * plane];
-        for i in 0..plane {
-            if p[i] > val[i] {
-                val[i] = p[i];
-                best[i] = k as f32;
-            }
-        }
-    }
-    best
+    l2m_core::image::channel_argmax(layer, c)
+        .into_iter()
+        .map(f32::from)
+        .collect()
 }
 
 /// Mean entropy (nats) of the `c`-class distribution over the cells where
@@ -57,65 +48,62 @@ pub fn mean_entropy(layer: &[f32], c: usize, mask: &[bool]) -> Option<f32> {
     (n > 0).then(|| (sum / n as f64) as f32)
 }
 
-/// Fills `out` with the maps of the snapshot (see [`maps`]); the ego crops
+/// Fills `out` with the maps of the frame (see [`maps`]); the ego crops
 /// and the segmentation only where the semantic source produced them, the
 /// target uncertainty only when the map has variance.
-pub fn capture_maps(snap: &StepSnapshot<'_>, out: &mut MapSet) {
+pub fn capture_maps(frame: &StepFrame<'_>, out: &mut MapSet) {
     out.clear();
-    let map = snap.map;
-    let n = map.size();
+    let map = &frame.map;
+    let n = map.size;
     let plane = n * n;
-    let t = snap.target.index();
     put(
         out,
         maps::GLOBAL_SEMANTIC,
         vec![1, n, n],
-        argmax_planes(snap.semantic_layer, NUM_SEMANTIC),
+        argmax_planes(map.semantic, NUM_SEMANTIC),
     );
     put(
         out,
         maps::GLOBAL_OCCUPANCY,
         vec![1, n, n],
-        argmax_planes(map.occupancy(), map.occupancy().len() / plane),
+        argmax_planes(map.occupancy, map.occupancy.len() / plane),
     );
     put(
         out,
         maps::TARGET_PROBABILITY,
         vec![1, n, n],
-        snap.semantic_layer[t * plane..(t + 1) * plane].to_vec(),
+        frame.target_probability().to_vec(),
     );
     put(
         out,
         maps::EXPLORED,
         vec![1, n, n],
-        snap.explored
+        map.explored
             .iter()
             .map(|&e| if e { 1.0 } else { 0.0 })
             .collect(),
     );
-    if let Some(o) = snap.outputs {
+    if let Some(o) = &frame.ego {
         let g = o.grid.size;
-        if o.semantic_variance.is_some() {
-            put(
-                out,
-                maps::TARGET_UNCERTAINTY,
-                vec![1, n, n],
-                map.uncertainty_channel(t).to_vec(),
-            );
+        if let Some(u) = frame
+            .target_uncertainty()
+            .filter(|_| o.semantic_variance.is_some())
+        {
+            put(out, maps::TARGET_UNCERTAINTY, vec![1, n, n], u.to_vec());
         }
-        if let Some(p) = &o.occupancy_input {
-            put(out, maps::EGO_OCCUPANCY_INPUT, vec![3, g, g], p.clone());
+        if let Some(p) = o.occupancy_input {
+            put(out, maps::EGO_OCCUPANCY_INPUT, vec![3, g, g], p.to_vec());
         }
-        if let Some(p) = &o.predicted_occupancy {
-            put(out, maps::EGO_OCCUPANCY, vec![3, g, g], p.clone());
+        if let Some(p) = o.predicted_occupancy {
+            put(out, maps::EGO_OCCUPANCY, vec![3, g, g], p.to_vec());
         }
         put(
             out,
             maps::EGO_SEMANTIC,
             vec![NUM_SEMANTIC, g, g],
-            o.semantic_mean.clone(),
+            o.semantic_mean.to_vec(),
         );
-        if let Some(l) = &o.segmentation {
+        if let Some(l) = o.segmentation {
             put(
                 out,
                 maps::SEGMENTATION,
@@ -126,14 +114,14 @@ pub fn capture_maps(snap: &StepSnapshot<'_>, out: &mut MapSet) {
     }
 }
 
-/// The step extras of the snapshot; `distance_to_goal` comes from the
+/// The step extras of the frame; `distance_to_goal` comes from the
 /// episode's oracle, if the caller has one.
-pub fn step_extra(snap: &StepSnapshot<'_>, distance_to_goal: Option<f32>) -> StepExtra {
+pub fn step_extra(frame: &StepFrame<'_>, distance_to_goal: Option<f32>) -> StepExtra {
     StepExtra {
-        agent_cell: snap.agent_cell.map(|(r, c)| [r, c]),
-        path: snap.path.iter().map(|&(r, c)| [r, c]).collect(),
+        agent_cell: frame.agent_cell.map(|(r, c)| [r, c]),
+        path: frame.path.iter().map(|&(r, c)| [r, c]).collect(),
         distance_to_goal,
-        map_entropy: mean_entropy(snap.semantic_layer, NUM_SEMANTIC, snap.explored),
+        map_entropy: mean_entropy(frame.map.semantic, NUM_SEMANTIC, frame.map.explored),
     }
 }
 

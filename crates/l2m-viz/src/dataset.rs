@@ -10,12 +10,13 @@ use std::path::Path;
 use l2m_core::CameraIntrinsics;
 use l2m_record::{Array, DatasetReader};
 use re_sdk_types::archetypes::{
-    AnnotationContext, DepthImage, Image, Pinhole, SegmentationImage, Transform3D, ViewCoordinates,
+    DepthImage, Image, Pinhole, SegmentationImage, Transform3D, ViewCoordinates,
 };
 use re_sdk_types::components::ImageFormat;
-use re_sdk_types::datatypes::{ChannelDatatype, ClassDescriptionMapElem, Rgba32};
+use re_sdk_types::datatypes::ChannelDatatype;
 
 use crate::error::Result;
+use crate::recorder::live::occupancy_context;
 use crate::recorder::{Recorder, STEP_TIMELINE, labels_of};
 
 fn seg(labels: Vec<u8>, w: usize, h: usize) -> SegmentationImage {
@@ -29,17 +30,6 @@ fn u8_plane(a: &Array<u8>) -> (Vec<u8>, usize, usize) {
     let s = a.shape();
     let (h, w) = (s[s.len() - 2], s[s.len() - 1]);
     (a.data()[..h * w].to_vec(), w, h)
-}
-
-fn occupancy_context() -> AnnotationContext {
-    let classes: Vec<ClassDescriptionMapElem> = l2m_core::OccupancyClass::ALL
-        .iter()
-        .map(|c| {
-            let [r, g, b] = l2m_core::classes::OCCUPANCY_PALETTE[c.index()];
-            (c.index() as u16, c.name(), Rgba32::from_rgb(r, g, b)).into()
-        })
-        .collect();
-    AnnotationContext::new(classes)
 }
 
 /// Logs every sequence of the dataset at `path`; `camera` gives the

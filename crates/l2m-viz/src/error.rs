@@ -5,7 +5,16 @@ use std::path::PathBuf;
 /// What can go wrong while logging, recording or replaying.
 #[derive(Debug, thiserror::Error)]
 pub enum VizError {
+    /// A rerun recording was asked for from a build without the rerun SDK.
+    #[error(
+        "{target}: this l2m was built without rerun; `cargo xtask` builds it with rerun when the command asks for a recording (--rrd, --connect, replay --rrd), or build it with `--features rerun`"
+    )]
+    NoRerun {
+        /// The file or address asked for.
+        target: String,
+    },
     /// The rerun sink (file, gRPC connection, memory) could not be set up.
+    #[cfg(feature = "rerun")]
     #[error("{target}: cannot open the rerun sink: {source}")]
     Sink {
         /// The file or address.

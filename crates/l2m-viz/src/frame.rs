@@ -1,7 +1,7 @@
 //! What one step shows, in the form both the live agent and an episode
 //! recording (`l2m-record`'s `l2m.episode` MCAP) can supply: the step record,
 //! the observation, named map arrays and a few extras. Live runs build it
-//! from [`l2m_agent::StepSnapshot`] ([`crate::capture`]); replay reads it
+//! from the agent's [`l2m_core::StepFrame`] ([`crate::capture`]); replay reads it
 //! back from the file, so both log the same entities.
 
 use std::collections::BTreeMap;

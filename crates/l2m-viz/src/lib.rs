@@ -12,7 +12,7 @@
 //! names, our palette) logged once, statically, at the root; the tree is
 //! in [`recorder::paths`] and `docs/formats.md`. [`StepObserver`] is what
 //! an agent loop calls after each step: it captures the agent's
-//! [`l2m_agent::StepSnapshot`] into the maps of [`frame::maps`] and feeds
+//! [`l2m_core::StepFrame`] (through [`l2m_core::FrameSource`]) into the maps of [`frame::maps`] and feeds
 //! the visualiser and an [`l2m_record::EpisodeRecorder`] (the MCAP of
 //! `eval --record`). [`replay::replay_to_rerun`] turns such a recording
 //! into a rerun recording through the same calls, without any model, and
@@ -20,14 +20,35 @@
 //! prediction, global prediction, uncertainty).
 //!
 //! Dependency rule: this is the only crate that depends on rerun
-//! (`re_sdk`, `re_sdk_types`, no optional features: the file sink, the
-//! gRPC client and the memory sink are in the base crate). Besides rerun it
-//! depends on `l2m-core`, `l2m-record`, `l2m-agent` (the step snapshot),
-//! `png`, `serde`, `serde_json` and `thiserror`; never on the simulator
+//! (`re_sdk`, `re_sdk_types`, no optional features of theirs: the file
+//! sink, the gRPC client and the memory sink are in the base crate), and
+//! only with its own `rerun` feature; without it the recorders are always
+//! disabled and asking for one is an error that says how to get rerun
+//! ([`recorder`]), while the observer, the episode recordings and the
+//! figure strips work unchanged. Besides rerun it
+//! depends on `l2m-core` (the step frame), `l2m-record`, `png`, `serde`, `serde_json` and `thiserror`; never on the simulator
 //! (`l2m-world` is a dev-dependency for the tests and the benchmark).
 
 pub mod capture;
+#[cfg(feature = "rerun")]
 pub mod dataset;
+/// Logging a collected dataset into a rerun recording: in a build without
+/// the rerun SDK every recorder is disabled, so there is nothing to log.
+#[cfg(not(feature = "rerun"))]
+pub mod dataset {
+    use std::path::Path;
+
+    use l2m_core::CameraIntrinsics;
+
+    use crate::error::Result;
+    use crate::recorder::Recorder;
+
+    /// Logs nothing (returns 0 frames): `rec` is always disabled here.
+    pub fn log_dataset(_path: &Path, rec: &Recorder, _camera: &CameraIntrinsics) -> Result<u64> {
+        debug_assert!(!rec.is_enabled());
+        Ok(0)
+    }
+}
 pub mod error;
 pub mod frame;
 pub mod observer;
@@ -39,8 +60,8 @@ pub use error::{Result, VizError};
 pub use frame::{EpisodeHeader, GroundTruth, MapSet, StepExtra, VizStep, maps};
 pub use observer::StepObserver;
 pub use recorder::{
-    APPLICATION_ID, EntityInfo, EpisodeViz, MemoryLog, Recorder, STEP_TIMELINE, Sink, VizOptions,
-    episode_prefix, paths, safe_id,
+    APPLICATION_ID, DEFAULT_CONNECT_URL, EntityInfo, EpisodeViz, HAS_RERUN, MemoryLog, Recorder,
+    STEP_TIMELINE, Sink, VizOptions, episode_prefix, paths, safe_id,
 };
 pub use replay::{Replayed, replay_to_rerun};
 pub use strip::{StripOptions, write_strip};

@@ -5,8 +5,7 @@
 //! always calls it pays nothing when nothing listens (measured by
 //! `cargo bench -p l2m-viz --bench observer`).
 
-use l2m_agent::{ArcOracle, SensorMapAgent};
-use l2m_core::{Action, Observation};
+use l2m_core::{Action, ArcOracle, FrameSource, Observation};
 use l2m_record::{Array, EpisodeRecorder, StepRecord};
 
 use crate::capture::{capture_maps, step_extra};
@@ -64,7 +63,7 @@ impl StepObserver {
     /// After `agent` chose `action` for `obs`. Errors are kept (the first
     /// one, see [`take_error`](Self::take_error)) so the agent loop goes on.
     #[inline]
-    pub fn after_act(&mut self, obs: &Observation, action: Action, agent: &SensorMapAgent<'_>) {
+    pub fn after_act(&mut self, obs: &Observation, action: Action, agent: &dyn FrameSource) {
         if !self.is_active() {
             return;
         }
@@ -77,11 +76,12 @@ impl StepObserver {
         &mut self,
         obs: &Observation,
         action: Action,
-        agent: &SensorMapAgent<'_>,
+        agent: &dyn FrameSource,
     ) -> Result<()> {
-        let Some(snap) = agent.snapshot() else {
+        let Some(snap) = agent.step_frame() else {
             return Ok(());
         };
+        let snap = snap.with_step(obs, action);
         let step = snap.step as u32;
         let distance = self
             .oracle
@@ -137,12 +137,14 @@ impl StepObserver {
     /// Adds a map snapshot at the last recorded step if it has none (the
     /// final state of the maps); call it once the episode is over, before
     /// [`take_recording`](Self::take_recording).
-    pub fn finish_maps(&mut self, agent: &SensorMapAgent<'_>) {
+    pub fn finish_maps(&mut self, agent: &dyn FrameSource) {
         let Some(step) = self.last_step else { return };
         if self.last_snapshot == Some(step) || self.mcap.is_none() {
             return;
         }
-        let Some(snap) = agent.snapshot() else { return };
+        let Some(snap) = agent.step_frame() else {
+            return;
+        };
         capture_maps(&snap, &mut self.maps);
         if let Err(e) = self.record_maps(step) {
             self.error.get_or_insert_with(|| e.to_string());

@@ -18,7 +18,7 @@ use l2m_active::Objective;
 use l2m_agent::{ActiveGoalConfig, GoalKind, MapAgentConfig, SensorMapAgent};
 use l2m_collect::CollectConfig;
 use l2m_collect::sequence::{SceneData, frame_sample};
-use l2m_core::{Environment, GoalCategory, Pose2, Rng, wrap_angle};
+use l2m_core::{Environment, FrameSource, GoalCategory, Pose2, Rng, wrap_angle};
 use l2m_projection::occupancy_crop;
 use l2m_record::{DatasetMeta, DatasetWriter, FrameSample, Shard};
 use l2m_runner::Agent;
@@ -318,11 +318,11 @@ fn active_sequence(
             bail!("agent step {step}: {e}");
         }
         let snap = agent
-            .snapshot()
-            .context("the agent produced no snapshot after a step")?;
+            .step_frame()
+            .context("the agent produced no step frame after a step")?;
         let accum = snap
-            .outputs
-            .and_then(|o| o.occupancy_input.clone())
+            .ego
+            .and_then(|o| o.occupancy_input.map(<[f32]>::to_vec))
             .context("the learned source got no occupancy input")?;
         let single = occupancy_crop(&obs.depth, &camera, &cfg.projection, grid)?;
         frames.push(frame_sample(

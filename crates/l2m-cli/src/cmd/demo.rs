@@ -13,6 +13,9 @@ use l2m_world::sets::Split;
 use crate::cmd::render::{write_observation, write_topdown};
 use crate::data;
 
+/// Map snapshots of the demo's episode recording, every this many steps.
+const DEMO_SNAPSHOT_INTERVAL: u32 = 10;
+
 /// The main job on the embedded defaults: load (or reproduce from their
 /// seeds) the default scene sets and validation episodes, summarise them,
 /// render the start view of one episode per goal category, then run L2M
@@ -32,14 +35,17 @@ pub struct Args {
     /// Worker threads of the L2M run (0: one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
-    /// Rerun recording of the L2M run's first episode (camera, segmentation,
-    /// egocentric and global maps, uncertainty, goal and path per step;
-    /// open it with `rerun FILE`). Default: `<out>/first_episode.rrd`.
+    /// Also write a rerun recording of the L2M run's first episode (camera,
+    /// segmentation, egocentric and global maps, uncertainty, goal and path
+    /// per step; open it with `rerun FILE`). Needs a build with rerun, which
+    /// `cargo xtask demo --rrd FILE` makes.
     #[arg(long, value_name = "FILE")]
     rrd: Option<PathBuf>,
-    /// Do not write the rerun recording.
-    #[arg(long, conflicts_with = "rrd")]
-    no_rrd: bool,
+    /// Do not write the episode recording of the first episode (by default
+    /// `<out>/recording/`, MCAP with map snapshots every 10 steps, which
+    /// `replay` turns into a rerun recording or a figure strip).
+    #[arg(long, alias = "no-rrd")]
+    no_record: bool,
 }
 
 impl Args {
@@ -195,21 +201,18 @@ impl Args {
             threads,
             models: Some(models),
         };
-        let rrd = (!self.no_rrd).then(|| {
-            self.rrd
-                .clone()
-                .unwrap_or_else(|| self.out.join("first_episode.rrd"))
-        });
+        let rrd = self.rrd.clone();
         let viz = crate::cmd::viz::VizArgs {
             rrd: rrd.clone(),
             connect: None,
             ground_truth: true,
         };
+        let record_dir = (!self.no_record).then(|| self.out.join("recording"));
         let hooks = crate::cmd::viz::EpisodeHooks::new(
             viz.recorder("l2m-demo")?,
             true,
-            None,
-            0,
+            record_dir,
+            DEMO_SNAPSHOT_INTERVAL,
             method.clone(),
         )?
         .first_episodes(1);
@@ -224,7 +227,7 @@ impl Args {
                 );
             }
         });
-        hooks.close()?;
+        let recorded = hooks.close()?;
         let records = results.into_iter().collect::<Result<Vec<_>, _>>()?;
         let jsonl = self.out.join("episodes.jsonl");
         l2m_runner::write_jsonl(&jsonl, &records)?;
@@ -235,6 +238,22 @@ impl Args {
             t0.elapsed().as_secs_f64(),
             jsonl.display()
         ));
+        if let (Some(mcap), Some(first)) = (recorded.first(), records.first()) {
+            let strip = self.out.join("strips");
+            let rrd = self.out.join("first_episode.rrd");
+            md.push_str(&format!(
+                "episode recording of {} (with ground truth): {}\n\
+                 figure strip: `cargo xtask replay {} --png {}`\n\
+                 rerun recording: `cargo xtask replay {} --rrd {}`, then `rerun {}`\n",
+                first.id,
+                mcap.display(),
+                mcap.display(),
+                strip.display(),
+                mcap.display(),
+                rrd.display(),
+                rrd.display()
+            ));
+        }
         if let (Some(f), Some(first)) = (&rrd, records.first()) {
             md.push_str(&format!(
                 "rerun recording of episode {} (with ground truth): `rerun {}`\n",

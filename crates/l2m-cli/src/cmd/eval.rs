@@ -12,8 +12,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use l2m_agent::{
-    ArcOracle, GoalKind, LearnedSource, MapAgentConfig, SemanticMode, SemanticSource,
-    SensorMapAgent, SensorProjection, SharedOracle,
+    ArcOracle, GoalKind, MapAgentConfig, SemanticMode, SemanticSource, SensorMapAgent,
+    SensorProjection, SharedOracle,
 };
 use l2m_core::CameraIntrinsics;
 use l2m_policy::{Strategy, UncertaintyGoalConfig};
@@ -507,9 +507,9 @@ pub fn run_tasks_with(
 }
 
 /// Loads the segmenter and ensemble of `m` on the CPU backend.
-pub fn load_source(m: &Models) -> Result<LearnedSource> {
+pub fn load_source(m: &Models) -> Result<l2m_ensemble::LearnedSource> {
     let backend = l2m_nn::backend_for(l2m_nn::Device::Cpu)?;
-    Ok(LearnedSource::load(
+    Ok(l2m_ensemble::LearnedSource::load(
         &m.segmenter,
         &m.predictor,
         backend,

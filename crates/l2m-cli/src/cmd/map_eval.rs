@@ -54,11 +54,11 @@ use l2m_agent::{SemanticFrame, SemanticInput, SemanticSource, SensorProjection};
 use l2m_core::classes::{NUM_OCCUPANCY, NUM_SEMANTIC};
 use l2m_core::{Action, CameraIntrinsics, EgoGrid, Environment, Observation};
 use l2m_ensemble::models::ENSEMBLE_MANIFEST;
-use l2m_ensemble::{Ensemble, ImageSegmenter, MapPredictor, Segmenter};
-use l2m_map::{GlobalMap, Layer};
-use l2m_projection::{
-    GtCropOptions, ProjectionParams, downsample_area, gt_crop, occupancy_crop, semantic_histogram,
+use l2m_ensemble::{
+    Ensemble, ImageSegmenter, MapPredictor, PredictStats, SegmProjection, Segmenter,
 };
+use l2m_map::{GlobalMap, Layer};
+use l2m_projection::{GtCropOptions, ProjectionParams, gt_crop, occupancy_crop};
 use l2m_runner::{ConfusionMatrix, MapScores, argmax_labels};
 use l2m_world::agent::AgentConfig;
 use l2m_world::env::SimEnv;
@@ -165,10 +165,6 @@ pub const IMAGE_SEGM_PROJ: &str = "Image Segm. Proj.";
 pub const DEFAULT_LABEL: &str = "L2M-Offline";
 /// Suffix of a predictor's accumulated semantic row.
 pub const MULTI_VIEW_SUFFIX: &str = " (multi-view)";
-/// Side of the segmenter's input image: the collection's stored image size
-/// (`l2m_collect::CollectConfig::image_size`, 128), made from the rendered
-/// RGB by area averaging (the collection's default `ImageMode::Downsample`).
-pub const SEGMENTER_IMAGE_SIZE: usize = 128;
 /// The bundled ensemble, relative to the `datasets/` folder.
 pub const DEFAULT_PREDICTOR: &str = "models/small/offline";
 
@@ -391,35 +387,24 @@ pub fn walk_trajectory(
     Ok(frames)
 }
 
-/// The projected segmentation `s_t` of one observation (`27 x G x G`): the
-/// segmenter's argmax labels of the RGB area-downsampled to
-/// [`SEGMENTER_IMAGE_SIZE`], ground-projected with the reference histogram
-/// (the recipe of `l2m_ensemble::project_dataset`).
+/// The projected segmentation `s_t` of one observation (`27 x G x G`):
+/// [`l2m_ensemble::projected_segmentation`], the recipe that training and
+/// the agent use, into `grid`.
 pub fn projected_segmentation(
     segmenter: &mut dyn Segmenter,
     obs: &Observation,
     camera: &CameraIntrinsics,
     grid: &EgoGrid,
 ) -> Result<Vec<f32>> {
-    let s = SEGMENTER_IMAGE_SIZE;
-    let small;
-    let rgb = if obs.rgb.width == s && obs.rgb.height == s {
-        &obs.rgb
-    } else {
-        small = downsample_area(&obs.rgb, s, s);
-        &small
+    let how = SegmProjection {
+        grid: *grid,
+        ..SegmProjection::default()
     };
-    let labels = segmenter.segment_labels(rgb).context("image segmenter")?;
-    let crop = semantic_histogram(
-        &labels,
-        &obs.depth,
-        camera,
-        &ProjectionParams::default(),
-        grid,
-        NUM_SEMANTIC,
+    Ok(
+        l2m_ensemble::projected_segmentation(segmenter, &obs.rgb, &obs.depth, camera, &how)
+            .context("projecting the segmenter labels")?
+            .crop,
     )
-    .context("projecting the segmenter labels")?;
-    Ok(crop.data)
 }
 
 /// Scores one episode's shortest-path trajectory for every row of
@@ -985,12 +970,14 @@ mod tests {
     use std::sync::{Arc, OnceLock};
 
     use l2m_core::image::RgbImage;
+    use l2m_ensemble::SEGMENTER_IMAGE_SIZE;
     use l2m_ensemble::models::{
         MANIFEST_FORMAT, SEGMENTER_FILE, SEGMENTER_MANIFEST, member_file, predictor_config,
         segmenter_config,
     };
     use l2m_ensemble::{Manifest, MemberProbs, Preset};
     use l2m_nn::model::Model;
+    use l2m_projection::{downsample_area, semantic_histogram};
 
     use super::*;
 
@@ -1037,7 +1024,7 @@ mod tests {
             occ: &[f32],
             segm: &[f32],
             size: usize,
-        ) -> l2m_ensemble::Result<MemberProbs> {
+        ) -> Result<MemberProbs, l2m_ensemble::ModelError> {
             assert_eq!(occ.len(), 3 * size * size, "occupancy input shape");
             assert_eq!(segm.len(), 27 * size * size, "segmentation input shape");
             let (o, s) = self.gt.pop_front().expect("one GT crop per frame");
@@ -1056,7 +1043,7 @@ mod tests {
         fn classes(&self) -> usize {
             NUM_SEMANTIC
         }
-        fn segment(&mut self, rgb: &RgbImage) -> l2m_ensemble::Result<Vec<f32>> {
+        fn segment(&mut self, rgb: &RgbImage) -> Result<Vec<f32>, l2m_ensemble::ModelError> {
             assert_eq!((rgb.width, rgb.height), (128, 128), "segmenter input size");
             let n = rgb.width * rgb.height;
             let mut p = vec![0.0; NUM_SEMANTIC * n];

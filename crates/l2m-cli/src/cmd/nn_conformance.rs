@@ -12,7 +12,7 @@ use l2m_nn::backend::Device;
 /// with the fixture's values under its tolerances.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Fixture file (safetensors, the format of shared/fixtures/README.md).
+    /// Fixture file (safetensors, the format of datasets/fixtures/README.md).
     #[arg(long)]
     fixture: PathBuf,
     /// Output file (safetensors) for the values our code computes.

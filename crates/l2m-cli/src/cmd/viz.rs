@@ -427,11 +427,15 @@ impl ReplayArgs {
                     .map(|s| s.to_string_lossy().to_string())
                     .unwrap_or_default()
             );
-            let rec = args.recorder(&id)?;
-            let r = l2m_viz::replay_to_rerun(&self.file, &rec)
-                .with_context(|| format!("replaying {}", self.file.display()))?;
-            rec.flush()?;
-            drop(rec);
+            // The recording is finished (its footer written) when `rec`
+            // goes out of scope at the end of this block.
+            let r = {
+                let rec = args.recorder(&id)?;
+                let r = l2m_viz::replay_to_rerun(&self.file, &rec)
+                    .with_context(|| format!("replaying {}", self.file.display()))?;
+                rec.flush()?;
+                r
+            };
             eprintln!(
                 "[replay] {}: episode {}, {} steps ({} with map snapshots) -> {}",
                 self.file.display(),

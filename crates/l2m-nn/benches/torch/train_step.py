@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """PyTorch side of the `train_step` benchmark: the same hierarchical map
-predictor (layer lists and state-dict names of shared/fixtures/README.md §5),
+predictor (layer lists and state-dict names of datasets/fixtures/README.md §5),
 64x64 crops, batch 8, one train-mode forward + CE losses + backward + Adam
 (lr 2e-4, betas 0.5/0.999) per step, on the CPU with N threads.
 

@@ -42,15 +42,15 @@ pub fn adapter() -> bool {
     }
 }
 
-/// The shared fixture folder: `$L2M_FIXTURES_DIR`, or `shared/fixtures`
-/// beside the repository.
+/// The PyTorch fixture folder: `$L2M_FIXTURES_DIR`, or the repository's
+/// own copy, `datasets/fixtures`.
 pub fn fixtures_dir() -> PathBuf {
     let dir = std::env::var_os("L2M_FIXTURES_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| {
             PathBuf::from(concat!(
                 env!("CARGO_MANIFEST_DIR"),
-                "/../../../shared/fixtures"
+                "/../../datasets/fixtures"
             ))
         });
     assert!(
