@@ -1,7 +1,5 @@
 //! PNG output for the CLI: RGB, 16-bit depth in millimetres, colourised labels.
 
-use std::fs::File;
-use std::io::BufWriter;
 use std::path::Path;
 
 use anyhow::{Context, Result};
@@ -74,19 +72,17 @@ fn write_png(
     depth: png::BitDepth,
     data: &[u8],
 ) -> Result<()> {
-    let tmp = path.with_extension("png.tmp");
+    let mut bytes = Vec::new();
     {
-        let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        let mut enc = png::Encoder::new(BufWriter::new(file), width as u32, height as u32);
+        let mut enc = png::Encoder::new(&mut bytes, width as u32, height as u32);
         enc.set_color(colour);
         enc.set_depth(depth);
         let mut w = enc
             .write_header()
-            .with_context(|| format!("writing {}", tmp.display()))?;
+            .with_context(|| format!("encoding {}", path.display()))?;
         w.write_image_data(data)
-            .with_context(|| format!("writing {}", tmp.display()))?;
+            .with_context(|| format!("encoding {}", path.display()))?;
     }
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    l2m_core::fsio::write_atomic(path, &bytes)?;
     Ok(())
 }

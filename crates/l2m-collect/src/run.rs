@@ -98,14 +98,11 @@ pub struct CollectSummary {
 /// paths, recorded so that shards made from different episode files do not
 /// merge.
 pub fn episodes_fingerprint(set: &EpisodeSet) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut h = l2m_core::hash::Fnv1a::new();
     let mut eat = |bytes: &[u8]| {
-        for &b in bytes {
-            h ^= u64::from(b);
-            h = h.wrapping_mul(0x0000_0100_0000_01b3);
-        }
-        h ^= 0xff;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        h.update(bytes);
+        // A separator byte, so that ("ab", "c") and ("a", "bc") differ.
+        h.update(&[0xff]);
     };
     for e in &set.episodes {
         eat(e.episode_id.as_bytes());
@@ -117,7 +114,7 @@ pub fn episodes_fingerprint(set: &EpisodeSet) -> u64 {
             eat(p);
         }
     }
-    h
+    h.finish()
 }
 
 /// The parameters stored in the file: the config, the scene names, the

@@ -8,8 +8,11 @@
 //! ([`traits`]) that join the other crates, with the per-step frame that
 //! observers consume ([`frame`]).
 //!
-//! Dependency rule: this crate depends only on `glam`, `serde` and
-//! `thiserror`. Every other l2m crate may depend on it; it depends on none.
+//! It also holds the workspace's one way to write a file atomically
+//! ([`fsio`]) and its one stable hash ([`hash`]).
+//!
+//! Dependency rule: this crate depends only on `glam`, `serde`,
+//! `thiserror` and `tempfile`. Every other l2m crate may depend on it; it depends on none.
 //!
 //! # Coordinate convention
 //!
@@ -34,8 +37,10 @@
 pub mod camera;
 pub mod classes;
 pub mod frame;
+pub mod fsio;
 pub mod geometry;
 pub mod grid;
+pub mod hash;
 pub mod image;
 pub mod obs;
 pub mod rng;

@@ -13,6 +13,9 @@ pub enum EnsembleError {
     /// A model behind a core trait failed with an error that is not ours.
     #[error(transparent)]
     Model(l2m_core::BoxError),
+    /// Writing a file failed.
+    #[error(transparent)]
+    Write(#[from] l2m_core::fsio::WriteError),
     /// An error reading or writing a dataset file.
     #[error(transparent)]
     Record(#[from] l2m_record::Error),

@@ -1,7 +1,7 @@
 //! The two networks, the [`Segmenter`] and [`MapPredictor`] traits, and
 //! loading trained models from a directory (safetensors + JSON manifest).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
 use l2m_core::image::{LabelImage, RgbImage};
@@ -191,27 +191,14 @@ impl Manifest {
     }
 }
 
-/// Writes `bytes` to `path` through a temporary file in the same directory
-/// and a rename, so readers never see a partial file.
+/// Writes `bytes` to `path` atomically (`l2m_core::fsio`).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = temp_sibling(path);
-    std::fs::write(&tmp, bytes).map_err(|e| EnsembleError::io(&tmp, "writing", e))?;
-    std::fs::rename(&tmp, path).map_err(|e| EnsembleError::io(path, "renaming into place", e))
+    Ok(l2m_core::fsio::write_atomic(path, bytes)?)
 }
 
-pub(crate) fn temp_sibling(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
-}
-
-/// Saves a model's weights atomically.
+/// Saves a model's weights atomically (`l2m_nn`'s safetensors writer is).
 pub fn save_model_atomic(model: &Model, path: &Path) -> Result<()> {
-    let tmp = temp_sibling(path);
-    model.save(&tmp)?;
-    std::fs::rename(&tmp, path).map_err(|e| EnsembleError::io(path, "renaming into place", e))
+    Ok(model.save(path)?)
 }
 
 /// Converts an interleaved RGB image into a `[1, 3, H, W]` tensor / 255.

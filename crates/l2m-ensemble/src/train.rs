@@ -307,7 +307,7 @@ pub fn file_digest(path: &Path) -> Result<String> {
     use std::io::Read;
     let mut f = std::fs::File::open(path).map_err(|e| EnsembleError::io(path, "opening", e))?;
     let mut buf = vec![0u8; 1 << 20];
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut h = l2m_core::hash::Fnv1a::new();
     loop {
         let n = f
             .read(&mut buf)
@@ -315,12 +315,9 @@ pub fn file_digest(path: &Path) -> Result<String> {
         if n == 0 {
             break;
         }
-        for &b in &buf[..n] {
-            h ^= b as u64;
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
+        h.update(&buf[..n]);
     }
-    Ok(format!("{h:016x}"))
+    Ok(format!("{:016x}", h.finish()))
 }
 
 /// Train-mode forward pass, loss and backward pass with the loss scaled by
@@ -454,10 +451,9 @@ fn save_checkpoint(
         "state".into(),
         serde_json::to_string(state).expect("state serialises"),
     );
-    let tmp = crate::models::temp_sibling(path);
-    write_safetensors(&tmp, &map, Some(meta))?;
-    std::fs::rename(&tmp, path)
-        .map_err(|e| EnsembleError::io(path, "renaming checkpoint into place", e))
+    // Atomic: the writer renames a complete temporary file into place.
+    write_safetensors(path, &map, Some(meta))?;
+    Ok(())
 }
 
 fn tensor_from_view(

@@ -229,7 +229,9 @@ pub(crate) fn view_to_labels(file: &str, name: &str, v: &TensorView<'_>) -> Resu
     Labels::new(v.shape(), data)
 }
 
-/// Writes named f32 tensors to a safetensors file.
+/// Writes named f32 tensors to a safetensors file, atomically: a temporary
+/// file beside it (`tempfile`, the crate `l2m_core::fsio` is built on; this
+/// crate depends on no other l2m crate), synced, then renamed into place.
 pub fn write_safetensors(
     path: &Path,
     tensors: &BTreeMap<String, Tensor>,
@@ -254,5 +256,21 @@ pub fn write_safetensors(
     let meta: Option<std::collections::HashMap<String, String>> =
         metadata.map(|m| m.into_iter().collect());
     let out = safetensors::serialize(views, &meta).map_err(|e| st_err(&file, e))?;
-    std::fs::write(path, out).map_err(|source| NnError::Io { path: file, source })
+    let io = |source| NnError::Io {
+        path: file.clone(),
+        source,
+    };
+    let folder = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".l2m-weights.")
+        .suffix(".tmp")
+        .tempfile_in(folder)
+        .map_err(io)?;
+    std::io::Write::write_all(&mut tmp, &out).map_err(io)?;
+    tmp.as_file().sync_all().map_err(io)?;
+    tmp.persist(path).map_err(|e| io(e.error))?;
+    Ok(())
 }

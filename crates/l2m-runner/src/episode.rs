@@ -29,6 +29,9 @@ use crate::metrics::{EpisodeRecord, SuccessRule};
 /// Errors of the runner.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
+    /// Writing an output file failed.
+    #[error(transparent)]
+    Write(#[from] l2m_core::fsio::WriteError),
     /// The environment failed.
     #[error("episode {id}: environment error: {source}")]
     Env {
@@ -178,12 +181,7 @@ pub use l2m_core::Agent;
 /// [`Rng::derive`] keyed by the FNV-1a hash of the id, so it depends only
 /// on `(seed, id)`, not on the order or thread of execution.
 pub fn episode_seed(seed: u64, id: &str) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in id.as_bytes() {
-        h ^= *b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    Rng::derive(seed, h).next_u64()
+    Rng::derive(seed, l2m_core::hash::fnv1a(id.as_bytes())).next_u64()
 }
 
 /// Runs one episode to the end and scores it.

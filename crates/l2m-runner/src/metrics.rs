@@ -1,7 +1,7 @@
 //! Navigation metrics exactly as habitat defines them (reference section 9.1)
 //! and the per-episode record.
 
-use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::io::{BufRead, BufReader};
 use std::path::Path;
 
 use l2m_core::GoalCategory;
@@ -152,28 +152,18 @@ impl EpisodeRecord {
     }
 }
 
-/// Writes records as JSON Lines, atomically: a temporary file next to
-/// `path` is renamed over it once complete.
+/// Writes records as JSON Lines, atomically (`l2m_core::fsio`).
 pub fn write_jsonl(path: &Path, records: &[EpisodeRecord]) -> Result<(), RunError> {
-    let io = |e: std::io::Error| RunError::Io {
-        path: path.display().to_string(),
-        source: e,
-    };
-    let tmp = path.with_extension("jsonl.tmp");
-    {
-        let file = std::fs::File::create(&tmp).map_err(io)?;
-        let mut w = BufWriter::new(file);
-        for r in records {
-            serde_json::to_writer(&mut w, r).map_err(|e| RunError::Json {
-                path: path.display().to_string(),
-                line: 0,
-                message: e.to_string(),
-            })?;
-            w.write_all(b"\n").map_err(io)?;
-        }
-        w.flush().map_err(io)?;
+    let mut text = Vec::new();
+    for r in records {
+        serde_json::to_writer(&mut text, r).map_err(|e| RunError::Json {
+            path: path.display().to_string(),
+            line: 0,
+            message: e.to_string(),
+        })?;
+        text.push(b'\n');
     }
-    std::fs::rename(&tmp, path).map_err(io)
+    Ok(l2m_core::fsio::write_atomic(path, &text)?)
 }
 
 /// Reads a JSON Lines file of records (blank lines are skipped).

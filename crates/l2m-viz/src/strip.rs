@@ -7,7 +7,6 @@
 //! (red, with its heading), the long-term goal (green) and, when recorded,
 //! the ground-truth goal view points (cyan).
 
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use l2m_core::classes::SEMANTIC_PALETTE;
@@ -114,16 +113,17 @@ impl Canvas {
             path: path.to_path_buf(),
             detail,
         };
-        let tmp = l2m_record::temp_path(path);
-        let f = std::fs::File::create(&tmp).map_err(|e| err(e.to_string()))?;
-        let mut enc = png::Encoder::new(BufWriter::new(f), self.w as u32, self.h as u32);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut w = enc.write_header().map_err(|e| err(e.to_string()))?;
-        w.write_image_data(&self.px)
-            .map_err(|e| err(e.to_string()))?;
-        w.finish().map_err(|e| err(e.to_string()))?;
-        std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))
+        let mut bytes = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut bytes, self.w as u32, self.h as u32);
+            enc.set_color(png::ColorType::Rgb);
+            enc.set_depth(png::BitDepth::Eight);
+            let mut w = enc.write_header().map_err(|e| err(e.to_string()))?;
+            w.write_image_data(&self.px)
+                .map_err(|e| err(e.to_string()))?;
+            w.finish().map_err(|e| err(e.to_string()))?;
+        }
+        l2m_core::fsio::write_atomic(path, &bytes).map_err(|e| err(e.to_string()))
     }
 }
 

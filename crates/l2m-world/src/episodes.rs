@@ -18,7 +18,6 @@
 //! target mean distances.
 
 use std::collections::BTreeMap;
-use std::io::{Read, Write};
 use std::path::Path;
 
 use glam::{Vec2, Vec3};
@@ -207,6 +206,9 @@ pub enum EpisodeError {
         /// Cause.
         source: std::io::Error,
     },
+    /// Writing the file failed.
+    #[error(transparent)]
+    Write(#[from] l2m_core::fsio::WriteError),
     /// The JSON is malformed or a field is missing or has the wrong type.
     #[error("{path}: invalid episode JSON at `{field}`: {message}")]
     Parse {
@@ -362,7 +364,7 @@ impl EpisodeSet {
     }
 
     /// Reads a file, gzip-compressed (detected by its magic bytes) or plain
-    /// JSON, and validates it.
+    /// JSON (`crate::textio::read_text`), and validates it.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, EpisodeError> {
         let path = path.as_ref();
         let name = path.display().to_string();
@@ -370,54 +372,25 @@ impl EpisodeSet {
             path: name.clone(),
             source,
         };
-        let bytes = std::fs::read(path).map_err(io)?;
-        let text = if bytes.starts_with(&[0x1f, 0x8b]) {
-            let mut s = String::new();
-            flate2::read::GzDecoder::new(bytes.as_slice())
-                .read_to_string(&mut s)
-                .map_err(io)?;
-            s
-        } else {
-            String::from_utf8(bytes).map_err(|e| EpisodeError::Parse {
+        let text = crate::textio::read_text(path).map_err(|e| match e {
+            crate::textio::ReadTextError::Io(e) => io(e),
+            crate::textio::ReadTextError::NotUtf8(e) => EpisodeError::Parse {
                 path: name.clone(),
                 field: ".".into(),
                 message: format!("not UTF-8 text: {e}"),
-            })?
-        };
+            },
+        })?;
         Self::from_json_str(&text, &name)
     }
 
-    /// Writes the set atomically (a temporary file in the same directory,
-    /// then a rename): gzip-compressed if the name ends in `.gz`, plain JSON
-    /// otherwise. Parent directories are created.
+    /// Writes the set atomically (`crate::textio::write_text`):
+    /// gzip-compressed if the name ends in `.gz`, plain JSON otherwise.
+    /// Parent directories are created.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<(), EpisodeError> {
-        let path = path.as_ref();
-        let name = path.display().to_string();
-        let io = |source| EpisodeError::Io {
-            path: name.clone(),
-            source,
-        };
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(io)?;
-        }
-        let json = self.to_json_string();
-        let bytes = if name.ends_with(".gz") {
-            let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
-            enc.write_all(json.as_bytes()).map_err(io)?;
-            enc.finish().map_err(io)?
-        } else {
-            json.into_bytes()
-        };
-        let file_name = path
-            .file_name()
-            .map(|f| f.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "episodes".into());
-        let tmp = path.with_file_name(format!(".{file_name}.tmp-{}", std::process::id()));
-        std::fs::write(&tmp, &bytes).map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            io(e)
-        })
+        Ok(crate::textio::write_text(
+            path.as_ref(),
+            &self.to_json_string(),
+        )?)
     }
 
     /// Checks values serde cannot: known categories, finite coordinates,

@@ -21,6 +21,7 @@ pub mod nav;
 pub mod render;
 pub mod scene;
 pub mod sets;
+pub mod textio;
 pub mod topdown;
 
 pub use agent::{AgentConfig, CollisionWorld};

@@ -9,7 +9,6 @@
 //! (mpcat40 `ceiling` maps to free-space, quirk Q18). Outside the house is void.
 
 use std::collections::{BTreeMap, BTreeSet, HashSet};
-use std::io::{Read, Write};
 use std::path::Path;
 
 use glam::{Vec2, Vec3};
@@ -181,6 +180,9 @@ pub enum SceneError {
         /// Cause.
         source: std::io::Error,
     },
+    /// Writing the file failed.
+    #[error(transparent)]
+    Write(#[from] l2m_core::fsio::WriteError),
     /// The JSON is malformed or a field has the wrong type.
     #[error("{path}: invalid scene JSON at `{field}`: {message}")]
     Parse {
@@ -215,11 +217,6 @@ fn invalid(path: &str, field: impl Into<String>, message: impl Into<String>) -> 
     }
 }
 
-fn is_gz(path: &Path) -> bool {
-    path.extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("gz"))
-}
-
 impl Scene {
     /// Parses a scene from JSON text and validates it. `path` only names the
     /// source in errors.
@@ -251,21 +248,13 @@ impl Scene {
             path: shown.clone(),
             source,
         };
-        let bytes = std::fs::read(path).map_err(io)?;
-        let text = if is_gz(path) {
-            let mut out = String::new();
-            flate2::read::GzDecoder::new(&bytes[..])
-                .read_to_string(&mut out)
-                .map_err(io)?;
-            out
-        } else {
-            String::from_utf8(bytes).map_err(|e| {
-                io(std::io::Error::new(
-                    std::io::ErrorKind::InvalidData,
-                    format!("not UTF-8 text: {e}"),
-                ))
-            })?
-        };
+        let text = crate::textio::read_text(path).map_err(|e| match e {
+            crate::textio::ReadTextError::Io(e) => io(e),
+            crate::textio::ReadTextError::NotUtf8(e) => io(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!("not UTF-8 text: {e}"),
+            )),
+        })?;
         Scene::from_json_str(&text, &shown)
     }
 
@@ -276,38 +265,7 @@ impl Scene {
         let path = path.as_ref();
         let shown = path.display().to_string();
         self.validate_at(&shown)?;
-        let io = |source| SceneError::Io {
-            path: shown.clone(),
-            source,
-        };
-        let text = self.to_json_string();
-        let bytes = if is_gz(path) {
-            let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
-            enc.write_all(text.as_bytes()).map_err(io)?;
-            enc.finish().map_err(io)?
-        } else {
-            text.into_bytes()
-        };
-        let file_name = path.file_name().ok_or_else(|| {
-            io(std::io::Error::new(
-                std::io::ErrorKind::InvalidInput,
-                "the path names no file",
-            ))
-        })?;
-        let mut tmp_name = std::ffi::OsString::from(".");
-        tmp_name.push(file_name);
-        tmp_name.push(format!(".tmp{}", std::process::id()));
-        let tmp = path.with_file_name(tmp_name);
-        let write = || -> std::io::Result<()> {
-            let mut f = std::fs::File::create(&tmp)?;
-            f.write_all(&bytes)?;
-            f.sync_all()?;
-            std::fs::rename(&tmp, path)
-        };
-        write().map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            io(e)
-        })
+        Ok(crate::textio::write_text(path, &self.to_json_string())?)
     }
 
     /// Checks every field for impossible values (see `docs/formats.md`,

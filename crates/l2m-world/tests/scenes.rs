@@ -305,7 +305,7 @@ fn invalid_scene_is_not_saved_and_old_file_survives() {
 fn field_of(e: &SceneError) -> String {
     match e {
         SceneError::Invalid { field, .. } | SceneError::Parse { field, .. } => field.clone(),
-        SceneError::Io { .. } => "<io>".into(),
+        SceneError::Io { .. } | SceneError::Write(_) => "<io>".into(),
     }
 }
 

@@ -146,7 +146,7 @@ impl Args {
             summary.push_str(&self.run_l2m()?);
         }
         let p = self.out.join("summary.md");
-        std::fs::write(&p, &summary).with_context(|| format!("writing {}", p.display()))?;
+        l2m_core::fsio::write_atomic(&p, summary.as_bytes())?;
         println!("{summary}");
         eprintln!("demo done in {:.1} s", t0.elapsed().as_secs_f32());
         Ok(())

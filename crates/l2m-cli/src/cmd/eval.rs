@@ -722,7 +722,7 @@ impl Args {
             steps as f64 / t_run.elapsed().as_secs_f64().max(1e-9)
         ));
         let md_path = out.join("summary.md");
-        std::fs::write(&md_path, &md).with_context(|| format!("writing {}", md_path.display()))?;
+        l2m_core::fsio::write_atomic(&md_path, md.as_bytes())?;
         println!("{md}");
         eprintln!("[eval] wrote {} and {}", jsonl.display(), md_path.display());
         let recorded = hooks.close()?;

@@ -936,8 +936,7 @@ impl Args {
         doc["seconds"] = serde_json::json!(secs);
         doc["frames_per_second"] = serde_json::json!(all.frames as f64 / secs.max(1e-9));
         let json_path = self.out.join("map_metrics.json");
-        std::fs::write(&json_path, serde_json::to_string_pretty(&doc)?)
-            .with_context(|| format!("writing {}", json_path.display()))?;
+        l2m_core::fsio::write_atomic(&json_path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
         let mut md = summary_markdown(&layout, &all, tasks.len());
         if let Some(p) = &paths {
             md.push_str(&format!("Segmenter: `{}`.", p.segmenter.display()));
@@ -953,7 +952,7 @@ impl Args {
             all.frames as f64 / secs.max(1e-9)
         ));
         let md_path = self.out.join("summary.md");
-        std::fs::write(&md_path, &md).with_context(|| format!("writing {}", md_path.display()))?;
+        l2m_core::fsio::write_atomic(&md_path, md.as_bytes())?;
         println!("{md}");
         eprintln!(
             "[map-eval] wrote {} and {}",

@@ -172,8 +172,7 @@ impl Args {
             "start": { "x": task.start.x, "y": task.start.y, "yaw": task.start.yaw },
         });
         let p = self.out.join("intrinsics.json");
-        std::fs::write(&p, serde_json::to_string_pretty(&intr)?)
-            .with_context(|| format!("writing {}", p.display()))?;
+        l2m_core::fsio::write_atomic(&p, serde_json::to_string_pretty(&intr)?.as_bytes())?;
         eprintln!(
             "rendered episode {} ({}, {}) in {}: {} frame(s), topdown.png, intrinsics.json -> {}",
             task.episode_id,

@@ -353,10 +353,7 @@ impl Args {
             Err(e) => return Err(e).with_context(|| format!("reading {}", self.out.display())),
         };
         let text = splice_generated(previous.as_deref(), &md);
-        let tmp = self.out.with_extension("md.tmp");
-        std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, &self.out)
-            .with_context(|| format!("renaming {} to {}", tmp.display(), self.out.display()))?;
+        l2m_core::fsio::write_atomic(&self.out, text.as_bytes())?;
         eprintln!(
             "[tables] wrote {} and {} in {:.1} min",
             self.out.display(),

@@ -1,0 +1,164 @@
+//! The one way l2m writes a file: to a temporary file in the same folder,
+//! flushed to disk, then renamed over the destination (and the folder
+//! synced), so that a reader never sees a partial file and an interrupted
+//! write leaves the old file, if any, as it was. Built on `tempfile`.
+
+use std::fs::File;
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+
+/// An error of [`write_atomic`] or [`AtomicFile`], naming the destination.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {action}: {source}", path.display())]
+pub struct WriteError {
+    /// The file being written.
+    pub path: PathBuf,
+    /// What failed (`creating a temporary file`, `writing`, `renaming into place`).
+    pub action: &'static str,
+    /// The operating system's error.
+    #[source]
+    pub source: io::Error,
+}
+
+fn folder_of(path: &Path) -> &Path {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    }
+}
+
+/// A file that appears at its destination only on [`AtomicFile::commit`];
+/// dropped before that, it leaves nothing behind (the temporary file is
+/// removed) and the destination untouched.
+#[derive(Debug)]
+pub struct AtomicFile {
+    tmp: tempfile::NamedTempFile,
+    path: PathBuf,
+}
+
+impl AtomicFile {
+    /// Starts writing `path` (its folder must exist).
+    pub fn create(path: impl AsRef<Path>) -> Result<Self, WriteError> {
+        let path = path.as_ref().to_path_buf();
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let tmp = tempfile::Builder::new()
+            .prefix(&format!(".{name}."))
+            .suffix(".tmp")
+            .tempfile_in(folder_of(&path))
+            .map_err(|source| WriteError {
+                path: path.clone(),
+                action: "creating a temporary file beside it",
+                source,
+            })?;
+        Ok(Self { tmp, path })
+    }
+
+    /// The destination.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The temporary file being written.
+    pub fn file(&mut self) -> &mut File {
+        self.tmp.as_file_mut()
+    }
+
+    /// Flushes the data to disk and renames the file into place.
+    pub fn commit(mut self) -> Result<(), WriteError> {
+        let path = self.path;
+        let err = |action, source| WriteError {
+            path: path.clone(),
+            action,
+            source,
+        };
+        self.tmp.flush().map_err(|e| err("writing", e))?;
+        self.tmp
+            .as_file()
+            .sync_all()
+            .map_err(|e| err("flushing to disk", e))?;
+        self.tmp
+            .persist(&path)
+            .map_err(|e| err("renaming into place", e.error))?;
+        // Make the rename itself durable; a folder that cannot be opened
+        // for syncing (some file systems) does not undo the write.
+        if let Ok(dir) = File::open(folder_of(&path)) {
+            let _ = dir.sync_all();
+        }
+        Ok(())
+    }
+}
+
+impl Write for AtomicFile {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        self.tmp.write(buf)
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        self.tmp.flush()
+    }
+}
+
+/// Writes `bytes` to `path` atomically (see the module docs).
+pub fn write_atomic(path: impl AsRef<Path>, bytes: &[u8]) -> Result<(), WriteError> {
+    let mut f = AtomicFile::create(path)?;
+    f.write_all(bytes).map_err(|source| WriteError {
+        path: f.path().to_path_buf(),
+        action: "writing",
+        source,
+    })?;
+    f.commit()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("l2m-core-fsio-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn writes_replace_whole_files_and_leave_no_temporary_behind() {
+        let d = scratch("replace");
+        let p = d.join("a.json");
+        write_atomic(&p, b"first").unwrap();
+        write_atomic(&p, b"second").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"second");
+        let names: Vec<_> = std::fs::read_dir(&d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["a.json"]);
+    }
+
+    #[test]
+    fn an_uncommitted_file_leaves_the_old_one_as_it_was() {
+        let d = scratch("drop");
+        let p = d.join("keep.txt");
+        write_atomic(&p, b"good").unwrap();
+        {
+            let mut f = AtomicFile::create(&p).unwrap();
+            f.write_all(b"half of a new").unwrap();
+        }
+        assert_eq!(std::fs::read(&p).unwrap(), b"good");
+        assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn errors_name_the_destination() {
+        let d = scratch("missing");
+        let p = d.join("no/such/folder/x.bin");
+        let e = write_atomic(&p, b"x").unwrap_err().to_string();
+        assert!(e.contains("no/such/folder/x.bin"), "{e}");
+        // A folder as the destination fails at the rename and keeps it.
+        let e = write_atomic(&d, b"x").unwrap_err().to_string();
+        assert!(e.contains("renaming into place"), "{e}");
+        assert!(d.is_dir());
+    }
+}
