@@ -15,7 +15,9 @@ use l2m_core::{
     StepOutcome, wrap_angle,
 };
 use l2m_core::{Agent, EgoLayers, FrameSource, MapLayers, StepFrame};
-use l2m_map::{GlobalMap, MapConfig, MapFrame, Window, ego_to_global};
+use l2m_map::{
+    GlobalMap, MapConfig, MapFrame, SingleView, ego_to_global, observed_or_swept, sweep_disk,
+};
 use l2m_policy::{
     Frontier, FrontierConfig, GoalPolicy, GoalScheduler, GridPlanner, LocalPolicy, MapView,
     NavStats, Navigator, PlannerConfig, RandomActions, RandomWalk, StopRule, UncertaintyGoal,
@@ -317,70 +319,6 @@ pub struct AgentStats {
     pub nav: NavStats,
     /// Time per stage, summed over the episode.
     pub timings: StepTimings,
-}
-
-/// The single-view semantic layer: only the latest frame's projection.
-struct SingleView {
-    layer: Vec<f32>,
-    last: Window,
-    size: usize,
-}
-
-impl SingleView {
-    fn new(size: usize) -> Self {
-        Self {
-            layer: vec![1.0 / NUM_SEMANTIC as f32; NUM_SEMANTIC * size * size],
-            last: Window::default(),
-            size,
-        }
-    }
-
-    /// Resets the previous frame's window to uniform, then writes the new
-    /// frame as a Bayes update of a uniform prior (the posterior is the
-    /// observation plus the reference's `1e-12`, normalised per cell).
-    fn replace(
-        &mut self,
-        frame: &MapFrame,
-        pose: &Pose2,
-        mean: &[f32],
-        grid: &EgoGrid,
-    ) -> Result<(), l2m_map::MapError> {
-        let n = self.size;
-        let plane = n * n;
-        let uniform = 1.0 / NUM_SEMANTIC as f32;
-        let w = self.last;
-        for r in w.row0..w.row0 + w.rows {
-            for c in w.col0..w.col0 + w.cols {
-                for k in 0..NUM_SEMANTIC {
-                    self.layer[k * plane + r * n + c] = uniform;
-                }
-            }
-        }
-        let patch = ego_to_global(frame, pose, mean, NUM_SEMANTIC, grid)?;
-        let pw = patch.window;
-        let area = pw.area();
-        for r in 0..pw.rows {
-            for c in 0..pw.cols {
-                let i = r * pw.cols + c;
-                if !patch.covered[i] {
-                    continue;
-                }
-                let g = (pw.row0 + r) * n + pw.col0 + c;
-                let sum: f32 = (0..NUM_SEMANTIC)
-                    .map(|k| patch.data[k * area + i] + l2m_map::OBSERVATION_EPS)
-                    .sum();
-                if !(sum > 0.0 && sum.is_finite()) {
-                    continue;
-                }
-                for k in 0..NUM_SEMANTIC {
-                    self.layer[k * plane + g] =
-                        (patch.data[k * area + i] + l2m_map::OBSERVATION_EPS) / sum;
-                }
-            }
-        }
-        self.last = pw;
-        Ok(())
-    }
 }
 
 struct EpisodeState {
@@ -781,28 +719,9 @@ fn update_known(st: &mut EpisodeState, cfg: &MapAgentConfig, agent: (usize, usiz
     match cfg.explored {
         ExploredMask::Reference => known.copy_from_slice(explored),
         ExploredMask::ObservedOrSwept => {
-            let n = nav.size();
-            let plane = n * n;
             let r = (cfg.swept_radius_m / nav.config().cell).round() as i64;
-            let (ar, ac) = (agent.0 as i64, agent.1 as i64);
-            for dr in -r..=r {
-                for dc in -r..=r {
-                    let (rr, cc) = (ar + dr, ac + dc);
-                    if dr * dr + dc * dc <= r * r
-                        && rr >= 0
-                        && cc >= 0
-                        && (rr as usize) < n
-                        && (cc as usize) < n
-                    {
-                        swept[rr as usize * n + cc as usize] = true;
-                    }
-                }
-            }
-            let occ = nav.occupancy();
-            let (void, occupied, free) = (&occ[..plane], &occ[plane..2 * plane], &occ[2 * plane..]);
-            for i in 0..plane {
-                known[i] = explored[i] || swept[i] || void[i] < occupied[i].max(free[i]);
-            }
+            sweep_disk(swept, nav.size(), agent, r);
+            observed_or_swept(known, explored, swept, nav.occupancy());
         }
     }
 }

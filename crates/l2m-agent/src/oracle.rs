@@ -71,19 +71,7 @@ impl LocalPolicy for SharedGtPath {
     }
 
     fn act(&mut self, map: &MapView, goal: Cell) -> Result<Action, PlanError> {
-        let target = self.goal_point(goal);
-        let (row, col) = map.agent_cell;
-        match self.oracle.shortest_path_action(&self.pose, target) {
-            None => Err(PlanError::GoalUnreachable {
-                row: goal.0,
-                col: goal.1,
-                agent_row: row,
-                agent_col: col,
-                reason: "the oracle finds no path on the true navigable grid",
-            }),
-            Some(Action::Stop) => Err(PlanError::AtGoal { row, col }),
-            Some(a) => Ok(a),
-        }
+        l2m_policy::gt_path_action(&*self.oracle, &self.pose, self.goal_point(goal), map, goal)
     }
 
     fn notify(&mut self, outcome: &StepOutcome) {

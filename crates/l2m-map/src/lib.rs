@@ -16,6 +16,8 @@
 //!   true running mean by default and the published halving, quirk Q1), and
 //!   the re-cut of any layer into the current ego frame (the predictor's
 //!   input `p_t`).
+//! * [`layers`]: what the agent keeps beside it: the single-view semantic
+//!   layer ([`SingleView`]) and the observed-or-swept explored mask.
 //!
 //! Layout: every layer and crop is a channel-major `Vec<f32>` (`C x H x W`),
 //! channel `k` being the row-major slice `[k*H*W..(k+1)*H*W]`.
@@ -24,10 +26,12 @@
 
 pub mod error;
 pub mod frame;
+pub mod layers;
 pub mod map;
 pub mod warp;
 
 pub use error::MapError;
 pub use frame::{Affine2, MapFrame};
+pub use layers::{SingleView, observed_or_swept, sweep_disk};
 pub use map::{BayesMode, GlobalMap, Layer, MapConfig, OBSERVATION_EPS, UncertaintyMode};
 pub use warp::{GlobalPatch, Window, crop_window, ego_to_global, global_to_ego};

@@ -33,7 +33,7 @@ pub mod view;
 
 pub use goals::{Frontier, FrontierConfig, GoalScheduler, RandomActions, RandomWalk};
 pub use navigator::{NavStats, Navigator};
-pub use oracle::{GtPath, OracleStop};
+pub use oracle::{GtPath, OracleStop, gt_path_action};
 pub use planner::{GridPlanner, PlanError, PlannerConfig};
 pub use stop::{BENCHMARK_STOP_DISTANCE_M, StopMode, StopRule};
 pub use uncertainty::{

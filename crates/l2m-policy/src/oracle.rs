@@ -31,6 +31,31 @@ pub fn start_frame_cell_to_world(start: Pose2, grid: EgoGrid) -> impl Fn(Cell) -
     move |(r, c)| grid.cell_to_world(&start, r as i64, c as i64)
 }
 
+/// One GtPath step: the oracle's next action from `pose` toward `target`,
+/// the world point of goal cell `goal`; at the goal, [`PlanError::AtGoal`];
+/// without a path, [`PlanError::GoalUnreachable`]. Every GtPath policy
+/// ([`GtPath`], `l2m-agent`'s shared-oracle one) steps through it.
+pub fn gt_path_action(
+    oracle: &dyn Oracle,
+    pose: &Pose2,
+    target: Vec2,
+    map: &MapView,
+    goal: Cell,
+) -> Result<Action, PlanError> {
+    let (row, col) = map.agent_cell;
+    match oracle.shortest_path_action(pose, target) {
+        None => Err(PlanError::GoalUnreachable {
+            row: goal.0,
+            col: goal.1,
+            agent_row: row,
+            agent_col: col,
+            reason: "the oracle finds no path on the true navigable grid",
+        }),
+        Some(Action::Stop) => Err(PlanError::AtGoal { row, col }),
+        Some(a) => Ok(a),
+    }
+}
+
 /// Follows [`Oracle::shortest_path_action`] toward the chosen goal cell,
 /// converted to world coordinates by a caller-supplied transform.
 pub struct GtPath<'a> {
@@ -61,19 +86,7 @@ impl LocalPolicy for GtPath<'_> {
     }
 
     fn act(&mut self, map: &MapView, goal: Cell) -> Result<Action, PlanError> {
-        let target = (self.to_world)(goal);
-        let (row, col) = map.agent_cell;
-        match self.oracle.shortest_path_action(&self.pose, target) {
-            None => Err(PlanError::GoalUnreachable {
-                row: goal.0,
-                col: goal.1,
-                agent_row: row,
-                agent_col: col,
-                reason: "the oracle finds no path on the true navigable grid",
-            }),
-            Some(Action::Stop) => Err(PlanError::AtGoal { row, col }),
-            Some(a) => Ok(a),
-        }
+        gt_path_action(self.oracle, &self.pose, (self.to_world)(goal), map, goal)
     }
 
     fn notify(&mut self, outcome: &StepOutcome) {
