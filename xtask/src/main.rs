@@ -228,12 +228,11 @@ fn test_runs(rest: &[String]) -> Vec<Vec<String>> {
         runs[0].extend(rest.iter().cloned());
         return runs;
     }
+    // `--workspace` again, so that the dependencies' features are those of
+    // the first run plus rerun's and little is rebuilt.
     runs.push(own(&[
         "test",
-        "--package",
-        "l2m-viz",
-        "--package",
-        "l2m-cli",
+        "--workspace",
         "--features",
         "l2m-viz/rerun,l2m-cli/rerun",
         "--test",
