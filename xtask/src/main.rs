@@ -109,16 +109,17 @@ fn lint() -> Result<(), String> {
     c.current_dir(root())
         .args(["fmt", "--all", "--", "--check"]);
     run(c)?;
-    let mut c = cargo();
-    c.current_dir(root()).args([
-        "clippy",
-        "--workspace",
-        "--all-targets",
-        "--",
-        "-D",
-        "warnings",
-    ]);
-    run(c)
+    for features in [None, Some("l2m-viz/rerun,l2m-cli/rerun")] {
+        let mut c = cargo();
+        c.current_dir(root())
+            .args(["clippy", "--workspace", "--all-targets"]);
+        if let Some(f) = features {
+            c.args(["--features", f]);
+        }
+        c.args(["--", "-D", "warnings"]);
+        run(c)?;
+    }
+    Ok(())
 }
 
 /// True if a Vulkan ICD for Mesa's lavapipe (or any ICD) is installed.

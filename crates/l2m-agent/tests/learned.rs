@@ -3,6 +3,8 @@
 //! The models are randomly initialised (the checks are about the plumbing,
 //! shapes and the decisions recomputed from the agent's own maps).
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 mod common;
 
 use std::sync::Arc;

@@ -5,6 +5,8 @@
 //! run's sequences; and a predictor folder without `ensemble.json` makes it
 //! exit non-zero naming the file.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

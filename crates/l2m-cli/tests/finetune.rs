@@ -4,6 +4,8 @@
 //! weights, and a `--from` directory with a missing member makes it exit
 //! non-zero naming the file.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

@@ -5,6 +5,8 @@
 //! `buffer_after.*`, `adam1.*`) with the fixture's shapes. A broken fixture
 //! path must make it exit non-zero and name the file.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

@@ -5,6 +5,8 @@
 //! (required under `L2M_REQUIRE_PYTHON_MCAP=1` / `L2M_REQUIRE_PYTHON_RERUN=1`,
 //! as `cargo xtask test` sets them).
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

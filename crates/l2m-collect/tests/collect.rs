@@ -2,6 +2,8 @@
 //! windows, accumulation, ground-truth agreement, determinism, shards and
 //! skip rules.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 use std::path::PathBuf;
 
 use glam::Vec3;

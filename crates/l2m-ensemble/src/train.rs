@@ -800,6 +800,108 @@ pub fn weights_from_counts_clipped(counts: &[u64], lo: f32, hi: f32) -> Vec<f32>
         .collect()
 }
 
+/// Refuses to resume from a checkpoint (`saved`, read from `ckpt`) made
+/// with other settings than this run's (`fresh`, its starting state) or on
+/// other training data or starting weights.
+fn check_resumable(
+    ckpt: &Path,
+    s: &CheckpointState,
+    fresh: &CheckpointState,
+    data: &Path,
+) -> Result<()> {
+    let mismatch = |what: &str, a: String, b: String| {
+        EnsembleError::bad(
+            ckpt,
+            format!("checkpoint {what} is {a} but this run has {b}; resume with the same settings"),
+        )
+    };
+    if s.model != fresh.model {
+        return Err(mismatch("model", s.model.clone(), fresh.model.clone()));
+    }
+    if s.seed != fresh.seed {
+        return Err(mismatch("seed", s.seed.to_string(), fresh.seed.to_string()));
+    }
+    if s.width != fresh.width {
+        return Err(mismatch(
+            "width",
+            s.width.to_string(),
+            fresh.width.to_string(),
+        ));
+    }
+    if s.batch_sequences != fresh.batch_sequences {
+        return Err(mismatch(
+            "batch",
+            s.batch_sequences.to_string(),
+            fresh.batch_sequences.to_string(),
+        ));
+    }
+    if s.sequences != fresh.sequences {
+        return Err(mismatch(
+            "sequence count",
+            s.sequences.to_string(),
+            fresh.sequences.to_string(),
+        ));
+    }
+    if s.balanced_semantic_loss != fresh.balanced_semantic_loss {
+        return Err(mismatch(
+            "balanced semantic loss",
+            s.balanced_semantic_loss.to_string(),
+            fresh.balanced_semantic_loss.to_string(),
+        ));
+    }
+    if fresh.balanced_semantic_loss && s.semantic_weight_floor != fresh.semantic_weight_floor {
+        return Err(mismatch(
+            "semantic weight floor",
+            s.semantic_weight_floor.to_string(),
+            fresh.semantic_weight_floor.to_string(),
+        ));
+    }
+    if s.lr_schedule != fresh.lr_schedule {
+        return Err(mismatch(
+            "learning-rate schedule",
+            s.lr_schedule.name().to_string(),
+            fresh.lr_schedule.name().to_string(),
+        ));
+    }
+    if s.frame_stride != fresh.frame_stride {
+        return Err(mismatch(
+            "frame stride",
+            s.frame_stride.to_string(),
+            fresh.frame_stride.to_string(),
+        ));
+    }
+    if s.loss_scale != fresh.loss_scale {
+        return Err(mismatch(
+            "loss scale",
+            s.loss_scale.to_string(),
+            fresh.loss_scale.to_string(),
+        ));
+    }
+    if let (Some(a), Some(b)) = (&s.data_digest, &fresh.data_digest)
+        && a != b
+    {
+        return Err(mismatch(
+            "training data",
+            format!("a dataset with digest {a}"),
+            format!("{} with digest {b}", data.display()),
+        ));
+    }
+    if s.init_digest != fresh.init_digest {
+        let show = |d: &Option<String>| {
+            d.as_ref()
+                .map_or("a fresh initialisation".to_string(), |d| {
+                    format!("starting weights with digest {d}")
+                })
+        };
+        return Err(mismatch(
+            "start",
+            show(&s.init_digest),
+            show(&fresh.init_digest),
+        ));
+    }
+    Ok(())
+}
+
 /// Trains one model (`kind`) on `data` into `out`: checkpoints
 /// `checkpoint_<name>.safetensors`, final weights (`segmenter.safetensors`
 /// or `member_k.safetensors`) and a training record (`segmenter.json`
@@ -808,6 +910,10 @@ pub fn weights_from_counts_clipped(counts: &[u64], lo: f32, hi: f32) -> Vec<f32>
 /// model starts from those weights and the record gets a
 /// [`FinetuneInfo`]; resuming checks that the starting weights, loss scale
 /// and the other settings are those of the checkpoint.
+#[expect(
+    clippy::too_many_lines,
+    reason = "the training loop is one pass over its checkpointed state; set-up checks live in check_resumable"
+)]
 pub fn train_model(
     kind: ModelKind,
     data: &Path,
@@ -896,94 +1002,7 @@ pub fn train_model(
     };
     let (mut opt, mut state) = if opts.resume && ckpt.is_file() {
         let (o, s) = load_checkpoint(&ckpt, &mut model, opts.preset.adam)?;
-        let mismatch = |what: &str, a: String, b: String| {
-            EnsembleError::bad(
-                &ckpt,
-                format!(
-                    "checkpoint {what} is {a} but this run has {b}; resume with the same settings"
-                ),
-            )
-        };
-        if s.model != fresh_state.model {
-            return Err(mismatch("model", s.model, fresh_state.model));
-        }
-        if s.seed != seed {
-            return Err(mismatch("seed", s.seed.to_string(), seed.to_string()));
-        }
-        if s.width != width {
-            return Err(mismatch("width", s.width.to_string(), width.to_string()));
-        }
-        if s.batch_sequences != bs {
-            return Err(mismatch(
-                "batch",
-                s.batch_sequences.to_string(),
-                bs.to_string(),
-            ));
-        }
-        if s.sequences != n_seq {
-            return Err(mismatch(
-                "sequence count",
-                s.sequences.to_string(),
-                n_seq.to_string(),
-            ));
-        }
-        if s.balanced_semantic_loss != opts.balanced_semantic_loss {
-            return Err(mismatch(
-                "balanced semantic loss",
-                s.balanced_semantic_loss.to_string(),
-                opts.balanced_semantic_loss.to_string(),
-            ));
-        }
-        if opts.balanced_semantic_loss && s.semantic_weight_floor != opts.semantic_weight_floor {
-            return Err(mismatch(
-                "semantic weight floor",
-                s.semantic_weight_floor.to_string(),
-                opts.semantic_weight_floor.to_string(),
-            ));
-        }
-        if s.lr_schedule != opts.lr_schedule {
-            return Err(mismatch(
-                "learning-rate schedule",
-                s.lr_schedule.name().to_string(),
-                opts.lr_schedule.name().to_string(),
-            ));
-        }
-        if s.frame_stride != stride {
-            return Err(mismatch(
-                "frame stride",
-                s.frame_stride.to_string(),
-                stride.to_string(),
-            ));
-        }
-        if s.loss_scale != opts.loss_scale {
-            return Err(mismatch(
-                "loss scale",
-                s.loss_scale.to_string(),
-                opts.loss_scale.to_string(),
-            ));
-        }
-        if let (Some(a), Some(b)) = (&s.data_digest, &fresh_state.data_digest)
-            && a != b
-        {
-            return Err(mismatch(
-                "training data",
-                format!("a dataset with digest {a}"),
-                format!("{} with digest {b}", data.display()),
-            ));
-        }
-        if s.init_digest != fresh_state.init_digest {
-            let show = |d: &Option<String>| {
-                d.as_ref()
-                    .map_or("a fresh initialisation".to_string(), |d| {
-                        format!("starting weights with digest {d}")
-                    })
-            };
-            return Err(mismatch(
-                "start",
-                show(&s.init_digest),
-                show(&fresh_state.init_digest),
-            ));
-        }
+        check_resumable(&ckpt, &s, &fresh_state, data)?;
         if opts.progress {
             eprintln!(
                 "[{}] resuming from {} at epoch {} batch {} step {}",

@@ -3,6 +3,8 @@
 //! run bit for bit, save/load gives identical predictions, bad files are
 //! rejected with errors naming them.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 use std::path::{Path, PathBuf};
 
 use l2m_core::Rng;

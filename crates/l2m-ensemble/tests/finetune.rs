@@ -4,6 +4,8 @@
 //! came from, refuses mismatched resumes; a bad offline directory is an
 //! error naming the missing file.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 use std::path::{Path, PathBuf};
 
 use l2m_core::Rng;

@@ -9,6 +9,8 @@
 //! * right 90 degrees: `(160 + j, 221 - i)`;
 //! * 180 degrees: `(221 - i, 221 - j)`.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 use std::f32::consts::{FRAC_PI_2, PI};
 
 use l2m_core::{EgoGrid, Pose2};

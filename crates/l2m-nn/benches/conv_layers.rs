@@ -12,6 +12,8 @@
 //! input gradients run as (dy with the flipped, transposed kernel), where
 //! `Auto` chooses between implicit GEMM and im2col by channel counts.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 use std::time::Instant;
 
 use l2m_nn::Tensor;

@@ -5,12 +5,15 @@
 //!
 //! Run: `cargo bench -p l2m-nn --bench gemm` (prints GFLOP/s; FLOPs = 2·M·N·K).
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 use std::time::Instant;
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
 use l2m_nn::Tensor;
 use l2m_nn::backend::{Backend, ConvParams};
+use l2m_nn::cpu::gemm::{Op, Out};
 use l2m_nn::cpu::{ConvAlgo, CpuBackend};
 
 fn time<F: FnMut()>(mut f: F) -> f64 {
@@ -126,7 +129,8 @@ fn main() {
     let sq = 512;
     let a: Vec<f32> = (0..sq * sq).map(|i| (i % 7) as f32).collect();
     let mut c = vec![0.0f32; sq * sq];
-    let t = time(|| l2m_nn::cpu::gemm::gemm(sq, sq, sq, &a, false, &a, false, &mut c, false));
+    let t =
+        time(|| l2m_nn::cpu::gemm::gemm([sq, sq, sq], (&a, Op::N), (&a, Op::N), &mut c, Out::Set));
     let ours = 2.0 * (sq * sq * sq) as f64 / t / 1e9;
     let faer = faer_gflops(sq, sq, sq, 1);
     println!(

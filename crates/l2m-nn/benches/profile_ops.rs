@@ -8,6 +8,8 @@
 //! --segm-channels 27`). With `RAYON_NUM_THREADS=1` and `=2` the two runs show
 //! which op families do not scale with the cores.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 #[path = "common/args.rs"]
 mod args;
 

@@ -16,6 +16,8 @@
 //! same step on the wgpu backend, 2 steps per repetition, naming the adapter,
 //! or says that no adapter exists).
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 #[path = "common/args.rs"]
 mod args;
 

@@ -1,6 +1,8 @@
 //! Runs `conformance::run_fixture` on every shared PyTorch fixture and
 //! checks every expected key against the README's tolerances.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 mod common;
 use common::fixtures_dir;
 use std::path::PathBuf;

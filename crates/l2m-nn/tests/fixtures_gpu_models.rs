@@ -7,6 +7,8 @@
 //! Without an adapter the tests print `SKIPPED: no GPU adapter` and pass,
 //! and FAIL when `L2M_REQUIRE_GPU_ADAPTER=1`.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 mod common;
 use common::{adapter, fixtures_dir};
 

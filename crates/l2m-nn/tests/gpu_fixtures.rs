@@ -9,6 +9,8 @@
 //! Without a GPU adapter the tests print why and `SKIPPED: no GPU adapter`, and FAIL
 //! when `L2M_REQUIRE_GPU_ADAPTER=1`. A missing fixture folder fails the test.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 mod common;
 use common::{ctx, fixtures_dir};
 use std::collections::{BTreeMap, BTreeSet, HashMap};

@@ -4,6 +4,8 @@
 //! compared with the central difference (L(xi + h) − L(xi − h)) / 2h, for
 //! every element of every input.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 use std::sync::Arc;
 
 use l2m_nn::autograd::{Graph, Var};

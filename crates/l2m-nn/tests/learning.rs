@@ -17,6 +17,8 @@
 //! - [`CI`]: 16×16, w = 0.0625, batch 2: ≥ 90 % within 60 steps, on both
 //!   backends by default (sized for lavapipe).
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 use std::sync::Arc;
 
 use l2m_nn::backend::{Backend, CeOptions};

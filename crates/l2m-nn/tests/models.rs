@@ -1,6 +1,8 @@
 //! Model construction (parameter counts against the fixtures README §5.7),
 //! checkpoints (round trip and typed errors), and hand-computed op values.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 mod common;
 use std::sync::Arc;
 

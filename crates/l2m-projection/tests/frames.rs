@@ -2,6 +2,8 @@
 //! ground-projected, lands on the ground-truth crop cut from the top-down
 //! map, with no constant offset (quirk Q2 fixed by construction).
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 use std::f32::consts::FRAC_PI_2;
 
 use glam::Vec2;

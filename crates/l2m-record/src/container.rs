@@ -139,11 +139,11 @@ impl AtomicMcap {
             .map_err(|e| Error::mcap(&tmp, "writing a message", e))
     }
 
-    /// Encodes and writes one tensor message.
+    /// Encodes and writes one tensor message on `(field, channel_id)`
+    /// (the field names the message in errors).
     pub fn write_tensor<T: Element>(
         &mut self,
-        field: &str,
-        channel_id: u16,
+        (field, channel_id): (&str, u16),
         sequence: u32,
         log_time: u64,
         id: u64,

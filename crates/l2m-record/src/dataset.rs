@@ -577,8 +577,7 @@ impl DatasetWriter {
             let (h, w) = (f.rgb.height, f.rgb.width);
             let o = &mut self.out;
             o.write_tensor(
-                "rgb",
-                c.rgb,
+                ("rgb", c.rgb),
                 seq,
                 log_time,
                 id,
@@ -587,8 +586,7 @@ impl DatasetWriter {
                 &f.rgb.data,
             )?;
             o.write_tensor(
-                "depth",
-                c.depth,
+                ("depth", c.depth),
                 seq,
                 log_time,
                 id,
@@ -597,8 +595,7 @@ impl DatasetWriter {
                 &f.depth.data,
             )?;
             o.write_tensor(
-                "labels",
-                c.labels,
+                ("labels", c.labels),
                 seq,
                 log_time,
                 id,
@@ -611,18 +608,17 @@ impl DatasetWriter {
                 ("occ_accum", c.occ_accum, &f.occ_accum),
             ];
             for (name, ch, a) in arrays {
-                o.write_tensor(name, ch, seq, log_time, id, f.step, a.shape(), a.data())?;
+                o.write_tensor((name, ch), seq, log_time, id, f.step, a.shape(), a.data())?;
             }
             for (name, ch, a) in [
                 ("gt_occ", c.gt_occ, &f.gt_occ),
                 ("gt_sem", c.gt_sem, &f.gt_sem),
             ] {
-                o.write_tensor(name, ch, seq, log_time, id, f.step, a.shape(), a.data())?;
+                o.write_tensor((name, ch), seq, log_time, id, f.step, a.shape(), a.data())?;
             }
             if let Some(a) = &f.segm_proj {
                 o.write_tensor(
-                    "segm_proj",
-                    c.segm_proj,
+                    ("segm_proj", c.segm_proj),
                     seq,
                     log_time,
                     id,

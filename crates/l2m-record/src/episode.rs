@@ -349,12 +349,12 @@ impl EpisodeRecorder {
         self.out.write_raw(self.step_ch, s, t, &json)?;
         let (h, w) = (rgb.height, rgb.width);
         self.out
-            .write_tensor("rgb", self.rgb_ch, s, t, id, s, &[h, w, 3], &rgb.data)?;
+            .write_tensor(("rgb", self.rgb_ch), s, t, id, s, &[h, w, 3], &rgb.data)?;
         self.out
-            .write_tensor("depth", self.depth_ch, s, t, id, s, &[h, w], &depth.data)?;
+            .write_tensor(("depth", self.depth_ch), s, t, id, s, &[h, w], &depth.data)?;
         if let (Some(l), Some(ch)) = (semantic, semantic_ch) {
             self.out
-                .write_tensor("semantic", ch, s, t, id, s, &[h, w], &l.data)?;
+                .write_tensor(("semantic", ch), s, t, id, s, &[h, w], &l.data)?;
         }
         self.last_step = Some(s);
         self.steps += 1;
@@ -414,8 +414,7 @@ impl EpisodeRecorder {
             };
             let field = format!("map `{name}`");
             self.out.write_tensor(
-                &field,
-                ch,
+                (&field, ch),
                 step,
                 u64::from(step),
                 self.meta.episode_index,

@@ -1,6 +1,8 @@
 //! Dataset files: round trip, atomicity, truncation, versions, sharding,
 //! merging and streaming.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 mod common;
 
 use std::cell::Cell;

@@ -1,5 +1,7 @@
 //! Episode recordings: round trip, atomicity and argument checks.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 mod common;
 
 use std::collections::BTreeMap;

@@ -5,6 +5,8 @@
 //! skipped. Set `L2M_REQUIRE_PYTHON_MCAP=1` (as CI does) to fail instead of
 //! skipping.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 mod common;
 
 use std::path::Path;

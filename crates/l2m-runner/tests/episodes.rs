@@ -1,5 +1,7 @@
 //! Hand-computed episodes through `run_episode`, and serial vs parallel runs.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 mod common;
 
 use common::{Noisy, Scripted, ToyEnv, ToyOracle, spec};

@@ -5,6 +5,8 @@
 //! otherwise prints why it was skipped. Set `L2M_REQUIRE_PYTHON_RERUN=1`
 //! (as `cargo xtask test` does once the SDK is installed) to fail instead.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 mod common;
 
 use std::path::Path;

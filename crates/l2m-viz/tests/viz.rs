@@ -2,6 +2,8 @@
 //! episode recording reproduces the live run's entities, the figure strip
 //! has its four rows, and bad input is refused with errors naming the file.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 mod common;
 
 use std::collections::{BTreeMap, BTreeSet};

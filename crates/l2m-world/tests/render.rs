@@ -1,5 +1,7 @@
 //! Renderer checks against analytic geometry in hand-built scenes.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 use std::f32::consts::FRAC_PI_2;
 
 use glam::Vec3;

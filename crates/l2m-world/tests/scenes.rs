@@ -3,6 +3,8 @@
 //! The geometric checks here (flood fill, box overlap) are written
 //! independently of the generator's own placement checks.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
+
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::sync::OnceLock;

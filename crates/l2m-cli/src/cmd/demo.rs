@@ -156,7 +156,7 @@ impl Args {
     /// the bundled models (the Active ensemble when bundled, else Offline).
     fn run_l2m(&self) -> Result<String> {
         use crate::cmd::eval::{
-            EvalPlan, MapKind, ModelArgs, Policy, agent_config, load_source, load_tasks,
+            Ablations, EvalPlan, MapKind, ModelArgs, Policy, agent_config, load_source, load_tasks,
             method_name, resolve_scenes, resolve_threads, run_tasks_with, scene_data,
         };
         let t0 = Instant::now();
@@ -186,9 +186,7 @@ impl Args {
             Policy::UpperBound,
             MapKind::Learned,
             Some(&models.label),
-            false,
-            false,
-            false,
+            Ablations::default(),
         );
         eprintln!(
             "running {method} on {} validation episodes ({threads} threads) ...",

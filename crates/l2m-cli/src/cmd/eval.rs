@@ -375,17 +375,26 @@ pub struct EvalPlan {
     pub models: Option<Models>,
 }
 
+/// The switches of a run that change its method label (and what it runs).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Ablations {
+    /// The ground-truth shortest path as the local policy (GtPath).
+    pub gt_path: bool,
+    /// The oracle stop (OracleStop).
+    pub oracle_stop: bool,
+    /// Frontier runs head for a detected target first (TargetFirst).
+    pub target_first: bool,
+}
+
 /// The method label of a run, in the paper's naming (`L2M-Active-UpperBound`,
 /// `L2M-Offline-FBE`, `Random Walk + Multi-view Sem. Sensor Proj.`, ...);
 /// `label` is the ensemble's name for learned maps.
-pub fn method_name(
-    policy: Policy,
-    map: MapKind,
-    label: Option<&str>,
-    gt_path: bool,
-    oracle_stop: bool,
-    target_first: bool,
-) -> String {
+pub fn method_name(policy: Policy, map: MapKind, label: Option<&str>, ab: Ablations) -> String {
+    let Ablations {
+        gt_path,
+        oracle_stop,
+        target_first,
+    } = ab;
     let l2m = |tail: &str| format!("L2M-{}-{tail}", label.unwrap_or("Ensemble"));
     let mut s = match (policy, map) {
         (Policy::UpperBound, MapKind::Learned) => l2m("UpperBound"),
@@ -649,9 +658,11 @@ impl Args {
             self.policy,
             map,
             label.as_deref(),
-            self.gt_path,
-            self.oracle_stop,
-            target_first,
+            Ablations {
+                gt_path: self.gt_path,
+                oracle_stop: self.oracle_stop,
+                target_first,
+            },
         );
         let out = self.out.clone().unwrap_or_else(|| {
             let mut name = format!("out/eval-{}", self.policy.name());
@@ -783,7 +794,16 @@ mod tests {
     #[test]
     fn method_names_follow_the_paper() {
         assert_eq!(
-            method_name(Policy::Frontier, MapKind::Sensor, None, false, true, false),
+            method_name(
+                Policy::Frontier,
+                MapKind::Sensor,
+                None,
+                Ablations {
+                    gt_path: false,
+                    oracle_stop: true,
+                    target_first: false
+                }
+            ),
             "Frontier + Multi-view Sem. Sensor Proj. + OracleStop"
         );
         assert_eq!(
@@ -791,9 +811,7 @@ mod tests {
                 Policy::Random,
                 MapKind::SensorSingle,
                 None,
-                false,
-                false,
-                false
+                Ablations::default()
             ),
             "Random Walk + Sem. Sensor Proj."
         );
@@ -802,9 +820,7 @@ mod tests {
                 Policy::UpperBound,
                 MapKind::Learned,
                 Some("Active"),
-                false,
-                false,
-                false
+                Ablations::default()
             ),
             "L2M-Active-UpperBound"
         );
@@ -813,9 +829,7 @@ mod tests {
                 Policy::Frontier,
                 MapKind::Learned,
                 Some("Offline"),
-                false,
-                false,
-                false
+                Ablations::default()
             ),
             "L2M-Offline-FBE"
         );
@@ -824,9 +838,11 @@ mod tests {
                 Policy::Frontier,
                 MapKind::Learned,
                 Some("Offline"),
-                false,
-                false,
-                true
+                Ablations {
+                    gt_path: false,
+                    oracle_stop: false,
+                    target_first: true
+                }
             ),
             "L2M-Offline-FBE + TargetFirst"
         );
@@ -835,9 +851,11 @@ mod tests {
                 Policy::UpperBound,
                 MapKind::Learned,
                 Some("Active"),
-                true,
-                true,
-                false
+                Ablations {
+                    gt_path: true,
+                    oracle_stop: true,
+                    target_first: false
+                }
             ),
             "L2M-Active-UpperBound + GtPath + OracleStop"
         );

@@ -93,15 +93,9 @@ struct RunSpec {
     candidates: Option<l2m_policy::Candidates>,
 }
 
-fn spec(
-    key: &str,
-    label: &str,
-    policy: Policy,
-    ensemble: Option<&'static str>,
-    gt_path: bool,
-    oracle_stop: bool,
-    hard_only: bool,
-) -> RunSpec {
+/// A run without ablations, on every episode (struct update syntax sets
+/// the rest: `RunSpec { gt_path: true, ... }`).
+fn spec(key: &str, label: &str, policy: Policy, ensemble: Option<&'static str>) -> RunSpec {
     RunSpec {
         key: key.into(),
         label: label.into(),
@@ -112,9 +106,9 @@ fn spec(
             MapKind::Sensor
         },
         ensemble,
-        gt_path,
-        oracle_stop,
-        hard_only,
+        gt_path: false,
+        oracle_stop: false,
+        hard_only: false,
         target_first: false,
         candidates: None,
     }
@@ -159,9 +153,6 @@ fn observed_or_predicted(key: &str, label: &str, ensemble: &'static str) -> RunS
             &format!("{label}, observed-or-predicted candidates"),
             Policy::UpperBound,
             Some(ensemble),
-            false,
-            false,
-            false,
         )
     }
 }
@@ -174,47 +165,22 @@ fn runs() -> Vec<RunSpec> {
             "L2M-Offline-UpperBound",
             UpperBound,
             Some("offline"),
-            false,
-            false,
-            false,
         ),
         spec(
             "entropy-ub",
             "L2M-Entropy-UpperBound",
             UpperBound,
             Some("entropy"),
-            false,
-            false,
-            false,
         ),
-        spec(
-            "bald-ub",
-            "L2M-BALD-UpperBound",
-            UpperBound,
-            Some("bald"),
-            false,
-            false,
-            false,
-        ),
+        spec("bald-ub", "L2M-BALD-UpperBound", UpperBound, Some("bald")),
         spec(
             "active-ub",
             "L2M-Active-UpperBound",
             UpperBound,
             Some("active"),
-            false,
-            false,
-            false,
         ),
-        spec("random", "Random Walk", Random, None, false, false, false),
-        spec(
-            "offline-fbe",
-            "L2M-Offline-FBE",
-            Frontier,
-            Some("offline"),
-            false,
-            false,
-            false,
-        ),
+        spec("random", "Random Walk", Random, None),
+        spec("offline-fbe", "L2M-Offline-FBE", Frontier, Some("offline")),
         RunSpec {
             target_first: true,
             ..spec(
@@ -222,76 +188,48 @@ fn runs() -> Vec<RunSpec> {
                 "L2M-Offline-FBE + TargetFirst",
                 Frontier,
                 Some("offline"),
-                false,
-                false,
-                false,
             )
         },
         observed_or_predicted("offline-ub-oop", "L2M-Offline-UpperBound", "offline"),
         observed_or_predicted("active-ub-oop", "L2M-Active-UpperBound", "active"),
-        spec(
-            "active-mean",
-            "L2M-Active-Mean",
-            Mean,
-            Some("active"),
-            false,
-            false,
-            false,
-        ),
+        spec("active-mean", "L2M-Active-Mean", Mean, Some("active")),
         spec(
             "active-lb",
             "L2M-Active-LowerBound",
             LowerBound,
             Some("active"),
-            false,
-            false,
-            false,
         ),
-        spec(
-            "active-mixed",
-            "L2M-Active-Mixed",
-            Mixed,
-            Some("active"),
-            false,
-            false,
-            false,
-        ),
-        spec(
-            "hard-l2m",
-            "L2M",
-            UpperBound,
-            Some("active"),
-            false,
-            false,
-            true,
-        ),
-        spec(
-            "hard-gtpath",
-            "L2M + GtPath",
-            UpperBound,
-            Some("active"),
-            true,
-            false,
-            true,
-        ),
-        spec(
-            "hard-oraclestop",
-            "L2M + OracleStop",
-            UpperBound,
-            Some("active"),
-            false,
-            true,
-            true,
-        ),
-        spec(
-            "hard-both",
-            "L2M + GtPath + OracleStop",
-            UpperBound,
-            Some("active"),
-            true,
-            true,
-            true,
-        ),
+        spec("active-mixed", "L2M-Active-Mixed", Mixed, Some("active")),
+        RunSpec {
+            hard_only: true,
+            ..spec("hard-l2m", "L2M", UpperBound, Some("active"))
+        },
+        RunSpec {
+            gt_path: true,
+            hard_only: true,
+            ..spec("hard-gtpath", "L2M + GtPath", UpperBound, Some("active"))
+        },
+        RunSpec {
+            oracle_stop: true,
+            hard_only: true,
+            ..spec(
+                "hard-oraclestop",
+                "L2M + OracleStop",
+                UpperBound,
+                Some("active"),
+            )
+        },
+        RunSpec {
+            gt_path: true,
+            oracle_stop: true,
+            hard_only: true,
+            ..spec(
+                "hard-both",
+                "L2M + GtPath + OracleStop",
+                UpperBound,
+                Some("active"),
+            )
+        },
     ]
 }
 

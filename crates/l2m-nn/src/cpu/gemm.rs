@@ -28,19 +28,42 @@ fn choose_par(macs: usize) -> Par {
     }
 }
 
-/// `c (m×n) = [c +] op(a) · op(b)`, all row-major. `a` is m×k (or k×m when
-/// `trans_a`), `b` is k×n (or n×k when `trans_b`). `accumulate` adds to `c`.
+/// How an operand of [`gemm`] is stored.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Op {
+    /// As it enters the product (`a` is m×k, `b` is k×n).
+    N,
+    /// Transposed (`a` stored k×m, `b` stored n×k).
+    T,
+}
+
+impl Op {
+    /// `T` if `transposed`.
+    pub fn transposed_if(transposed: bool) -> Self {
+        if transposed { Self::T } else { Self::N }
+    }
+}
+
+/// Whether [`gemm`] overwrites its output or adds to it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Out {
+    /// `c = op(a) · op(b)`.
+    Set,
+    /// `c += op(a) · op(b)`.
+    Add,
+}
+
+/// `c (m×n) = [c +] op(a) · op(b)`, all row-major, with `m, n, k` in
+/// `mnk`; `a` and `b` come with their [`Op`].
 pub fn gemm(
-    m: usize,
-    n: usize,
-    k: usize,
-    a: &[f32],
-    trans_a: bool,
-    b: &[f32],
-    trans_b: bool,
+    mnk: [usize; 3],
+    (a, op_a): (&[f32], Op),
+    (b, op_b): (&[f32], Op),
     c: &mut [f32],
-    accumulate: bool,
+    out: Out,
 ) {
+    let [m, n, k] = mnk;
+    let (trans_a, trans_b, accumulate) = (op_a == Op::T, op_b == Op::T, out == Out::Add);
     assert_eq!(a.len(), m * k, "gemm: lhs length");
     assert_eq!(b.len(), k * n, "gemm: rhs length");
     assert_eq!(c.len(), m * n, "gemm: dst length");
@@ -121,9 +144,10 @@ mod tests {
         for ta in [false, true] {
             for tb in [false, true] {
                 let mut c = vec![1.0f32; m * n];
-                gemm(m, n, k, &a, ta, &b, tb, &mut c, false);
+                let (oa, ob) = (Op::transposed_if(ta), Op::transposed_if(tb));
+                gemm([m, n, k], (&a, oa), (&b, ob), &mut c, Out::Set);
                 assert_eq!(c, naive(m, n, k, &a, ta, &b, tb), "ta={ta} tb={tb}");
-                gemm(m, n, k, &a, ta, &b, tb, &mut c, true);
+                gemm([m, n, k], (&a, oa), (&b, ob), &mut c, Out::Add);
                 let twice: Vec<f32> = naive(m, n, k, &a, ta, &b, tb)
                     .iter()
                     .map(|v| 2.0 * v)
@@ -140,7 +164,7 @@ mod tests {
         let b: Vec<f32> = (0..k * n).map(|i| ((i % 5) as f32) - 2.0).collect();
         assert!(m * n * k >= PAR_THRESHOLD);
         let mut c = vec![0.0f32; m * n];
-        gemm(m, n, k, &a, false, &b, false, &mut c, false);
+        gemm([m, n, k], (&a, Op::N), (&b, Op::N), &mut c, Out::Set);
         assert_eq!(c, naive(m, n, k, &a, false, &b, false));
     }
 }

@@ -21,7 +21,7 @@ use crate::backend::{
 use crate::error::{NnError, Result};
 use crate::math::exp_nonpositive;
 use crate::tensor::{Labels, Tensor, check_same};
-use gemm::gemm;
+use gemm::{Op, Out, gemm};
 use implicit::Implicit;
 use phased::Phased;
 use winograd::Winograd;
@@ -642,12 +642,12 @@ impl ConvRun<'_> {
                 im.forward(&self.wt, xp, yw);
                 im.narrow(yw, ob);
             } else if g.direct() {
-                gemm(g.co, hw, kk, self.w, false, xb, false, ob, false);
+                gemm([g.co, hw, kk], (self.w, Op::N), (xb, Op::N), ob, Out::Set);
             } else {
                 grow(&mut sc.col, kk * hw);
                 let col = &mut sc.col[..kk * hw];
                 im2col(g, xb, col);
-                gemm(g.co, hw, kk, self.w, false, col, false, ob, false);
+                gemm([g.co, hw, kk], (self.w, Op::N), (col, Op::N), ob, Out::Set);
             }
             if let Some(b) = bias {
                 for (c, &bv) in b.iter().enumerate() {
@@ -704,19 +704,25 @@ impl ConvRun<'_> {
                     im.unpad_add(dxp, dxb);
                 }
             } else if g.direct() {
-                gemm(g.co, kk, hw, dyb, false, xb, true, dw, true);
+                gemm([g.co, kk, hw], (dyb, Op::N), (xb, Op::T), dw, Out::Add);
                 if let Some(dxb) = dxb {
-                    gemm(kk, hw, g.co, self.w, true, dyb, false, dxb, false);
+                    gemm([kk, hw, g.co], (self.w, Op::T), (dyb, Op::N), dxb, Out::Set);
                 }
             } else {
                 grow(&mut sc.col, kk * hw);
                 let col = &mut sc.col[..kk * hw];
                 im2col(g, xb, col);
-                gemm(g.co, kk, hw, dyb, false, col, true, dw, true);
+                gemm([g.co, kk, hw], (dyb, Op::N), (col, Op::T), dw, Out::Add);
                 if let Some(dxb) = dxb {
                     grow(&mut sc.dcol, kk * hw);
                     let dcol = &mut sc.dcol[..kk * hw];
-                    gemm(kk, hw, g.co, self.w, true, dyb, false, dcol, false);
+                    gemm(
+                        [kk, hw, g.co],
+                        (self.w, Op::T),
+                        (dyb, Op::N),
+                        dcol,
+                        Out::Set,
+                    );
                     col2im_add(g, dcol, dxb);
                 }
             }

@@ -1,5 +1,6 @@
 //! Shared helpers of the integration tests: synthetic samples and scratch dirs.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
 #![allow(dead_code)]
 
 use std::path::PathBuf;

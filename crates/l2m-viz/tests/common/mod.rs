@@ -1,6 +1,7 @@
 //! A short live episode in the simulator (frontier agent on the semantic
 //! sensor's projection, validation house 0) observed by a `StepObserver`.
 
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
 #![allow(dead_code)]
 
 use std::path::PathBuf;
