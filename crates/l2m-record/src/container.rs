@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufWriter, ErrorKind, Read, Seek, SeekFrom};
+use std::io::{BufReader, BufWriter, ErrorKind, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use mcap::records::{MessageHeader, Metadata, Record};
@@ -237,6 +237,29 @@ fn read_exact_at<R: Read + Seek>(
 }
 
 /// Checks the magic at both ends and reads the summary section.
+/// A file opened for one of our readers, buffered; the error names it.
+pub(crate) fn open_buffered(path: &Path) -> Result<BufReader<File>> {
+    let f = File::open(path).map_err(|e| Error::io(path, "opening", e))?;
+    Ok(BufReader::new(f))
+}
+
+/// Opens and validates an MCAP file of ours and returns it with its
+/// metadata record `metadata` (a file without one is not a `kind`).
+pub(crate) fn open_kind<R: Read + Seek>(
+    reader: R,
+    path: &Path,
+    metadata: &str,
+    kind: &'static str,
+) -> Result<(McapFile<R>, BTreeMap<String, String>)> {
+    let mut file = open_mcap(reader, path)?;
+    let meta = file.metadata(metadata)?.ok_or_else(|| Error::WrongKind {
+        path: path.to_path_buf(),
+        expected: kind,
+        detail: format!("it has no `{metadata}` metadata record"),
+    })?;
+    Ok((file, meta))
+}
+
 pub(crate) fn open_mcap<R: Read + Seek>(mut r: R, path: &Path) -> Result<McapFile<R>> {
     let size = r
         .seek(SeekFrom::End(0))

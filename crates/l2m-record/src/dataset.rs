@@ -956,8 +956,7 @@ impl DatasetReader<BufReader<File>> {
     /// counts that agree with it.
     pub fn open(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
-        let f = File::open(path).map_err(|e| Error::io(path, "opening", e))?;
-        Self::from_reader(BufReader::new(f), path)
+        Self::from_reader(container::open_buffered(path)?, path)
     }
 }
 
@@ -966,14 +965,7 @@ impl<R: Read + Seek> DatasetReader<R> {
     /// is used in error messages.
     pub fn from_reader(reader: R, name: impl AsRef<Path>) -> Result<Self> {
         let path = name.as_ref();
-        let mut file = container::open_mcap(reader, path)?;
-        let meta = file
-            .metadata(DATASET_METADATA)?
-            .ok_or_else(|| Error::WrongKind {
-                path: path.to_path_buf(),
-                expected: "dataset",
-                detail: format!("it has no `{DATASET_METADATA}` metadata record"),
-            })?;
+        let (file, meta) = container::open_kind(reader, path, DATASET_METADATA, "dataset")?;
         let info = DatasetInfo::from_metadata(&meta, path)?;
         let streams: HashMap<u16, Stream> = file
             .summary

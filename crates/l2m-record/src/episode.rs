@@ -621,8 +621,7 @@ impl EpisodeReader<BufReader<File>> {
     /// Opens and validates `path`.
     pub fn open(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
-        let f = File::open(path).map_err(|e| Error::io(path, "opening", e))?;
-        Self::from_reader(BufReader::new(f), path)
+        Self::from_reader(container::open_buffered(path)?, path)
     }
 }
 
@@ -631,14 +630,7 @@ impl<R: Read + Seek> EpisodeReader<R> {
     /// is used in error messages.
     pub fn from_reader(reader: R, name: impl AsRef<Path>) -> Result<Self> {
         let path = name.as_ref();
-        let mut file = container::open_mcap(reader, path)?;
-        let meta = file
-            .metadata(EPISODE_METADATA)?
-            .ok_or_else(|| Error::WrongKind {
-                path: path.to_path_buf(),
-                expected: "episode",
-                detail: format!("it has no `{EPISODE_METADATA}` metadata record"),
-            })?;
+        let (file, meta) = container::open_kind(reader, path, EPISODE_METADATA, "episode")?;
         let info = EpisodeInfo::from_metadata(&meta, path)?;
         for topic in [topics::STEP, topics::RGB, topics::DEPTH] {
             let found = file.message_count(topic);

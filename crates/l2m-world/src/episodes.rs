@@ -347,13 +347,11 @@ impl EpisodeSet {
 
     /// Parses JSON text; `path` names the source in errors.
     pub fn from_json_str(text: &str, path: &str) -> Result<Self, EpisodeError> {
-        let de = &mut serde_json::Deserializer::from_str(text);
-        let set: EpisodeSet =
-            serde_path_to_error::deserialize(de).map_err(|e| EpisodeError::Parse {
-                path: path.to_string(),
-                field: e.path().to_string(),
-                message: e.inner().to_string(),
-            })?;
+        let set: EpisodeSet = crate::textio::parse_json(text).map_err(|e| EpisodeError::Parse {
+            path: path.to_string(),
+            field: e.field,
+            message: e.message,
+        })?;
         set.validate_at(path)?;
         Ok(set)
     }

@@ -221,14 +221,10 @@ impl Scene {
     /// Parses a scene from JSON text and validates it. `path` only names the
     /// source in errors.
     pub fn from_json_str(text: &str, path: &str) -> Result<Scene, SceneError> {
-        let de = &mut serde_json::Deserializer::from_str(text);
-        let scene: Scene = serde_path_to_error::deserialize(de).map_err(|e| {
-            let field = e.path().to_string();
-            SceneError::Parse {
-                path: path.to_string(),
-                field,
-                message: e.into_inner().to_string(),
-            }
+        let scene: Scene = crate::textio::parse_json(text).map_err(|e| SceneError::Parse {
+            path: path.to_string(),
+            field: e.field,
+            message: e.message,
         })?;
         scene.validate_at(path)?;
         Ok(scene)
@@ -239,8 +235,8 @@ impl Scene {
         serde_json::to_string_pretty(self).expect("a scene always serialises")
     }
 
-    /// Reads and validates a scene file: gzip-compressed JSON if the name
-    /// ends in `.gz` (`scene.json.gz`), plain JSON otherwise.
+    /// Reads and validates a scene file: gzip-compressed JSON (detected by
+    /// its magic bytes, as `scene.json.gz` is written) or plain JSON.
     pub fn load(path: impl AsRef<Path>) -> Result<Scene, SceneError> {
         let path = path.as_ref();
         let shown = path.display().to_string();

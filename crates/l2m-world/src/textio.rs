@@ -18,6 +18,25 @@ pub enum ReadTextError {
     NotUtf8(std::string::FromUtf8Error),
 }
 
+/// Where JSON text failed to parse: the field path (`rooms[2].kind`) and
+/// the parser's message.
+#[derive(Debug)]
+pub struct JsonError {
+    /// The path of the field that failed, `.` for the document.
+    pub field: String,
+    /// What the parser said.
+    pub message: String,
+}
+
+/// Parses JSON text into `T`, naming the field that failed.
+pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, JsonError> {
+    let de = &mut serde_json::Deserializer::from_str(text);
+    serde_path_to_error::deserialize(de).map_err(|e| JsonError {
+        field: e.path().to_string(),
+        message: e.inner().to_string(),
+    })
+}
+
 /// The text of `path` (see the module docs).
 pub fn read_text(path: &Path) -> Result<String, ReadTextError> {
     let bytes = std::fs::read(path).map_err(ReadTextError::Io)?;

@@ -197,6 +197,42 @@ fn record_im2col(
     )
 }
 
+/// Runs `gemm` over the images of `x` in chunks of the size [`chunk`]
+/// allows, in order, with the chunk's im2col columns (or, for pointwise
+/// convolutions, `x` itself) as the GEMM's `b` operand: `gemm(batch, n0,
+/// images, b, b_offset)`. Both the forward pass and the weight gradient
+/// walk the batch this way; the whole walk is one submitted batch.
+fn for_each_chunk<'a>(
+    ctx: &'a GpuContext,
+    op: &'static str,
+    g: &Geom,
+    x: &'a GpuTensor,
+    mut gemm: impl FnMut(&mut Batch<'a>, usize, usize, &wgpu::Buffer, usize) -> Result<(), GpuError>,
+) -> Result<(), GpuError> {
+    let nb = chunk(ctx, op, g)?;
+    let col = if g.pointwise() {
+        None
+    } else {
+        Some(ctx.zeros(&[nb * g.ckk() * g.ohw()], DType::F32)?)
+    };
+    let mut batch = ctx.batch();
+    let mut n0 = 0;
+    while n0 < g.n {
+        let nbc = nb.min(g.n - n0);
+        let (bbuf, b_off) = match &col {
+            Some(col) => {
+                record_im2col(ctx, &mut batch, g, &x.buffer, &col.buffer, n0, nbc)?;
+                (&col.buffer, 0)
+            }
+            None => (&x.buffer, n0 * g.c * g.hw()),
+        };
+        gemm(&mut batch, n0, nbc, bbuf, b_off)?;
+        n0 += nbc;
+    }
+    batch.submit();
+    Ok(())
+}
+
 /// Convolution forward: `y[n, o] = sum_{c, ky, kx} w[o, c, ky, kx] x[n, c, oy s + ky - p,
 /// ox s + kx - p] (+ bias[o])`.
 ///
@@ -217,23 +253,7 @@ pub fn conv2d_forward(
         vector(OP, "bias", b, g.oc)?;
     }
     let y = ctx.zeros(&g.out_shape(), DType::F32)?;
-    let nb = chunk(ctx, OP, &g)?;
-    let col = if g.pointwise() {
-        None
-    } else {
-        Some(ctx.zeros(&[nb * g.ckk() * g.ohw()], DType::F32)?)
-    };
-    let mut batch = ctx.batch();
-    let mut n0 = 0;
-    while n0 < g.n {
-        let nbc = nb.min(g.n - n0);
-        let (bbuf, b_off) = match &col {
-            Some(col) => {
-                record_im2col(ctx, &mut batch, &g, &x.buffer, &col.buffer, n0, nbc)?;
-                (&col.buffer, 0)
-            }
-            None => (&x.buffer, n0 * g.c * g.hw()),
-        };
+    for_each_chunk(ctx, OP, &g, x, |batch, n0, nbc, bbuf, b_off| {
         let mut a = GemmArgs::dense(
             &weight.buffer,
             Transpose::No,
@@ -250,10 +270,8 @@ pub fn conv2d_forward(
         a.b_zs = g.ckk() * g.ohw();
         a.c_off = n0 * g.oc * g.ohw();
         a.c_zs = g.oc * g.ohw();
-        record_gemm(ctx, &mut batch, &a)?;
-        n0 += nbc;
-    }
-    batch.submit();
+        record_gemm(ctx, batch, &a)
+    })?;
     Ok(y)
 }
 
@@ -354,23 +372,7 @@ pub fn conv2d_backward_weight(
     let g = geom(OP, xs, weight_dims(OP, "weight_shape", weight_shape)?, opts)?;
     check_dy(OP, dy, &g)?;
     let dw = ctx.zeros(weight_shape, DType::F32)?;
-    let nb = chunk(ctx, OP, &g)?;
-    let col = if g.pointwise() {
-        None
-    } else {
-        Some(ctx.zeros(&[nb * g.ckk() * g.ohw()], DType::F32)?)
-    };
-    let mut batch = ctx.batch();
-    let mut n0 = 0;
-    while n0 < g.n {
-        let nbc = nb.min(g.n - n0);
-        let (bbuf, b_off) = match &col {
-            Some(col) => {
-                record_im2col(ctx, &mut batch, &g, &x.buffer, &col.buffer, n0, nbc)?;
-                (&col.buffer, 0)
-            }
-            None => (&x.buffer, n0 * g.c * g.hw()),
-        };
+    for_each_chunk(ctx, OP, &g, x, |batch, n0, nbc, bbuf, b_off| {
         let mut a = GemmArgs::dense(
             &dy.buffer,
             Transpose::No,
@@ -388,10 +390,8 @@ pub fn conv2d_backward_weight(
         a.ldb = g.ohw();
         a.b_rs = g.ckk() * g.ohw();
         a.beta = if n0 == 0 { 0.0 } else { 1.0 };
-        record_gemm(ctx, &mut batch, &a)?;
-        n0 += nbc;
-    }
-    batch.submit();
+        record_gemm(ctx, batch, &a)
+    })?;
     Ok(dw)
 }
 
