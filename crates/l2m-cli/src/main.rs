@@ -10,6 +10,7 @@ mod cmd;
 mod data;
 mod draw;
 mod imageio;
+mod progress;
 
 /// Learning to Map for active semantic goal navigation.
 #[derive(Parser)]

@@ -202,20 +202,17 @@ impl Args {
                 .map(|n| n.to_string_lossy().to_string())
                 .unwrap_or_default()
         ))?;
-        let mut last = Instant::now() - Duration::from_secs(10);
+        let mut bar: Option<crate::progress::Progress> = None;
         let summary = collect(&scenes, episodes.as_ref(), &cfg, &opts, &out, &mut |p| {
-            if p.done == p.total || last.elapsed() >= Duration::from_secs(1) {
-                last = Instant::now();
-                eprintln!(
-                    "  {}/{} sequences, {:.2} seq/s, ETA {}",
-                    p.done,
-                    p.total,
-                    p.rate(),
-                    p.eta().map_or("-".into(), fmt_duration)
-                );
-            }
+            bar.get_or_insert_with(|| {
+                crate::progress::Progress::new("collect", p.total as u64, "sequences")
+            })
+            .update(p.done as u64, "");
         })
         .with_context(|| format!("collecting into {}", out.display()))?;
+        if let Some(b) = &bar {
+            b.finish();
+        }
         let size = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0);
         let n = summary.info.sequences;
         let k = summary.skipped;

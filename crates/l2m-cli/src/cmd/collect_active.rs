@@ -221,7 +221,6 @@ impl Args {
         };
         let camera = cfg.render_camera();
         let grid = cfg.crop_grid();
-        let t_run = Instant::now();
         let mut env: Option<(usize, SimEnv)> = None;
         let mut agent = SensorMapAgent::with_source(
             agent_cfg,
@@ -229,7 +228,8 @@ impl Args {
             None,
             Box::new(source.take().expect("loaded above")),
         )?;
-        for (n, (id, start)) in mine.iter().enumerate() {
+        let bar = crate::progress::Progress::new("collect-active", mine.len() as u64, "sequences");
+        for (id, start) in &mine {
             let sd = &data[start.scene];
             if env.as_ref().is_none_or(|(s, _)| *s != start.scene) {
                 let e = SimEnv::new(sd.scene.clone(), camera, cfg.agent).with_semantic(true);
@@ -240,16 +240,9 @@ impl Args {
                 active_sequence(e, &mut agent, sd, &cfg, &grid, *id, start, self.seed, &viz)
                     .with_context(|| format!("active sequence {id} in {}", sd.scene.name))?;
             writer.write_sequence(&frames)?;
-            let done = n + 1;
-            if done % 10 == 0 || done == mine.len() {
-                let rate = done as f64 / t_run.elapsed().as_secs_f64().max(1e-9);
-                eprintln!(
-                    "[collect-active] {done}/{} sequences, {rate:.2} seq/s, ETA {:.0} s",
-                    mine.len(),
-                    (mine.len() - done) as f64 / rate.max(1e-9)
-                );
-            }
+            bar.inc("");
         }
+        bar.finish();
         let info = writer.finish()?;
         viz.flush()?;
         eprintln!(

@@ -552,15 +552,6 @@ pub fn agent_config(policy: Policy, map: MapKind) -> MapAgentConfig {
     agent
 }
 
-fn fmt_duration(s: f64) -> String {
-    let s = s.max(0.0).round() as u64;
-    if s >= 3600 {
-        format!("{}h{:02}m", s / 3600, (s % 3600) / 60)
-    } else {
-        format!("{}m{:02}s", s / 60, s % 60)
-    }
-}
-
 impl Args {
     pub fn run(self) -> Result<()> {
         let t0 = Instant::now();
@@ -699,18 +690,17 @@ impl Args {
 
         let t_run = Instant::now();
         let successes = AtomicUsize::new(0);
-        let results = run_tasks_with(&tasks, &scenes, &plan, &hooks, |done, total, r| {
+        let bar = crate::progress::Progress::new("eval", tasks.len() as u64, "episodes");
+        let results = run_tasks_with(&tasks, &scenes, &plan, &hooks, |done, _total, r| {
             if matches!(r, Ok(rec) if rec.success) {
                 successes.fetch_add(1, Ordering::Relaxed);
             }
-            let el = t_run.elapsed().as_secs_f64();
-            let rate = done as f64 / el.max(1e-9);
-            eprintln!(
-                "[eval] {done}/{total} episodes, {rate:.2} episodes/s, ETA {}, successes {}",
-                fmt_duration((total - done) as f64 / rate.max(1e-9)),
-                successes.load(Ordering::Relaxed)
+            bar.update(
+                done as u64,
+                format!("successes {}", successes.load(Ordering::Relaxed)),
             );
         });
+        bar.finish();
         let mut records = Vec::with_capacity(results.len());
         let mut failures = Vec::new();
         for r in results {

@@ -732,9 +732,10 @@ pub fn score_tasks(
     let slots: Mutex<Vec<Option<Result<Matrices>>>> =
         Mutex::new((0..tasks.len()).map(|_| None).collect());
     let t_run = Instant::now();
+    let bar = crate::progress::Progress::new("map-eval", tasks.len() as u64, "episodes");
     std::thread::scope(|s| {
         for mut worker in models.into_iter().take(tasks.len().max(1)) {
-            let (next, done, frames, slots) = (&next, &done, &frames, &slots);
+            let (next, done, frames, slots, bar) = (&next, &done, &frames, &slots, &bar);
             s.spawn(move || {
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
@@ -753,14 +754,7 @@ pub fn score_tasks(
                         .fetch_add(r.as_ref().map_or(0, |m| m.frames), Ordering::Relaxed)
                         + r.as_ref().map_or(0, |m| m.frames);
                     let secs = t_run.elapsed().as_secs_f64().max(1e-9);
-                    let rate = n as f64 / secs;
-                    eprintln!(
-                        "[map-eval] {n}/{} episodes, {:.2} episodes/s, {:.1} frames/s, ETA {:.0} s",
-                        tasks.len(),
-                        rate,
-                        nf as f64 / secs,
-                        (tasks.len() - n) as f64 / rate.max(1e-9)
-                    );
+                    bar.update(n as u64, format!("{:.1} frames/s", nf as f64 / secs));
                     slots.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(r);
                 }
             });
