@@ -127,16 +127,6 @@ impl EnsembleStats {
 
     /// The per-cell argmax class of the mean, `[cells]`.
     pub fn argmax(&self) -> Vec<u8> {
-        (0..self.cells)
-            .map(|i| {
-                let mut best = 0;
-                for c in 1..self.classes {
-                    if self.mean[c * self.cells + i] > self.mean[best * self.cells + i] {
-                        best = c;
-                    }
-                }
-                best as u8
-            })
-            .collect()
+        l2m_core::image::channel_argmax(&self.mean, self.classes)
     }
 }

@@ -66,20 +66,8 @@ impl EgoCrop {
 
     /// Per-cell argmax over channels (first maximum wins), as a `G x G` grid.
     pub fn argmax(&self) -> Grid<u8> {
-        let n = self.plane();
         let mut out = Grid::new(self.size, self.size, 0u8);
-        for i in 0..n {
-            let mut best = 0usize;
-            let mut best_v = self.data[i];
-            for k in 1..self.channels {
-                let v = self.data[k * n + i];
-                if v > best_v {
-                    best_v = v;
-                    best = k;
-                }
-            }
-            out.data[i] = best as u8;
-        }
+        out.data = l2m_core::image::channel_argmax(&self.data, self.channels);
         out
     }
 }

@@ -236,16 +236,5 @@ pub fn argmax_labels(probs: &[f32], channels: usize) -> Result<Vec<u8>, MapEvalE
             channels,
         });
     }
-    let n = probs.len() / channels;
-    Ok((0..n)
-        .map(|i| {
-            let mut best = 0;
-            for k in 1..channels {
-                if probs[k * n + i] > probs[best * n + i] {
-                    best = k;
-                }
-            }
-            best as u8
-        })
-        .collect())
+    Ok(l2m_core::image::channel_argmax(probs, channels))
 }
