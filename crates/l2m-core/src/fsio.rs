@@ -44,9 +44,18 @@ impl AtomicFile {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let tmp = tempfile::Builder::new()
-            .prefix(&format!(".{name}."))
-            .suffix(".tmp")
+        let prefix = format!(".{name}.");
+        let mut builder = tempfile::Builder::new();
+        builder.prefix(&prefix).suffix(".tmp");
+        // The file that lands at the destination is an ordinary output
+        // file: the mode `File::create` gives (0o666 less the umask), not a
+        // temporary file's private 0o600.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            builder.permissions(std::fs::Permissions::from_mode(0o666));
+        }
+        let tmp = builder
             .tempfile_in(folder_of(&path))
             .map_err(|source| WriteError {
                 path: path.clone(),
@@ -135,6 +144,21 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(names, ["a.json"]);
+    }
+
+    /// Outputs get an ordinary file's mode (0o666 less the umask), not a
+    /// temporary file's 0o600.
+    #[cfg(unix)]
+    #[test]
+    fn written_files_have_an_ordinary_mode() {
+        use std::os::unix::fs::PermissionsExt;
+        let d = scratch("mode");
+        let ours = d.join("ours.txt");
+        write_atomic(&ours, b"x").unwrap();
+        let plain = d.join("plain.txt");
+        std::fs::write(&plain, b"x").unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode(&ours), mode(&plain));
     }
 
     #[test]

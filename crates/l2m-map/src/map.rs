@@ -144,6 +144,14 @@ pub enum Layer {
     Uncertainty,
 }
 
+/// The layers that [`GlobalMap`] updates by Bayes' rule (`V` is
+/// accumulated instead).
+#[derive(Clone, Copy)]
+enum BayesLayer {
+    Occupancy,
+    Semantic,
+}
+
 impl Layer {
     fn name(self) -> &'static str {
         match self {
@@ -340,6 +348,37 @@ impl GlobalMap {
         crate::warp::crop_window(&self.frame, pose, crop)
     }
 
+    /// The Bayes registration of `P` and `M`: checks `crop`'s shape, plans
+    /// the resampling of its informative (non-uniform) part and updates the
+    /// layer; `None` when the crop carries no evidence.
+    fn register_bayes(
+        &mut self,
+        layer: BayesLayer,
+        pose: &Pose2,
+        crop: &[f32],
+        crop_grid: &EgoGrid,
+    ) -> Result<Option<Plan>, MapError> {
+        let plane = self.plane();
+        let Self {
+            config,
+            frame,
+            occupancy,
+            semantic,
+            ..
+        } = self;
+        let (values, c, what) = match layer {
+            BayesLayer::Occupancy => (occupancy, config.occupancy_classes, "occupancy crop"),
+            BayesLayer::Semantic => (semantic, config.semantic_classes, "semantic crop"),
+        };
+        check_buffer(what, crop, c, crop_grid.size)?;
+        let Some(rect) = informative_rect(crop, c, crop_grid.size) else {
+            return Ok(None);
+        };
+        let plan = ego_to_global_plan_rect(frame, pose, crop_grid, rect);
+        bayes_update(values, c, plane, &plan, crop, crop_grid, config.bayes);
+        Ok(Some(plan))
+    }
+
     /// Bayes-updates the occupancy `P` with a `3 x G x G` egocentric
     /// observation (e.g. `l2m_projection::occupancy_crop`) taken at `pose`,
     /// and refreshes the explored mask where it changed.
@@ -356,13 +395,9 @@ impl GlobalMap {
         crop_grid: &EgoGrid,
     ) -> Result<Window, MapError> {
         let c = self.config.occupancy_classes;
-        check_buffer("occupancy crop", crop, c, crop_grid.size)?;
-        let Some(rect) = informative_rect(crop, c, crop_grid.size) else {
+        let Some(plan) = self.register_bayes(BayesLayer::Occupancy, pose, crop, crop_grid)? else {
             return Ok(Window::default());
         };
-        let plan = ego_to_global_plan_rect(&self.frame, pose, crop_grid, rect);
-        let (plane, mode) = (self.plane(), self.config.bayes);
-        bayes_update(&mut self.occupancy, c, plane, &plan, crop, crop_grid, mode);
         let n = self.plane();
         let t = self.config.explored_threshold;
         for tap in &plan.taps {
@@ -386,15 +421,9 @@ impl GlobalMap {
         crop: &[f32],
         crop_grid: &EgoGrid,
     ) -> Result<Window, MapError> {
-        let c = self.config.semantic_classes;
-        check_buffer("semantic crop", crop, c, crop_grid.size)?;
-        let Some(rect) = informative_rect(crop, c, crop_grid.size) else {
-            return Ok(Window::default());
-        };
-        let plan = ego_to_global_plan_rect(&self.frame, pose, crop_grid, rect);
-        let (plane, mode) = (self.plane(), self.config.bayes);
-        bayes_update(&mut self.semantic, c, plane, &plan, crop, crop_grid, mode);
-        Ok(plan.window)
+        Ok(self
+            .register_bayes(BayesLayer::Semantic, pose, crop, crop_grid)?
+            .map_or_else(Window::default, |plan| plan.window))
     }
 
     /// Accumulates a `27 x G x G` per-class variance crop taken at `pose`

@@ -326,37 +326,26 @@ pub fn scene_data(
     body: &AgentConfig,
     threads: usize,
 ) -> BTreeMap<String, SceneData> {
+    use rayon::prelude::*;
     let items: Vec<(String, Scene)> = scenes.into_iter().collect();
-    let next = AtomicUsize::new(0);
-    let slots: std::sync::Mutex<Vec<Option<NavGrid>>> =
-        std::sync::Mutex::new((0..items.len()).map(|_| None).collect());
-    std::thread::scope(|s| {
-        for _ in 0..threads.clamp(1, items.len().max(1)) {
-            s.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    if i >= items.len() {
-                        break;
-                    }
-                    let nav = NavGrid::build(&items[i].1, body, NAV_CELL);
-                    slots.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(nav);
-                }
-            });
-        }
-    });
-    let navs = slots.into_inner().unwrap_or_else(|e| e.into_inner());
+    let build = || -> Vec<NavGrid> {
+        items
+            .par_iter()
+            .map(|(_, scene)| NavGrid::build(scene, body, NAV_CELL))
+            .collect()
+    };
+    // A pool of `threads` workers; the grids are the same on any pool.
+    let navs = match rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()
+    {
+        Ok(pool) => pool.install(build),
+        Err(_) => build(),
+    };
     items
         .into_iter()
         .zip(navs)
-        .map(|((id, scene), nav)| {
-            (
-                id,
-                SceneData {
-                    scene,
-                    nav: nav.expect("every grid built"),
-                },
-            )
-        })
+        .map(|((id, scene), nav)| (id, SceneData { scene, nav }))
         .collect()
 }
 
