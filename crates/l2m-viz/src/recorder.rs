@@ -188,6 +188,30 @@ pub fn labels_of(a: &Array<f32>) -> Result<(Vec<u8>, usize, usize)> {
 mod tests {
     use super::*;
 
+    /// A build without rerun never records silently: every way of opening
+    /// a recording fails and says how to get rerun, and no file appears.
+    #[cfg(not(feature = "rerun"))]
+    #[test]
+    fn without_rerun_opening_a_recording_is_a_clear_error() {
+        let dir = std::env::temp_dir().join(format!("l2m-viz-no-rerun-{}", std::process::id()));
+        let file = dir.join("x.rrd");
+        let opts = VizOptions::default();
+        for e in [
+            Recorder::save(&file, "t", opts).err(),
+            Recorder::open(&Sink::Connect(None), "t", opts).err(),
+            Recorder::memory("t", opts).err(),
+        ] {
+            let e = e.expect("refused").to_string();
+            assert!(
+                e.contains("built without rerun") && e.contains("--features rerun"),
+                "{e}"
+            );
+        }
+        assert!(!file.exists());
+        let r = Recorder::disabled();
+        assert!(!r.is_enabled() && !r.episode("a").is_enabled());
+    }
+
     #[test]
     fn argmax_and_index_maps() {
         let a = Array::new(vec![3, 1, 2], vec![0.1, 0.9, 0.8, 0.05, 0.1, 0.05]).unwrap();
