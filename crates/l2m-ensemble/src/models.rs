@@ -9,6 +9,8 @@ use l2m_nn::model::{Architecture, Model, ModelConfig};
 use l2m_nn::{Backend, Tensor};
 use serde::{Deserialize, Serialize};
 
+use l2m_core::fsio::write_atomic;
+
 use crate::error::{EnsembleError, Result};
 use crate::preset::Preset;
 use crate::stats::EnsembleStats;
@@ -187,18 +189,8 @@ impl Manifest {
     /// Writes the manifest atomically (temporary file, then rename).
     pub fn write(&self, path: &Path) -> Result<()> {
         let text = serde_json::to_string_pretty(self).expect("manifest serialises");
-        write_atomic(path, text.as_bytes())
+        Ok(write_atomic(path, text.as_bytes())?)
     }
-}
-
-/// Writes `bytes` to `path` atomically (`l2m_core::fsio`).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    Ok(l2m_core::fsio::write_atomic(path, bytes)?)
-}
-
-/// Saves a model's weights atomically (`l2m_nn`'s safetensors writer is).
-pub fn save_model_atomic(model: &Model, path: &Path) -> Result<()> {
-    Ok(model.save(path)?)
 }
 
 /// Converts an interleaved RGB image into a `[1, 3, H, W]` tensor / 255.

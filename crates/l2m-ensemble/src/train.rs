@@ -43,11 +43,13 @@ use l2m_nn::{Backend, Labels, Tensor};
 use l2m_record::{DatasetReader, DatasetWriter, FrameSample};
 use serde::{Deserialize, Serialize};
 
+use l2m_core::fsio::write_atomic;
+
 use crate::error::{EnsembleError, Result};
 use crate::models::{
     ENSEMBLE_MANIFEST, FinetuneInfo, MANIFEST_FORMAT, Manifest, OCC_CLASSES, SEGMENTER_FILE,
     SEGMENTER_MANIFEST, SEM_CLASSES, Segmenter, TrainingInfo, member_file, member_info_file,
-    predictor_config_with, save_model_atomic, segmenter_config, write_atomic,
+    predictor_config_with, segmenter_config,
 };
 use crate::preset::{LrSchedule, Preset, PresetConfig};
 
@@ -815,68 +817,75 @@ fn check_resumable(
             format!("checkpoint {what} is {a} but this run has {b}; resume with the same settings"),
         )
     };
-    if s.model != fresh.model {
-        return Err(mismatch("model", s.model.clone(), fresh.model.clone()));
-    }
-    if s.seed != fresh.seed {
-        return Err(mismatch("seed", s.seed.to_string(), fresh.seed.to_string()));
-    }
-    if s.width != fresh.width {
-        return Err(mismatch(
-            "width",
-            s.width.to_string(),
-            fresh.width.to_string(),
-        ));
-    }
-    if s.batch_sequences != fresh.batch_sequences {
-        return Err(mismatch(
-            "batch",
-            s.batch_sequences.to_string(),
-            fresh.batch_sequences.to_string(),
-        ));
-    }
-    if s.sequences != fresh.sequences {
-        return Err(mismatch(
-            "sequence count",
-            s.sequences.to_string(),
-            fresh.sequences.to_string(),
-        ));
-    }
-    if s.balanced_semantic_loss != fresh.balanced_semantic_loss {
-        return Err(mismatch(
-            "balanced semantic loss",
-            s.balanced_semantic_loss.to_string(),
-            fresh.balanced_semantic_loss.to_string(),
-        ));
-    }
-    if fresh.balanced_semantic_loss && s.semantic_weight_floor != fresh.semantic_weight_floor {
-        return Err(mismatch(
-            "semantic weight floor",
-            s.semantic_weight_floor.to_string(),
-            fresh.semantic_weight_floor.to_string(),
-        ));
-    }
-    if s.lr_schedule != fresh.lr_schedule {
-        return Err(mismatch(
-            "learning-rate schedule",
-            s.lr_schedule.name().to_string(),
-            fresh.lr_schedule.name().to_string(),
-        ));
-    }
-    if s.frame_stride != fresh.frame_stride {
-        return Err(mismatch(
-            "frame stride",
-            s.frame_stride.to_string(),
-            fresh.frame_stride.to_string(),
-        ));
-    }
-    if s.loss_scale != fresh.loss_scale {
-        return Err(mismatch(
-            "loss scale",
-            s.loss_scale.to_string(),
-            fresh.loss_scale.to_string(),
-        ));
-    }
+    // Each setting as the checkpoint has it and as this run does, compared
+    // by value and shown as text.
+    let same = |what: &str, differ: bool, a: String, b: String| {
+        if differ {
+            Err(mismatch(what, a, b))
+        } else {
+            Ok(())
+        }
+    };
+    same(
+        "model",
+        s.model != fresh.model,
+        s.model.clone(),
+        fresh.model.clone(),
+    )?;
+    same(
+        "seed",
+        s.seed != fresh.seed,
+        s.seed.to_string(),
+        fresh.seed.to_string(),
+    )?;
+    same(
+        "width",
+        s.width != fresh.width,
+        s.width.to_string(),
+        fresh.width.to_string(),
+    )?;
+    same(
+        "batch",
+        s.batch_sequences != fresh.batch_sequences,
+        s.batch_sequences.to_string(),
+        fresh.batch_sequences.to_string(),
+    )?;
+    same(
+        "sequence count",
+        s.sequences != fresh.sequences,
+        s.sequences.to_string(),
+        fresh.sequences.to_string(),
+    )?;
+    same(
+        "balanced semantic loss",
+        s.balanced_semantic_loss != fresh.balanced_semantic_loss,
+        s.balanced_semantic_loss.to_string(),
+        fresh.balanced_semantic_loss.to_string(),
+    )?;
+    same(
+        "semantic weight floor",
+        fresh.balanced_semantic_loss && s.semantic_weight_floor != fresh.semantic_weight_floor,
+        s.semantic_weight_floor.to_string(),
+        fresh.semantic_weight_floor.to_string(),
+    )?;
+    same(
+        "learning-rate schedule",
+        s.lr_schedule != fresh.lr_schedule,
+        s.lr_schedule.name().to_string(),
+        fresh.lr_schedule.name().to_string(),
+    )?;
+    same(
+        "frame stride",
+        s.frame_stride != fresh.frame_stride,
+        s.frame_stride.to_string(),
+        fresh.frame_stride.to_string(),
+    )?;
+    same(
+        "loss scale",
+        s.loss_scale != fresh.loss_scale,
+        s.loss_scale.to_string(),
+        fresh.loss_scale.to_string(),
+    )?;
     if let (Some(a), Some(b)) = (&s.data_digest, &fresh.data_digest)
         && a != b
     {
@@ -1204,7 +1213,8 @@ pub fn train_model(
             val_losses.push(vl);
             if opts.select_best && state.best_val.is_none_or(|(_, b)| vl < b) {
                 state.best_val = Some((state.epoch + 1, vl));
-                save_model_atomic(&model, &best_path(out, kind))?;
+                // `Model::save` writes atomically.
+                model.save(&best_path(out, kind))?;
                 // The checkpoint and the best weights must agree on resume.
                 save(&model, &opt, &mut state)?;
             }
@@ -1261,9 +1271,9 @@ pub fn train_model(
         if info.selected_epoch.is_some() {
             let bytes = std::fs::read(&best)
                 .map_err(|e| EnsembleError::io(&best, "reading the best epoch's weights", e))?;
-            write_atomic(w, &bytes)
+            Ok(write_atomic(w, &bytes)?)
         } else {
-            save_model_atomic(model, w)
+            Ok(model.save(w)?)
         }
     };
     let weights = match kind {
@@ -1286,7 +1296,7 @@ pub fn train_model(
         ModelKind::Member(k) => {
             let w = out.join(member_file(k));
             save_final(&model, &w)?;
-            write_atomic(&out.join(member_info_file(k)), info_json.as_bytes())?;
+            write_atomic(out.join(member_info_file(k)), info_json.as_bytes())?;
             w
         }
     };

@@ -85,10 +85,7 @@ pub fn capture_maps(frame: &StepFrame<'_>, out: &mut MapSet) {
     );
     if let Some(o) = &frame.ego {
         let g = o.grid.size;
-        if let Some(u) = frame
-            .target_uncertainty()
-            .filter(|_| o.semantic_variance.is_some())
-        {
+        if let Some(u) = frame.target_uncertainty() {
             put(out, maps::TARGET_UNCERTAINTY, vec![1, n, n], u.to_vec());
         }
         if let Some(p) = o.occupancy_input {

@@ -5,7 +5,7 @@
 //! always calls it pays nothing when nothing listens (measured by
 //! `cargo bench -p l2m-viz --bench observer`).
 
-use l2m_core::{Action, ArcOracle, FrameSource, Observation};
+use l2m_core::{Action, ArcOracle, FrameSource, Observation, StepFrame};
 use l2m_record::{Array, EpisodeRecorder, StepRecord};
 
 use crate::capture::{capture_maps, step_extra};
@@ -67,27 +67,23 @@ impl StepObserver {
         if !self.is_active() {
             return;
         }
-        if let Err(e) = self.observe(obs, action, agent) {
+        let Some(frame) = agent.step_frame() else {
+            return;
+        };
+        if let Err(e) = self.observe(&frame.with_step(obs, action), obs, action) {
             self.error.get_or_insert_with(|| e.to_string());
         }
     }
 
-    fn observe(
-        &mut self,
-        obs: &Observation,
-        action: Action,
-        agent: &dyn FrameSource,
-    ) -> Result<()> {
-        let Some(snap) = agent.step_frame() else {
-            return Ok(());
-        };
-        let snap = snap.with_step(obs, action);
+    /// Records and logs one step; `obs` and `action` are the ones attached
+    /// to `snap` (taken by reference so that nothing is cloned).
+    fn observe(&mut self, snap: &StepFrame<'_>, obs: &Observation, action: Action) -> Result<()> {
         let step = snap.step as u32;
         let distance = self
             .oracle
             .as_ref()
             .and_then(|o| o.distance_to_goal(snap.pose.position()));
-        let extra = step_extra(&snap, distance);
+        let extra = step_extra(snap, distance);
         let record = StepRecord {
             step,
             pose: snap.pose,
@@ -98,7 +94,7 @@ impl StepObserver {
         };
         let due = self.mcap.as_ref().is_some_and(|m| m.snapshot_due(step));
         if self.viz.is_enabled() || due {
-            capture_maps(&snap, &mut self.maps);
+            capture_maps(snap, &mut self.maps);
         }
         self.viz.log_step(&VizStep {
             record: &record,

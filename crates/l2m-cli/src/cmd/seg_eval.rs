@@ -144,7 +144,7 @@ impl Args {
                 confusion: &cm,
             };
             let json = serde_json::to_vec_pretty(&report)?;
-            l2m_ensemble::models::write_atomic(out, &json)
+            l2m_core::fsio::write_atomic(out, &json)
                 .with_context(|| format!("writing {}", out.display()))?;
             println!("wrote {}", out.display());
         }

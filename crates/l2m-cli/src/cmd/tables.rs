@@ -33,7 +33,7 @@ use crate::cmd::eval::{
 };
 use crate::data;
 use crate::draw::{Pixels, text_width};
-use l2m_ensemble::models::write_atomic;
+use l2m_core::fsio::write_atomic;
 use l2m_ensemble::train::file_digest;
 
 /// Regenerate the result tables (docs/results.md).
@@ -291,7 +291,7 @@ impl Args {
             Err(e) => return Err(e).with_context(|| format!("reading {}", self.out.display())),
         };
         let text = splice_generated(previous.as_deref(), &md);
-        l2m_core::fsio::write_atomic(&self.out, text.as_bytes())?;
+        write_atomic(&self.out, text.as_bytes())?;
         eprintln!(
             "[tables] wrote {} and {} in {:.1} min",
             self.out.display(),

@@ -197,6 +197,23 @@ fn record_im2col(
     )
 }
 
+/// The images per chunk ([`chunk`]) and the chunk's column buffer
+/// (`nb x CKK x OHW`), none for pointwise convolutions, which use the
+/// images themselves.
+fn chunk_columns(
+    ctx: &GpuContext,
+    op: &'static str,
+    g: &Geom,
+) -> Result<(usize, Option<GpuTensor>), GpuError> {
+    let nb = chunk(ctx, op, g)?;
+    let col = if g.pointwise() {
+        None
+    } else {
+        Some(ctx.zeros(&[nb * g.ckk() * g.ohw()], DType::F32)?)
+    };
+    Ok((nb, col))
+}
+
 /// Runs `gemm` over the images of `x` in chunks of the size [`chunk`]
 /// allows, in order, with the chunk's im2col columns (or, for pointwise
 /// convolutions, `x` itself) as the GEMM's `b` operand: `gemm(batch, n0,
@@ -209,12 +226,7 @@ fn for_each_chunk<'a>(
     x: &'a GpuTensor,
     mut gemm: impl FnMut(&mut Batch<'a>, usize, usize, &wgpu::Buffer, usize) -> Result<(), GpuError>,
 ) -> Result<(), GpuError> {
-    let nb = chunk(ctx, op, g)?;
-    let col = if g.pointwise() {
-        None
-    } else {
-        Some(ctx.zeros(&[nb * g.ckk() * g.ohw()], DType::F32)?)
-    };
+    let (nb, col) = chunk_columns(ctx, op, g)?;
     let mut batch = ctx.batch();
     let mut n0 = 0;
     while n0 < g.n {
@@ -293,12 +305,7 @@ pub fn conv2d_backward_input(
     let g = geom(OP, xs, weight_dims(OP, "weight", &weight.shape)?, opts)?;
     check_dy(OP, dy, &g)?;
     let dx = ctx.zeros(x_shape, DType::F32)?;
-    let nb = chunk(ctx, OP, &g)?;
-    let dcol = if g.pointwise() {
-        None
-    } else {
-        Some(ctx.zeros(&[nb * g.ckk() * g.ohw()], DType::F32)?)
-    };
+    let (nb, dcol) = chunk_columns(ctx, OP, &g)?;
     let mut batch = ctx.batch();
     let mut n0 = 0;
     while n0 < g.n {
