@@ -52,7 +52,15 @@ fn deps_of(name: &str) -> Vec<String> {
 fn core_depends_only_on_small_crates() {
     for d in deps_of("l2m-core") {
         assert!(
-            ["glam", "serde", "thiserror", "tempfile"].contains(&d.as_str()),
+            [
+                "glam",
+                "serde",
+                "thiserror",
+                "tempfile",
+                "rand_core",
+                "rand_xoshiro"
+            ]
+            .contains(&d.as_str()),
             "l2m-core must not depend on {d}"
         );
     }

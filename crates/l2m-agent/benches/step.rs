@@ -1,13 +1,16 @@
-//! Agent steps per second of the whole ObjectNav loop: render (RGB, depth,
-//! semantics), project, register into the global map, plan (frontier goal
-//! selection, stop test, grid planner), on a default validation house.
+//! Agent steps per second of the whole ObjectNav loop (divan): render (RGB,
+//! depth, semantics), project, register into the global map, plan (frontier
+//! goal selection, stop test, grid planner), on a default validation house.
 //!
-//! `cargo bench -p l2m-agent --bench step` (set `L2M_BENCH_STEPS`, default
-//! 300, and `L2M_BENCH_RENDER_THREADS`, default 1). Prints the rate and the
-//! time per stage.
+//! `cargo bench -p l2m-agent --bench step`. One iteration is one step of a
+//! single episode from the middle of the house (300 steps, render on one
+//! thread); divan prints the time per step and the steps per second
+//! (`item/s`), and the bench prints the time per stage after it.
 
-use std::time::Instant;
+#![allow(clippy::unwrap_used)]
 
+use divan::Bencher;
+use divan::counter::ItemsCount;
 use l2m_agent::{MapAgentConfig, SensorMapAgent};
 use l2m_core::{Environment, GoalCategory, Pose2};
 use l2m_policy::FrontierConfig;
@@ -17,31 +20,33 @@ use l2m_world::env::SimEnv;
 use l2m_world::nav::{NAV_CELL, NavGrid};
 use l2m_world::sets::{Split, generate_scene};
 
-fn env_usize(name: &str, default: usize) -> usize {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
+const STEPS: u32 = 300;
+
+/// Lines printed after divan's table (printing inside a benchmark would
+/// split the table).
+static NOTES: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
 
 fn main() {
-    let steps = env_usize("L2M_BENCH_STEPS", 300);
-    let render_threads = env_usize("L2M_BENCH_RENDER_THREADS", 1);
+    divan::main();
+    for n in NOTES.lock().unwrap().iter() {
+        println!("{n}");
+    }
+}
+
+/// The frontier agent with the semantic sensor, exploring only: no stop
+/// rule and no heading for detected targets (with them the agent reaches
+/// the target and stops, or, without the stop, circles it), so every step
+/// runs the whole loop.
+#[divan::bench(sample_count = STEPS, sample_size = 1)]
+fn frontier_step(bencher: Bencher) {
     let scene = generate_scene(Split::Val, 0);
     let body = AgentConfig::default();
     let nav = NavGrid::build(&scene, &body, NAV_CELL);
-    let cell = nav
-        .middle_cell_of_largest_component()
-        .expect("the house has a navigable floor");
-    let p = nav.cell_center(cell);
+    let p = nav.cell_center(nav.middle_cell_of_largest_component().unwrap());
     let start = Pose2::new(p.x, p.y, 0.0);
-    // Pure exploration for the whole run: no stop rule and no heading for
-    // detected targets (with them the agent reaches the target and stops,
-    // or, without the stop, circles it), so every step runs the whole loop.
-    let target = GoalCategory::Chair;
     let camera = body.camera();
     let mut env = SimEnv::new(scene, camera, body).with_semantic(true);
-    env.set_render_threads(render_threads);
+    env.set_render_threads(1);
     let cfg = MapAgentConfig {
         stop: None,
         frontier: FrontierConfig {
@@ -50,41 +55,32 @@ fn main() {
         },
         ..MapAgentConfig::frontier()
     };
-    let mut agent = SensorMapAgent::new(cfg, camera, None).expect("valid agent config");
-
-    let t0 = Instant::now();
-    let mut obs = env.reset(start).expect("start on the floor");
-    agent.reset(&obs, target, 0);
+    let mut agent = SensorMapAgent::new(cfg, camera, None).unwrap();
+    let mut obs = env.reset(start).unwrap();
+    agent.reset(&obs, GoalCategory::Chair, 0);
+    let mut steps = 0u32;
     let mut env_s = 0.0f64;
-    for _ in 0..steps {
+    bencher.counter(ItemsCount::new(1usize)).bench_local(|| {
         let a = agent.act(&obs);
-        let te = Instant::now();
-        let out = env.step(a).expect("step");
-        obs = env.observe().expect("observe");
-        env_s += te.elapsed().as_secs_f64();
+        let t = std::time::Instant::now();
+        let out = env.step(a).unwrap();
+        obs = env.observe().unwrap();
+        env_s += t.elapsed().as_secs_f64();
         agent.notify(&out);
-    }
-    let total = t0.elapsed().as_secs_f64();
+        steps += 1;
+    });
     let st = agent.stats();
-    let per = |s: f64| 1e3 * s / steps as f64;
-    println!(
-        "agent step (render + project + register + plan), {} x {} camera, {} render thread(s), {} steps:",
-        camera.width, camera.height, render_threads, steps
-    );
-    println!(
-        "  {:.1} steps/s ({:.2} ms/step)",
-        steps as f64 / total,
-        per(total)
-    );
-    println!(
-        "  render+move {:.2} ms, project {:.2} ms, register {:.2} ms, plan {:.2} ms per step",
+    let per = |s: f64| 1e3 * s / f64::from(steps.max(1));
+    NOTES.lock().unwrap().push(format!(
+        "frontier_step, {} x {} camera, {steps} steps: render+move {:.2} ms, project {:.2} ms, register {:.2} ms, plan {:.2} ms per step; goal selections {}, planner errors {}, pipeline errors {}",
+        camera.width,
+        camera.height,
         per(env_s),
         per(st.timings.project_s),
         per(st.timings.register_s),
-        per(st.timings.plan_s)
-    );
-    println!(
-        "  goal selections {}, planner errors {}, pipeline errors {}",
-        st.nav.selections, st.nav.plan_errors, st.errors
-    );
+        per(st.timings.plan_s),
+        st.nav.selections,
+        st.nav.plan_errors,
+        st.errors
+    ));
 }

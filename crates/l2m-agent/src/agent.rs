@@ -29,7 +29,7 @@ use crate::error::AgentError;
 use crate::oracle::{ArcOracle, SharedGtPath};
 use l2m_core::{SemanticInput, SemanticSource};
 
-use crate::source::SensorProjection;
+use l2m_projection::SensorProjection;
 
 /// Which goal policy picks the long-term goal.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]

@@ -28,7 +28,6 @@
 pub mod agent;
 pub mod error;
 pub mod oracle;
-pub mod source;
 
 pub use agent::{
     ActiveGoal, ActiveGoalConfig, AgentStats, ExploredMask, FrameOutputs, GoalKind, LocalKind,
@@ -36,5 +35,5 @@ pub use agent::{
 };
 pub use error::AgentError;
 pub use l2m_core::{SemanticFrame, SemanticInput, SemanticSource};
+pub use l2m_projection::SensorProjection;
 pub use oracle::{ArcOracle, SharedGtPath, SharedOracle};
-pub use source::SensorProjection;

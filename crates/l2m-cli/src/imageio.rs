@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use l2m_core::classes::SEMANTIC_PALETTE;
 use l2m_core::image::{DepthImage, LabelImage, RgbImage};
 
@@ -72,17 +72,11 @@ fn write_png(
     depth: png::BitDepth,
     data: &[u8],
 ) -> Result<()> {
-    let mut bytes = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut bytes, width as u32, height as u32);
-        enc.set_color(colour);
-        enc.set_depth(depth);
-        let mut w = enc
-            .write_header()
-            .with_context(|| format!("encoding {}", path.display()))?;
-        w.write_image_data(data)
-            .with_context(|| format!("encoding {}", path.display()))?;
-    }
-    l2m_core::fsio::write_atomic(path, &bytes)?;
-    Ok(())
+    Ok(l2m_viz::canvas::write_png(
+        path,
+        (width, height),
+        colour,
+        depth,
+        data,
+    )?)
 }

@@ -1,12 +1,73 @@
 //! Progress of the long commands (`eval`, `map-eval`, `collect`,
-//! `collect-active`): a bar with the count, the rate and the ETA (indicatif)
-//! when standard error is a terminal; nothing when it is not (a log file, a
-//! batch job, a test), where each command's closing summary line says what
-//! was done.
+//! `collect-active`, the training commands): a bar with the count, the rate
+//! and the ETA (indicatif) when standard error is a terminal; nothing when it
+//! is not (a log file, a batch job, a test), where each command's closing
+//! summary line says what was done. Training off a terminal keeps its log
+//! lines (a step line every 2 s and one per epoch).
 
+use std::collections::BTreeMap;
 use std::io::IsTerminal;
+use std::sync::{Arc, Mutex};
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use l2m_ensemble::{TrainEvent, TrainProgress};
+
+/// Where a training run reports: one bar per model being trained (members
+/// train side by side) with the loss, the throughput and the ETA, and the
+/// epoch summaries above the bars, when standard error is a terminal; log
+/// lines when it is not.
+pub fn training() -> TrainProgress {
+    if !std::io::stderr().is_terminal() {
+        return TrainProgress::Lines;
+    }
+    let multi = MultiProgress::new();
+    let bars: Mutex<BTreeMap<String, ProgressBar>> = Mutex::new(BTreeMap::new());
+    TrainProgress::Hook(Arc::new(move |kind, event| {
+        let name = kind.name();
+        match event {
+            TrainEvent::Note(n) => {
+                let _ = multi.println(format!("[{name}] {n}"));
+            }
+            TrainEvent::Step {
+                epoch,
+                step,
+                loss,
+                samples_per_second,
+            } => {
+                let mut bars = bars.lock().unwrap_or_else(|e| e.into_inner());
+                let bar = bars.entry(name.clone()).or_insert_with(|| {
+                    let b = multi.add(ProgressBar::new(step.1));
+                    let template =
+                        format!("[{name}] {{bar:30}} {{pos}}/{{len}} steps, ETA {{eta}} {{msg}}");
+                    if let Ok(style) = ProgressStyle::with_template(&template) {
+                        b.set_style(style);
+                    }
+                    b
+                });
+                bar.set_length(step.1);
+                bar.set_position(step.0);
+                bar.set_message(format!(
+                    "epoch {}/{} loss {loss:.4} {samples_per_second:.1} samples/s",
+                    epoch.0, epoch.1
+                ));
+                if step.0 >= step.1 {
+                    bar.finish_and_clear();
+                }
+            }
+            TrainEvent::Epoch {
+                epoch,
+                train_loss,
+                val_loss,
+            } => {
+                let val = val_loss.map_or(String::new(), |v| format!(", val loss {v:.4}"));
+                let _ = multi.println(format!(
+                    "[{name}] epoch {}/{} done: train loss {train_loss:.4}{val}",
+                    epoch.0, epoch.1
+                ));
+            }
+        }
+    }))
+}
 
 /// One command's progress over `total` items.
 pub struct Progress {

@@ -91,7 +91,7 @@ fn offline(dir: &Path, data: &Path) {
         let kind = ModelKind::Member(k);
         let mut o = TrainOptions::from_preset(Preset::Small, kind, 1);
         o.epochs = 1;
-        o.progress = false;
+        o.progress = l2m_ensemble::train::TrainProgress::Off;
         train_model(kind, data, None, dir, &o, cpu.clone()).unwrap();
     }
     let p = Preset::Small.config();

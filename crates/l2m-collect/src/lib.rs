@@ -19,23 +19,33 @@
 //! * [`plan`]: the sequence ids and trajectories, fixed before any work is
 //!   distributed ([`plan()`](plan::plan), [`Plan::shard`]).
 //! * [`sequence`]: one sequence ([`collect_sequence`]).
+//! * [`replay`]: the one shortest-path replay ([`Replay`]) of a
+//!   [`Trajectory`] in the simulator, used by collection and map evaluation.
+//! * [`map_eval`]: map-quality evaluation along shortest paths (the
+//!   projection baselines and any `l2m_core::MapPredictor`, scored per frame
+//!   against the ground-truth crops), behind `l2m map-eval`.
 //! * [`run`]: a whole run on several threads into one MCAP file
 //!   ([`collect`]), deterministic whatever the thread count; `--shard i/n`
 //!   runs merge ([`l2m_record::merge_shards`]) into the unsharded file.
 //!
 //! Dependency rule: depends on `l2m-core`, `l2m-world` (simulator, episodes,
 //! ground-truth maps), `l2m-projection`, `l2m-map`, `l2m-record`,
-//! `thiserror` and `serde_json`; no model, policy or command-line crate.
+//! `l2m-runner` (the confusion matrices), `thiserror`, `serde` and
+//! `serde_json`; no model, policy or command-line crate (learned models
+//! come in through `l2m-core`'s contracts).
 
 pub mod config;
 pub mod error;
+pub mod map_eval;
 pub mod plan;
+pub mod replay;
 pub mod run;
 pub mod sequence;
 
 pub use config::{CollectConfig, ImageMode, RandomPairConfig, TrajectorySource};
 pub use error::{CollectError, Result};
 pub use plan::{Plan, SequenceSource, SequenceSpec, SkipCounts, SkipReason, skip_reason};
+pub use replay::Replay;
 pub use run::{
     CollectSummary, Progress, RunOptions, collect, dataset_params, episodes_fingerprint,
 };

@@ -1,10 +1,8 @@
 //! A whole collection run: plan, shard, collect in parallel, write in id
 //! order.
 
-use std::collections::BTreeMap;
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{OnceLock, mpsc};
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use l2m_record::{DatasetInfo, DatasetMeta, DatasetWriter, Shard};
@@ -175,115 +173,62 @@ pub fn collect(
     let scene_data = |i: usize| data[i].get_or_init(|| SceneData::new(scenes[i].clone(), cfg));
 
     let start = Instant::now();
-    let next = AtomicUsize::new(0);
-    let written_upto = AtomicUsize::new(0);
-    let abort = AtomicBool::new(false);
-    // Workers never run more than this many sequences ahead of the writer,
-    // so the reorder buffer stays small even if one sequence is slow.
-    let max_ahead = 4 * threads;
     let mut given_up = 0usize;
     let mut collisions = 0usize;
     let mut written = 0usize;
-    type Item = (usize, Result<Option<CollectedSequence>>);
-    let result: Result<()> = std::thread::scope(|scope| {
-        let (tx, rx) = mpsc::sync_channel::<Item>(2 * threads);
-        for _ in 0..threads {
-            let tx = tx.clone();
-            let (specs, next, abort, written_upto) = (&specs, &next, &abort, &written_upto);
-            let scene_data = &scene_data;
-            scope.spawn(move || {
-                let mut env: Option<(usize, SimEnv)> = None;
-                loop {
-                    let k = next.fetch_add(1, Ordering::SeqCst);
-                    if k >= specs.len() {
-                        break;
-                    }
-                    while k >= written_upto.load(Ordering::SeqCst) + max_ahead
-                        && !abort.load(Ordering::SeqCst)
-                    {
-                        std::thread::sleep(Duration::from_millis(2));
-                    }
-                    if abort.load(Ordering::SeqCst) {
-                        break;
-                    }
-                    let spec = &specs[k];
-                    let sd = scene_data(spec.scene);
-                    if env.as_ref().is_none_or(|(s, _)| *s != spec.scene) {
-                        let mut e = SimEnv::new(sd.scene.clone(), cfg.render_camera(), cfg.agent);
-                        e.set_render_threads(render_threads);
-                        env = Some((spec.scene, e));
-                    }
-                    let e = &mut env.as_mut().expect("set above").1;
-                    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        collect_sequence_in(e, spec, sd, episodes, cfg, opts.seed)
-                    }))
-                    .unwrap_or_else(|p| {
-                        let msg = p
-                            .downcast_ref::<String>()
-                            .cloned()
-                            .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-                            .unwrap_or_else(|| "unknown panic".into());
-                        Err(CollectError::Worker(format!(
-                            "sequence {}: {msg}",
-                            spec.sequence_id
-                        )))
-                    });
-                    if r.is_err() {
-                        abort.store(true, Ordering::SeqCst);
-                    }
-                    if tx.send((k, r)).is_err() {
-                        break;
-                    }
-                }
-            });
+    // Each worker keeps its simulator while consecutive sequences share a
+    // scene.
+    let envs: Vec<Option<(usize, SimEnv)>> = (0..threads).map(|_| None).collect();
+    let work = |env: &mut Option<(usize, SimEnv)>, k: usize| {
+        let spec = &specs[k];
+        let sd = scene_data(spec.scene);
+        if env.as_ref().is_none_or(|(s, _)| *s != spec.scene) {
+            let mut e = SimEnv::new(sd.scene.clone(), cfg.render_camera(), cfg.agent);
+            e.set_render_threads(render_threads);
+            *env = Some((spec.scene, e));
         }
-        drop(tx);
-        let mut pending: BTreeMap<usize, Result<Option<CollectedSequence>>> = BTreeMap::new();
-        let mut want = 0usize;
-        let fail = |e: CollectError| {
-            abort.store(true, Ordering::SeqCst);
-            Err(e)
+        let Some((_, e)) = env.as_mut() else {
+            unreachable!("set above")
         };
-        for (k, r) in rx.iter() {
-            pending.insert(k, r);
-            while let Some(r) = pending.remove(&want) {
-                match r {
-                    Ok(Some(seq)) => {
-                        collisions += seq.collisions;
-                        if let Err(e) = writer.write_sequence(&seq.frames) {
-                            return fail(e.into());
-                        }
-                        written += 1;
-                    }
-                    Ok(None) => given_up += 1,
-                    Err(e) => return fail(e),
-                }
-                want += 1;
-                written_upto.store(want, Ordering::SeqCst);
-                progress(&Progress {
-                    done: want,
-                    total: specs.len(),
-                    written,
-                    elapsed: start.elapsed(),
-                });
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            collect_sequence_in(e, spec, sd, episodes, cfg, opts.seed)
+        }))
+        .unwrap_or_else(|p| {
+            let msg = p
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "unknown panic".into());
+            Err(CollectError::Worker(format!(
+                "sequence {}: {msg}",
+                spec.sequence_id
+            )))
+        })
+    };
+    let sink = |k: usize, r: Result<Option<CollectedSequence>>| -> Result<()> {
+        match r? {
+            Some(seq) => {
+                collisions += seq.collisions;
+                writer.write_sequence(&seq.frames)?;
+                written += 1;
             }
+            None => given_up += 1,
         }
-        if want != specs.len() {
-            // A worker failed: report its error rather than the gap.
-            if let Some(k) = pending.iter().find(|(_, r)| r.is_err()).map(|(k, _)| *k) {
-                return match pending.remove(&k) {
-                    Some(Err(e)) => fail(e),
-                    _ => unreachable!("found an error at {k}"),
-                };
-            }
-            return fail(CollectError::Worker(format!(
-                "only {want} of {} sequences came back from the workers",
-                specs.len()
-            )));
-        }
+        progress(&Progress {
+            done: k + 1,
+            total: specs.len(),
+            written,
+            elapsed: start.elapsed(),
+        });
         Ok(())
-    });
-    result?;
+    };
+    let delivered = l2m_core::pool::run_ordered(specs.len(), envs, work, sink)?;
+    if delivered != specs.len() {
+        return Err(CollectError::Worker(format!(
+            "only {delivered} of {} sequences came back from the workers",
+            specs.len()
+        )));
+    }
     let info = writer.finish()?;
     Ok(CollectSummary {
         info,

@@ -5,19 +5,20 @@
 use std::sync::OnceLock;
 
 use l2m_core::classes::NUM_SEMANTIC;
-use l2m_core::{Action, Environment, Observation, Pose2, Rng, wrap_angle};
+use l2m_core::{Action, Observation, Pose2, Rng, wrap_angle};
 use l2m_map::{GlobalMap, Layer};
 use l2m_projection::{gt_crop, occupancy_crop, resize_nearest};
 use l2m_record::{Array, FrameSample};
 use l2m_world::env::SimEnv;
 use l2m_world::episodes::EpisodeSet;
-use l2m_world::nav::{FollowerParams, NAV_CELL, NavGrid, SUCCESS_DISTANCE};
+use l2m_world::nav::{DriveEnd, FollowerParams, NAV_CELL, NavGrid, SUCCESS_DISTANCE};
 use l2m_world::topdown::{TopDownMaps, topdown_maps};
 use l2m_world::{AgentConfig, Scene};
 
 use crate::config::{CollectConfig, ImageMode};
 use crate::error::{CollectError, Result};
 use crate::plan::{SequenceSource, SequenceSpec, decode_actions, episode_path};
+use crate::replay::Replay;
 
 /// A scene with what collection derives from it once: the ground-truth
 /// top-down maps, and (for random pairs, built on first use) the navigable
@@ -105,27 +106,13 @@ pub fn random_pair(scene: &SceneData, cfg: &CollectConfig, rng: &mut Rng) -> Opt
             Some(d) if d >= cfg.random_pairs.min_geodesic => {}
             _ => continue,
         }
-        let mut pose = Pose2::new(start_p.x, start_p.y, yaw);
-        let mut actions = Vec::new();
-        let ok = loop {
-            if actions.len() >= cfg.max_actions {
-                break false;
-            }
-            let Some(a) = nav.next_action_in_field(&field, &pose, &params) else {
-                break false;
-            };
-            actions.push(a);
-            if a == Action::Stop {
-                break field
-                    .distance_to(nav, pose.position())
-                    .is_some_and(|d| d <= SUCCESS_DISTANCE);
-            }
-            let (next, collided) = world.step(pose, a);
-            if collided {
-                break false;
-            }
-            pose = next;
-        };
+        let start = Pose2::new(start_p.x, start_p.y, yaw);
+        let drive = nav.drive(world, &field, start, &params, cfg.max_actions);
+        let ok = drive.end == DriveEnd::Stop
+            && field
+                .distance_to(nav, drive.pose.position())
+                .is_some_and(|d| d <= SUCCESS_DISTANCE);
+        let actions = drive.actions;
         if ok && actions.len() >= cfg.min_actions {
             return Some(Trajectory {
                 start: Pose2::new(start_p.x, start_p.y, yaw),
@@ -252,17 +239,17 @@ pub fn collect_sequence_in(
         sequence_id: id,
         source,
     })?;
-    env.set_semantic(s == 0);
-    let mut obs = env.reset(traj.start).map_err(env_err)?;
+    let (mut replay, mut obs) = Replay::start(env, &traj, s == 0).map_err(env_err)?;
     let mut frames = Vec::with_capacity(t);
-    let mut collisions = 0;
     for i in 0..=last {
         if i > 0 {
-            if env.step(traj.actions[i - 1]).map_err(env_err)?.collided {
-                collisions += 1;
-            }
-            env.set_semantic(i >= s);
-            obs = env.observe().map_err(env_err)?;
+            obs = replay.advance(i >= s).map_err(env_err)?.ok_or_else(|| {
+                CollectError::Observation {
+                    sequence_id: id,
+                    scene: name.clone(),
+                    detail: format!("the trajectory ends before frame {i}"),
+                }
+            })?;
         }
         let single =
             occupancy_crop(&obs.depth, &camera, &cfg.projection, &grid).map_err(|source| {
@@ -280,7 +267,7 @@ pub fn collect_sequence_in(
         if i >= s {
             let accum = map.ego_crop(Layer::Occupancy, &obs.pose, &grid);
             frames.push(frame_sample(
-                env,
+                replay.env(),
                 &obs,
                 scene,
                 cfg,
@@ -291,6 +278,7 @@ pub fn collect_sequence_in(
             )?);
         }
     }
+    let collisions = replay.collisions();
     Ok(Some(CollectedSequence {
         frames,
         window_start: s,

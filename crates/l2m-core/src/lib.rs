@@ -43,6 +43,7 @@ pub mod grid;
 pub mod hash;
 pub mod image;
 pub mod obs;
+pub mod pool;
 pub mod rng;
 pub mod traits;
 
@@ -57,4 +58,5 @@ pub use rng::Rng;
 pub use traits::{
     Agent, ArcOracle, BoxError, EnvError, Environment, MapPredictor, MemberProbs, ModelError,
     Oracle, Segmenter, SemanticFrame, SemanticInput, SemanticSource, SourceError,
+    member_mean_variance,
 };

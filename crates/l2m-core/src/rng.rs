@@ -1,57 +1,40 @@
-//! A small seeded random generator (xoshiro256++ seeded by SplitMix64).
+//! A small seeded random generator: `rand_xoshiro`'s xoshiro256++ seeded by
+//! its SplitMix64, with the draws l2m needs on top.
 //!
 //! Every random choice in l2m goes through this type, so the same seed gives
-//! the same scenes, episodes, training runs and results on every platform and
-//! with every dependency version.
+//! the same scenes, episodes, training runs and results on every platform.
+//! The streams are fixed by the reference values in the tests below (the
+//! generators' published outputs), whatever version of the crate is used.
+
+use rand_core::{Rng as _, SeedableRng};
+use rand_xoshiro::{SplitMix64, Xoshiro256PlusPlus};
 
 /// Deterministic pseudo-random generator.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Rng {
-    s: [u64; 4],
-}
-
-fn splitmix64(state: &mut u64) -> u64 {
-    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    inner: Xoshiro256PlusPlus,
 }
 
 impl Rng {
-    /// A generator from a seed.
+    /// A generator from a seed (the state is four SplitMix64 outputs).
     pub fn new(seed: u64) -> Self {
-        let mut st = seed;
-        let s = [
-            splitmix64(&mut st),
-            splitmix64(&mut st),
-            splitmix64(&mut st),
-            splitmix64(&mut st),
-        ];
-        Self { s }
+        Self {
+            inner: Xoshiro256PlusPlus::seed_from_u64(seed),
+        }
     }
 
     /// An independent generator for sub-stream `stream` of `seed` (for
     /// example one per scene or per episode), so that streams do not depend
     /// on how many numbers other streams drew.
     pub fn derive(seed: u64, stream: u64) -> Self {
-        let mut st = seed ^ stream.wrapping_mul(0xD1B5_4A32_D192_ED03);
-        let mixed = splitmix64(&mut st);
+        let mixed =
+            SplitMix64::seed_from_u64(seed ^ stream.wrapping_mul(0xD1B5_4A32_D192_ED03)).next_u64();
         Self::new(mixed)
     }
 
     /// Next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        let s = &mut self.s;
-        let result = (s[0].wrapping_add(s[3])).rotate_left(23).wrapping_add(s[0]);
-        let t = s[1] << 17;
-        s[2] ^= s[0];
-        s[3] ^= s[1];
-        s[1] ^= s[2];
-        s[0] ^= s[3];
-        s[2] ^= t;
-        s[3] = s[3].rotate_left(45);
-        result
+        self.inner.next_u64()
     }
 
     /// Uniform in `[0, 1)` with 53 bits.
@@ -123,6 +106,27 @@ impl Rng {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The streams every committed scene, episode and model was made with:
+    /// xoshiro256++ (Blackman and Vigna) with its state filled by four
+    /// SplitMix64 outputs, recomputed independently (in Python, from the
+    /// published algorithms).
+    #[test]
+    fn streams_match_the_reference_algorithms() {
+        let mut r = Rng::new(7);
+        let got: Vec<u64> = (0..3).map(|_| r.next_u64()).collect();
+        assert_eq!(
+            got,
+            [
+                1021219803524665661,
+                3174977118032272916,
+                13236943193235544178
+            ]
+        );
+        let mut r = Rng::derive(2022, 5);
+        assert_eq!(r.next_u64(), 6432833374581183938);
+        assert_eq!(r.next_u64(), 12677815493999315310);
+    }
 
     #[test]
     fn same_seed_same_stream() {

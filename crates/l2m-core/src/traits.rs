@@ -141,6 +141,28 @@ pub struct MemberProbs {
     pub sem: Vec<Vec<f32>>,
 }
 
+/// The per-element mean over `members` and the unbiased variance (zero
+/// for a single member), both summed in `f64`; every member must hold at
+/// least `len` values. The one implementation of the ensemble's first two
+/// moments (`l2m-ensemble`'s statistics and map evaluation use it).
+pub fn member_mean_variance(members: &[Vec<f32>], len: usize) -> (Vec<f32>, Vec<f32>) {
+    let n = members.len();
+    let mut mean = vec![0.0f32; len];
+    let mut variance = vec![0.0f32; len];
+    if n == 0 {
+        return (mean, variance);
+    }
+    for j in 0..len {
+        let mu = members.iter().map(|m| m[j] as f64).sum::<f64>() / n as f64;
+        mean[j] = mu as f32;
+        if n > 1 {
+            let ss: f64 = members.iter().map(|m| (m[j] as f64 - mu).powi(2)).sum();
+            variance[j] = (ss / (n - 1) as f64) as f32;
+        }
+    }
+    (mean, variance)
+}
+
 /// A map predictor: per-member class probabilities for an egocentric crop.
 /// The ensemble statistics over the members (mean, variance, entropy, BALD)
 /// are `l2m-ensemble`'s `PredictStats`, provided for every implementation.

@@ -27,6 +27,9 @@ pub enum EnsembleError {
         /// The projection error.
         message: String,
     },
+    /// The segmentation input `s_t` could not be made.
+    #[error(transparent)]
+    Segmentation(#[from] l2m_projection::SegmentationError),
     /// An operating-system I/O error on `path`.
     #[error("{path}: {action}: {source}")]
     Io {

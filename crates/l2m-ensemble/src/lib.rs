@@ -39,6 +39,6 @@ pub use source::{
 };
 pub use stats::EnsembleStats;
 pub use train::{
-    InitWeights, ModelKind, TrainOptions, TrainOutcome, project_dataset, train_model,
-    write_ensemble_manifest,
+    InitWeights, ModelKind, ProgressHook, TrainEvent, TrainOptions, TrainOutcome, TrainProgress,
+    project_dataset, train_model, write_ensemble_manifest,
 };

@@ -65,16 +65,7 @@ impl EnsembleStats {
         }
         let n = members.len();
         let len = classes * cells;
-        let mut mean = vec![0.0f32; len];
-        let mut variance = vec![0.0f32; len];
-        for j in 0..len {
-            let mu = members.iter().map(|m| m[j] as f64).sum::<f64>() / n as f64;
-            mean[j] = mu as f32;
-            if n > 1 {
-                let ss: f64 = members.iter().map(|m| (m[j] as f64 - mu).powi(2)).sum();
-                variance[j] = (ss / (n - 1) as f64) as f32;
-            }
-        }
+        let (mean, variance) = l2m_core::member_mean_variance(&members, len);
         if !all {
             return Ok(Self {
                 classes,

@@ -127,8 +127,9 @@ pub struct TrainOptions {
     pub stop_after_steps: Option<u64>,
     /// Continue from the checkpoint in the output directory if there is one.
     pub resume: bool,
-    /// Print progress lines on stderr.
-    pub progress: bool,
+    /// Where progress goes: lines on stderr (the default), a callback, or
+    /// nowhere.
+    pub progress: TrainProgress,
     /// The loss scale λ: both cross-entropy terms (all outputs) are
     /// multiplied by it before back-propagation. 1.0 for offline training,
     /// the preset's `finetune_loss_scale` (0.2) for fine-tuning.
@@ -136,6 +137,108 @@ pub struct TrainOptions {
     /// Start from these weights instead of a fresh initialisation
     /// (fine-tuning). `None`: initialise from the model seed.
     pub init: Option<InitWeights>,
+}
+
+/// One progress report of a training run.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TrainEvent {
+    /// A note (resuming, fine-tuning from a file).
+    Note(String),
+    /// An optimiser step is done.
+    Step {
+        /// Epoch (from 1) and epochs in the run.
+        epoch: (usize, usize),
+        /// Steps done in total and steps of the whole run.
+        step: (u64, u64),
+        /// The step's loss.
+        loss: f64,
+        /// Training throughput of this run so far.
+        samples_per_second: f64,
+    },
+    /// An epoch is done.
+    Epoch {
+        /// Epoch (from 1) and epochs in the run.
+        epoch: (usize, usize),
+        /// Mean training loss of the epoch.
+        train_loss: f64,
+        /// Validation loss, when there is validation data.
+        val_loss: Option<f64>,
+    },
+}
+
+/// A progress callback.
+pub type ProgressHook = Arc<dyn Fn(ModelKind, &TrainEvent) + Send + Sync>;
+
+/// Where a training run reports its progress.
+#[derive(Clone, Default)]
+pub enum TrainProgress {
+    /// Nowhere.
+    Off,
+    /// Lines on stderr: a step line every 2 s (with the ETA) and one per
+    /// epoch, for logs.
+    #[default]
+    Lines,
+    /// Every event to a callback (the command line drives a progress bar).
+    Hook(ProgressHook),
+}
+
+impl std::fmt::Debug for TrainProgress {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Off => "Off",
+            Self::Lines => "Lines",
+            Self::Hook(_) => "Hook",
+        })
+    }
+}
+
+impl PartialEq for TrainProgress {
+    fn eq(&self, other: &Self) -> bool {
+        match (self, other) {
+            (Self::Off, Self::Off) | (Self::Lines, Self::Lines) => true,
+            (Self::Hook(a), Self::Hook(b)) => Arc::ptr_eq(a, b),
+            _ => false,
+        }
+    }
+}
+
+impl TrainProgress {
+    /// Reports `event` of a `kind` run.
+    fn report(&self, kind: ModelKind, event: &TrainEvent, eta_s: Option<f64>) {
+        match self {
+            Self::Off => {}
+            Self::Hook(f) => f(kind, event),
+            Self::Lines => {
+                let name = kind.name();
+                match event {
+                    TrainEvent::Note(n) => eprintln!("[{name}] {n}"),
+                    TrainEvent::Step {
+                        epoch,
+                        step,
+                        loss,
+                        samples_per_second,
+                    } => eprintln!(
+                        "[{name}] epoch {}/{} step {}/{} loss {loss:.4} {samples_per_second:.1} samples/s ETA {}",
+                        epoch.0,
+                        epoch.1,
+                        step.0,
+                        step.1,
+                        fmt_secs(eta_s.unwrap_or(0.0))
+                    ),
+                    TrainEvent::Epoch {
+                        epoch,
+                        train_loss,
+                        val_loss,
+                    } => eprintln!(
+                        "[{name}] epoch {}/{} done: train loss {train_loss:.4}{}",
+                        epoch.0,
+                        epoch.1,
+                        val_loss.map_or(String::new(), |v| format!(", val loss {v:.4}"))
+                    ),
+                }
+            }
+        }
+    }
 }
 
 /// The starting weights of a fine-tuning run.
@@ -179,7 +282,7 @@ impl TrainOptions {
             checkpoint_every: p.checkpoint_every,
             stop_after_steps: None,
             resume: false,
-            progress: true,
+            progress: TrainProgress::Lines,
             loss_scale: 1.0,
             init: None,
         }
@@ -1012,28 +1115,30 @@ pub fn train_model(
     let (mut opt, mut state) = if opts.resume && ckpt.is_file() {
         let (o, s) = load_checkpoint(&ckpt, &mut model, opts.preset.adam)?;
         check_resumable(&ckpt, &s, &fresh_state, data)?;
-        if opts.progress {
-            eprintln!(
-                "[{}] resuming from {} at epoch {} batch {} step {}",
-                kind.name(),
+        opts.progress.report(
+            kind,
+            &TrainEvent::Note(format!(
+                "resuming from {} at epoch {} batch {} step {}",
                 ckpt.display(),
                 s.epoch + 1,
                 s.batch,
                 s.step
-            );
-        }
+            )),
+            None,
+        );
         (o, s)
     } else {
-        if opts.progress
-            && let Some(init) = &opts.init
-        {
-            eprintln!(
-                "[{}] fine-tuning from {} (lr {}, loss scale {}, batch {} sequences)",
-                kind.name(),
-                init.path.display(),
-                opts.preset.adam.lr,
-                opts.loss_scale,
-                bs
+        if let Some(init) = &opts.init {
+            opts.progress.report(
+                kind,
+                &TrainEvent::Note(format!(
+                    "fine-tuning from {} (lr {}, loss scale {}, batch {} sequences)",
+                    init.path.display(),
+                    opts.preset.adam.lr,
+                    opts.loss_scale,
+                    bs
+                )),
+                None,
             );
         }
         (Optimizer::new(opts.preset.adam), fresh_state)
@@ -1171,22 +1276,19 @@ pub fn train_model(
                 state.epoch_loss_n += 1;
                 run_samples += frames as u64;
                 run_compute += ts.elapsed().as_secs_f64();
-                if opts.progress && (last_print.elapsed().as_secs_f64() >= 2.0 || state.step == 1) {
+                let hook = matches!(opts.progress, TrainProgress::Hook(_));
+                if hook || last_print.elapsed().as_secs_f64() >= 2.0 || state.step == 1 {
                     last_print = Instant::now();
                     let sps = run_samples as f64 / run_compute.max(1e-9);
                     let step_s = run_compute / run_samples.max(1) as f64 * (frames as f64);
                     let eta = (total_steps.saturating_sub(state.step)) as f64 * step_s;
-                    eprintln!(
-                        "[{}] epoch {}/{} step {}/{} loss {:.4} {:.1} samples/s ETA {}",
-                        kind.name(),
-                        state.epoch + 1,
-                        opts.epochs,
-                        state.step,
-                        total_steps,
+                    let event = TrainEvent::Step {
+                        epoch: (state.epoch + 1, opts.epochs),
+                        step: (state.step, total_steps),
                         loss,
-                        sps,
-                        fmt_secs(eta)
-                    );
+                        samples_per_second: sps,
+                    };
+                    opts.progress.report(kind, &event, Some(eta));
                 }
                 if opts.checkpoint_every > 0 && state.step % opts.checkpoint_every == 0 {
                     save(&model, &opt, &mut state)?;
@@ -1219,18 +1321,15 @@ pub fn train_model(
                 save(&model, &opt, &mut state)?;
             }
         }
-        if opts.progress {
-            eprintln!(
-                "[{}] epoch {}/{} done: train loss {:.4}{}",
-                kind.name(),
-                state.epoch + 1,
-                opts.epochs,
-                mean,
-                state
-                    .last_val_loss
-                    .map_or(String::new(), |v| format!(", val loss {v:.4}"))
-            );
-        }
+        opts.progress.report(
+            kind,
+            &TrainEvent::Epoch {
+                epoch: (state.epoch + 1, opts.epochs),
+                train_loss: mean,
+                val_loss: state.last_val_loss,
+            },
+            None,
+        );
         opt.decay_lr();
         state.epoch += 1;
         state.batch = 0;
@@ -1384,11 +1483,11 @@ pub fn project_dataset(
             let camera = CameraIntrinsics::default().with_size(f.depth.width, f.depth.height);
             let crop = projected_segmentation(segmenter, &f.rgb, &f.depth, &camera, &how)
                 .map_err(|e| match e {
-                    EnsembleError::Projection { message, .. } => EnsembleError::Projection {
+                    l2m_projection::SegmentationError::Segmenter(m) => EnsembleError::from(m),
+                    e => EnsembleError::Projection {
                         what: format!("{}/{} of {}", f.sequence_id, f.step, input.display()),
-                        message,
+                        message: e.to_string(),
                     },
-                    e => e,
                 })?
                 .crop;
             f.segm_proj = Some(

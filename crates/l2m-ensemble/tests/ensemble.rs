@@ -123,7 +123,7 @@ fn tiny_opts(kind: ModelKind, epochs: usize) -> TrainOptions {
     o.batch_sequences = 2;
     o.max_sequences = None;
     o.checkpoint_every = 2;
-    o.progress = false;
+    o.progress = l2m_ensemble::train::TrainProgress::Off;
     o
 }
 

@@ -112,7 +112,7 @@ fn tiny_offline_opts(kind: ModelKind) -> TrainOptions {
     o.batch_sequences = 2;
     o.max_sequences = None;
     o.checkpoint_every = 0;
-    o.progress = false;
+    o.progress = l2m_ensemble::train::TrainProgress::Off;
     o
 }
 
@@ -123,7 +123,7 @@ fn tiny_finetune_opts(k: usize, epochs: usize) -> TrainOptions {
     o.preset.segm_channels = 1;
     o.epochs = epochs;
     o.checkpoint_every = 2;
-    o.progress = false;
+    o.progress = l2m_ensemble::train::TrainProgress::Off;
     o
 }
 

@@ -1,96 +1,93 @@
-//! wgpu GEMM and convolution throughput (GFLOP/s, FLOPs = 2·M·N·K) for a 512³
-//! product and the convolution GEMM shapes of the map-predictor UNet
-//! (`resnet_unet_block`, w = 1, 64 × 64 input; the same list as `benches/gemm.rs`).
-//! "gemm" times one `ops::matmul` of M × K by K × N; "conv b8" times
-//! `ops::conv2d_forward` at batch 8 (im2col + batched GEMM) and counts 8·2·M·N·K.
-//! The device is synchronised before the clock is read.
+//! wgpu GEMM and convolution throughput (divan) for a 512³ product and the
+//! convolution GEMM shapes of the map-predictor UNet (`resnet_unet_block`,
+//! w = 1, 64 × 64 input; the same list as `benches/gemm.rs`). `gemm` times
+//! one `ops::matmul` of M × K by K × N; `conv_b8` times
+//! `ops::conv2d_forward` at batch 8 (im2col + batched GEMM). The device is
+//! synchronised inside every iteration. The counter is FLOPs (2·M·N·K, times
+//! 8 for the batch), so divan's `Gitem/s` reads as GFLOP/s.
 //!
-//! Run: `cargo bench -p l2m-nn --bench gpu_gemm`. Without an adapter it prints
-//! why and exits. On lavapipe (software Vulkan) expect single-digit GFLOP/s: it is a
-//! correctness device, not a speed one.
+//! Run: `cargo bench -p l2m-nn --bench gpu_gemm`. Without an adapter it says
+//! why and measures nothing. On lavapipe (software Vulkan) expect
+//! single-digit GFLOP/s: it is a correctness device, not a speed one.
 
-use std::time::Instant;
+#![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
 
+#[path = "common/shapes.rs"]
+mod shapes;
+
+use std::sync::LazyLock;
+
+use divan::Bencher;
+use divan::counter::ItemsCount;
 use l2m_nn::gpu::ops::{self, Conv2dOpts, Transpose};
 use l2m_nn::gpu::{GpuContext, GpuTensor};
+use shapes::Case;
 
-/// Seconds per call: one warm-up (compiles pipelines), then at least 2 calls and
-/// 0.3 s.
-fn time(ctx: &GpuContext, mut f: impl FnMut()) -> f64 {
-    f();
-    ctx.synchronize().expect("sync");
-    let t0 = Instant::now();
-    let mut n = 0;
-    while n < 2 || t0.elapsed().as_secs_f64() < 0.3 {
-        f();
-        ctx.synchronize().expect("sync");
-        n += 1;
+static CTX: LazyLock<Result<GpuContext, String>> =
+    LazyLock::new(|| GpuContext::new().map_err(|e| e.to_string()));
+
+fn main() {
+    match &*CTX {
+        Ok(ctx) => {
+            let info = ctx.adapter_info();
+            println!(
+                "adapter: {} ({:?}, {:?}, driver {} {})",
+                info.name, info.backend, info.device_type, info.driver, info.driver_info
+            );
+            divan::main();
+        }
+        Err(e) => println!("gpu_gemm: no GPU adapter ({e}); nothing to measure"),
     }
-    t0.elapsed().as_secs_f64() / n as f64
+}
+
+fn cases() -> Vec<Case> {
+    shapes::cases(&[1.0])
 }
 
 fn filled(ctx: &GpuContext, shape: &[usize]) -> GpuTensor {
     let n: usize = shape.iter().product();
     let v: Vec<f32> = (0..n).map(|i| ((i * 7) % 11) as f32 * 0.1 - 0.5).collect();
-    ctx.upload(&v, shape).expect("upload")
+    ctx.upload(&v, shape).unwrap()
 }
 
-fn gemm_gflops(ctx: &GpuContext, m: usize, n: usize, k: usize) -> f64 {
+fn matmul(bencher: Bencher, (m, n, k): (usize, usize, usize)) {
+    let Ok(ctx) = &*CTX else { return };
     let a = filled(ctx, &[m, k]);
     let b = filled(ctx, &[k, n]);
-    let t = time(ctx, || {
-        ops::matmul(ctx, &a, Transpose::No, &b, Transpose::No).expect("matmul");
-    });
-    2.0 * (m * n * k) as f64 / t / 1e9
+    bencher
+        .counter(ItemsCount::new(2 * m * n * k))
+        .bench_local(|| {
+            ops::matmul(ctx, &a, Transpose::No, &b, Transpose::No).unwrap();
+            ctx.synchronize().unwrap();
+        });
 }
 
-fn main() {
-    let ctx = match GpuContext::new() {
-        Ok(c) => c,
-        Err(e) => {
-            println!("gpu_gemm: no GPU adapter ({e}); nothing to measure");
-            return;
-        }
-    };
-    let info = ctx.adapter_info();
-    println!(
-        "adapter: {} ({:?}, {:?}, driver {} {})",
-        info.name, info.backend, info.device_type, info.driver, info.driver_info
-    );
+/// One `ops::matmul` of the layer's GEMM.
+#[divan::bench(args = cases())]
+fn gemm(bencher: Bencher, c: &Case) {
+    matmul(bencher, c.gemm());
+}
+
+/// `ops::conv2d_forward` of the layer at batch 8.
+#[divan::bench(args = cases())]
+fn conv_b8(bencher: Bencher, c: &Case) {
+    let Ok(ctx) = &*CTX else { return };
     let batch = 8;
-    // (name, c_in, c_out, k, stride, pad, input H = W)
-    let shapes = [
-        ("conv_original_size0", 3, 64, 3, 1, 1, 64),
-        ("conv_original_size1", 64, 64, 3, 1, 1, 64),
-        ("layer0 (7x7/2)", 3, 64, 7, 2, 3, 64),
-        ("layer1 block conv", 64, 64, 3, 1, 1, 16),
-        ("layer2 block conv", 128, 128, 3, 1, 1, 8),
-        ("layer3 block conv", 256, 256, 3, 1, 1, 4),
-        ("conv_up2", 384, 256, 3, 1, 1, 8),
-        ("conv_up1", 320, 256, 3, 1, 1, 16),
-        ("conv_up0", 320, 128, 3, 1, 1, 32),
-        ("conv_original_size2", 192, 64, 3, 1, 1, 64),
-        ("layer3_1x1", 256, 256, 1, 1, 0, 4),
-    ];
-    println!(
-        "{:<22} {:>5} {:>6} {:>6} | {:>10} {:>12}",
-        "layer", "M", "N", "K", "gemm GF/s", "conv b8 GF/s"
-    );
-    for (name, ci, co, k, s, p, hw) in shapes {
-        let ho = (hw + 2 * p - k) / s + 1;
-        let (m, n, kk) = (co, ho * ho, ci * k * k);
-        let g = gemm_gflops(&ctx, m, n, kk);
-        let x = filled(&ctx, &[batch, ci, hw, hw]);
-        let w = filled(&ctx, &[co, ci, k, k]);
-        let t = time(&ctx, || {
-            ops::conv2d_forward(&ctx, &x, &w, None, Conv2dOpts::new(s, p)).expect("conv");
+    let (ci, co) = c.scaled();
+    let (k, s, p) = c.kernel;
+    let x = filled(ctx, &[batch, ci, c.hw, c.hw]);
+    let w = filled(ctx, &[co, ci, k, k]);
+    let (m, n, kk) = c.gemm();
+    bencher
+        .counter(ItemsCount::new(2 * m * n * kk * batch))
+        .bench_local(|| {
+            ops::conv2d_forward(ctx, &x, &w, None, Conv2dOpts::new(s, p)).unwrap();
+            ctx.synchronize().unwrap();
         });
-        let conv = 2.0 * (m * n * kk * batch) as f64 / t / 1e9;
-        println!("{name:<22} {m:>5} {n:>6} {kk:>6} | {g:>10.2} {conv:>12.2}");
-    }
-    let g = gemm_gflops(&ctx, 512, 512, 512);
-    println!(
-        "{:<22} {:>5} {:>6} {:>6} | {g:>10.2} {:>12}",
-        "512^3", 512, 512, 512, "-"
-    );
+}
+
+/// A 512³ product.
+#[divan::bench]
+fn gemm_512(bencher: Bencher) {
+    matmul(bencher, (512, 512, 512));
 }

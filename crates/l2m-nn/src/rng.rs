@@ -1,24 +1,26 @@
-//! A tiny seeded generator (SplitMix64) for deterministic initialisation.
-//! `l2m-nn` depends on no other l2m crate, so it carries its own.
+//! The seeded generator of weight initialisation and the conformance
+//! inputs: `rand_xoshiro`'s SplitMix64 (the seeding generator of
+//! `l2m-core`'s `Rng`, which `l2m-nn` does not depend on), with the draws
+//! the initialisers need.
+
+use rand_core::{Rng as _, SeedableRng};
 
 /// SplitMix64: 64-bit state, passes BigCrush, trivially seedable.
 #[derive(Clone, Debug)]
 pub struct SplitMix64 {
-    state: u64,
+    inner: rand_xoshiro::SplitMix64,
 }
 
 impl SplitMix64 {
     /// A generator started from `seed`.
     pub fn new(seed: u64) -> Self {
-        Self { state: seed }
+        Self {
+            inner: rand_xoshiro::SplitMix64::seed_from_u64(seed),
+        }
     }
     /// Next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.inner.next_u64()
     }
     /// Uniform in [0, 1) with 53 random bits.
     pub fn uniform(&mut self) -> f64 {

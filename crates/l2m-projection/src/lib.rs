@@ -11,6 +11,11 @@
 //!   ([`semantic_histogram`], section 3.7, not renormalised, quirk Q12) and
 //!   soft per-pixel class probabilities into a per-cell mean
 //!   ([`semantic_probabilities`]).
+//! * [`segmentation`]: the predictor's segmentation input `s_t`
+//!   ([`projected_segmentation`]: any `l2m_core::Segmenter`'s labels through
+//!   [`semantic_histogram`]), the one recipe training and the agent share.
+//! * [`sensor`]: [`SensorProjection`], the semantic sensor through that
+//!   histogram as an `l2m_core::SemanticSource` ("Sem. Sensor Proj.").
 //! * [`gt`]: ground-truth crops ([`gt_crop`]) cut from a north-up world map
 //!   in exactly the frame of the projections (quirk Q2 fixed by
 //!   construction; the published offset as an option).
@@ -24,7 +29,7 @@
 //! Depth without a return (NaN, infinite, zero or negative) produces no
 //! point; wrong image shapes are typed [`ProjectionError`]s.
 //!
-//! Dependency rule: depends on `l2m-core` and `glam` only (the simulator
+//! Dependency rule: depends on `l2m-core`, `glam` and `thiserror` only (the simulator
 //! `l2m-world` only as a dev-dependency, for the frame-agreement test).
 
 pub mod crop;
@@ -32,7 +37,9 @@ pub mod depth;
 pub mod error;
 pub mod gt;
 pub mod resize;
+pub mod segmentation;
 pub mod semantic;
+pub mod sensor;
 
 pub use crop::EgoCrop;
 pub use depth::{
@@ -42,4 +49,9 @@ pub use depth::{
 pub use error::ProjectionError;
 pub use gt::{GtCropOptions, gt_crop, gt_crop_i64};
 pub use resize::{downsample_area, resize_nearest};
+pub use segmentation::{
+    ProjectedSegmentation, SEGMENTER_IMAGE_SIZE, SegmProjection, SegmentationError,
+    projected_segmentation,
+};
 pub use semantic::{ClassProbabilities, semantic_histogram, semantic_probabilities};
+pub use sensor::SensorProjection;

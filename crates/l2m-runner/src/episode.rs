@@ -18,9 +18,6 @@
 //! the agent is told the outcome, and the next observation is taken (not
 //! after the last allowed action). Metrics are computed once at the end.
 
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use l2m_core::{Action, EnvError, Environment, GoalCategory, Oracle, Pose2, Rng};
 use serde::{Deserialize, Serialize};
 
@@ -286,12 +283,13 @@ pub struct EpisodeParts<'a> {
     pub agent: Box<dyn Agent + 'a>,
 }
 
-/// Runs `specs` on up to `threads` worker threads (a shared work queue) and
-/// returns the results in episode order. Each episode is built by `build`
+/// Runs `specs` on up to `threads` worker threads
+/// ([`l2m_core::pool::run_ordered`]) and returns the results in episode
+/// order. Each episode is built by `build`
 /// on the worker that runs it and seeded from `(cfg.seed, id)` only, so the
 /// results are identical to a serial run (`threads = 1`) whatever the
-/// thread count. `progress(done, total, result)` is called after each
-/// episode (from the worker threads).
+/// thread count. `progress(done, total, result)` is called for each
+/// episode in episode order, on the calling thread.
 pub fn run_episodes<'a, F, P>(
     specs: &[EpisodeSpec],
     cfg: &RunConfig,
@@ -304,45 +302,27 @@ where
     P: Fn(usize, usize, &Result<EpisodeRecord, RunError>) + Sync,
 {
     let total = specs.len();
-    let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
-    let slots: Mutex<Vec<Option<Result<EpisodeRecord, RunError>>>> =
-        Mutex::new((0..total).map(|_| None).collect());
-    let work = || {
-        loop {
-            let i = next.fetch_add(1, Ordering::Relaxed);
-            if i >= total {
-                break;
-            }
-            let spec = &specs[i];
-            let result = build(spec).and_then(|mut parts| {
-                run_episode(
-                    parts.env.as_mut(),
-                    parts.oracle.as_ref(),
-                    parts.agent.as_mut(),
-                    spec,
-                    cfg,
-                )
-            });
-            let n = done.fetch_add(1, Ordering::Relaxed) + 1;
-            progress(n, total, &result);
-            slots.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(result);
-        }
+    let mut out = Vec::with_capacity(total);
+    let workers = vec![(); threads.clamp(1, total.max(1))];
+    let run = |_: &mut (), i: usize| {
+        let spec = &specs[i];
+        build(spec).and_then(|mut parts| {
+            run_episode(
+                parts.env.as_mut(),
+                parts.oracle.as_ref(),
+                parts.agent.as_mut(),
+                spec,
+                cfg,
+            )
+        })
     };
-    let threads = threads.clamp(1, total.max(1));
-    if threads == 1 {
-        work();
-    } else {
-        std::thread::scope(|s| {
-            for _ in 0..threads {
-                s.spawn(work);
-            }
-        });
+    let delivered = l2m_core::pool::run_ordered(total, workers, run, |i, result| {
+        progress(i + 1, total, &result);
+        out.push(result);
+        Ok::<_, std::convert::Infallible>(())
+    });
+    match delivered {
+        Ok(_) => out,
+        Err(never) => match never {},
     }
-    slots
-        .into_inner()
-        .unwrap_or_else(|e| e.into_inner())
-        .into_iter()
-        .map(|r| r.expect("every episode slot is filled"))
-        .collect()
 }

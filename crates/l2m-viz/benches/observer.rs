@@ -1,6 +1,6 @@
-//! The cost of the step observer in the agent step loop: the same loop as
-//! `l2m-agent`'s `step` benchmark (render, project, register, plan with the
-//! frontier policy on a default validation house) with
+//! The cost of the step observer in the agent step loop (divan): the same
+//! loop as `l2m-agent`'s `step` benchmark (render, project, register, plan
+//! with the frontier policy on a default validation house) with
 //!
 //! * `none`: no observer call at all,
 //! * `disabled`: `StepObserver::disabled()` called after every step (what
@@ -9,12 +9,14 @@
 //! * `rrd-file`: a rerun recording written to an `.rrd` file,
 //! * `mcap`: an episode recording (MCAP, snapshots every 10 steps).
 //!
-//! `cargo bench -p l2m-viz --bench observer` (`L2M_BENCH_STEPS`, default
-//! 200 steps per run; `L2M_BENCH_ROUNDS`, default 3 rounds of `none` and
-//! `disabled` interleaved). Prints the median ms per step of each variant.
+//! `cargo bench -p l2m-viz --features rerun --bench observer`. One iteration
+//! is one step; every variant runs the same 200-step episode, so divan's
+//! times per step compare like with like.
 
-use std::time::Instant;
+#![allow(clippy::unwrap_used)]
 
+use divan::Bencher;
+use divan::counter::ItemsCount;
 use l2m_agent::{MapAgentConfig, SensorMapAgent};
 use l2m_core::{Environment, GoalCategory, Pose2};
 use l2m_policy::FrontierConfig;
@@ -26,14 +28,9 @@ use l2m_world::env::SimEnv;
 use l2m_world::nav::{NAV_CELL, NavGrid};
 use l2m_world::sets::{Split, generate_scene};
 
-fn env_usize(name: &str, default: usize) -> usize {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
+const STEPS: u32 = 200;
 
-#[derive(Clone, Copy, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 enum Variant {
     None,
     Disabled,
@@ -42,22 +39,37 @@ enum Variant {
     Mcap,
 }
 
-impl Variant {
-    fn name(self) -> &'static str {
-        match self {
+impl std::fmt::Display for Variant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
             Variant::None => "none",
             Variant::Disabled => "disabled",
             Variant::RrdMemory => "rrd-memory",
             Variant::RrdFile => "rrd-file",
             Variant::Mcap => "mcap",
-        }
+        })
     }
 }
 
-/// Runs `steps` agent steps from `start` and returns the ms per step.
-fn run(env: &mut SimEnv, start: Pose2, steps: usize, v: Variant, dir: &std::path::Path) -> f64 {
+fn main() {
+    divan::main();
+}
+
+#[divan::bench(
+    args = [Variant::None, Variant::Disabled, Variant::RrdMemory, Variant::RrdFile, Variant::Mcap],
+    sample_count = STEPS,
+    sample_size = 1
+)]
+fn observer_step(bencher: Bencher, v: Variant) {
+    let scene = generate_scene(Split::Val, 0);
     let body = AgentConfig::default();
+    let nav = NavGrid::build(&scene, &body, NAV_CELL);
+    let p = nav.cell_center(nav.middle_cell_of_largest_component().unwrap());
+    let start = Pose2::new(p.x, p.y, 0.0);
     let camera = body.camera();
+    let mut env = SimEnv::new(scene, camera, body).with_semantic(true);
+    env.set_render_threads(1);
+    let dir = tempfile::tempdir().unwrap();
     let cfg = MapAgentConfig {
         stop: None,
         frontier: FrontierConfig {
@@ -66,31 +78,30 @@ fn run(env: &mut SimEnv, start: Pose2, steps: usize, v: Variant, dir: &std::path
         },
         ..MapAgentConfig::frontier()
     };
-    let mut agent = SensorMapAgent::new(cfg, camera, None).expect("valid agent config");
+    let mut agent = SensorMapAgent::new(cfg, camera, None).unwrap();
     let mut _keep = None;
     let mut observer = match v {
         Variant::None | Variant::Disabled => StepObserver::disabled(),
         Variant::RrdMemory => {
-            let (rec, log) = Recorder::memory("bench", VizOptions::default()).expect("memory");
+            let (rec, log) = Recorder::memory("bench", VizOptions::default()).unwrap();
             _keep = Some(log);
             StepObserver::new(rec.episode("bench"), None, None)
         }
         Variant::RrdFile => {
-            let rec = Recorder::save(dir.join("bench.rrd"), "bench", VizOptions::default())
-                .expect("rrd file");
+            let rec = Recorder::save(dir.path().join("bench.rrd"), "bench", VizOptions::default())
+                .unwrap();
             StepObserver::new(rec.episode("bench"), None, None)
         }
         Variant::Mcap => {
-            let m = EpisodeRecorder::create(dir.join("bench.mcap"), EpisodeMeta::new(0, 10))
-                .expect("mcap");
+            let m = EpisodeRecorder::create(dir.path().join("bench.mcap"), EpisodeMeta::new(0, 10))
+                .unwrap();
             StepObserver::new(l2m_viz::EpisodeViz::disabled(), Some(m), None)
         }
     };
-    let t0 = Instant::now();
-    let mut obs = env.reset(start).expect("start on the floor");
+    let mut obs = env.reset(start).unwrap();
     agent.reset(&obs, GoalCategory::Chair, 0);
     if v != Variant::None {
-        let map = agent.map().expect("reset made the map");
+        let map = agent.map().unwrap();
         let header = EpisodeHeader {
             episode_id: "bench".into(),
             scene: "val_000".into(),
@@ -103,70 +114,21 @@ fn run(env: &mut SimEnv, start: Pose2, steps: usize, v: Variant, dir: &std::path
             method: "frontier".into(),
             gt_view_points: Vec::new(),
         };
-        observer
-            .begin(&header, &GroundTruth::default())
-            .expect("begin");
+        observer.begin(&header, &GroundTruth::default()).unwrap();
     }
-    for _ in 0..steps {
+    bencher.counter(ItemsCount::new(1usize)).bench_local(|| {
         let a = agent.act(&obs);
         if v != Variant::None {
             observer.after_act(&obs, a, &agent);
         }
-        let out = env.step(a).expect("step");
-        obs = env.observe().expect("observe");
+        let out = env.step(a).unwrap();
+        obs = env.observe().unwrap();
         agent.notify(&out);
-    }
-    let ms = 1e3 * t0.elapsed().as_secs_f64() / steps as f64;
+    });
     if let Some(e) = observer.take_error() {
-        panic!("{}: {e}", v.name());
+        panic!("{v}: {e}");
     }
     if let Some(m) = observer.take_recording() {
-        m.finish(&serde_json::Value::Null).expect("finish");
+        m.finish(&serde_json::Value::Null).unwrap();
     }
-    ms
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
-}
-
-fn main() {
-    let steps = env_usize("L2M_BENCH_STEPS", 200);
-    let rounds = env_usize("L2M_BENCH_ROUNDS", 3).max(1);
-    let scene = generate_scene(Split::Val, 0);
-    let body = AgentConfig::default();
-    let nav = NavGrid::build(&scene, &body, NAV_CELL);
-    let cell = nav
-        .middle_cell_of_largest_component()
-        .expect("the house has a navigable floor");
-    let p = nav.cell_center(cell);
-    let start = Pose2::new(p.x, p.y, 0.0);
-    let mut env = SimEnv::new(scene, body.camera(), body).with_semantic(true);
-    env.set_render_threads(1);
-    let dir = std::env::temp_dir().join(format!("l2m-viz-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("scratch folder");
-
-    let mut none = Vec::new();
-    let mut disabled = Vec::new();
-    for _ in 0..rounds {
-        none.push(run(&mut env, start, steps, Variant::None, &dir));
-        disabled.push(run(&mut env, start, steps, Variant::Disabled, &dir));
-    }
-    println!("agent step with the step observer, {steps} steps per run, median of {rounds}:");
-    let (n, d) = (median(none.clone()), median(disabled.clone()));
-    println!("  none        {n:.2} ms/step  (runs {none:.2?})");
-    println!(
-        "  disabled    {d:.2} ms/step  (runs {disabled:.2?}; {:+.1} % vs none)",
-        100.0 * (d - n) / n
-    );
-    for v in [Variant::RrdMemory, Variant::RrdFile, Variant::Mcap] {
-        let ms = run(&mut env, start, steps, v, &dir);
-        println!(
-            "  {:<11} {ms:.2} ms/step  ({:+.1} % vs none)",
-            v.name(),
-            100.0 * (ms - n) / n
-        );
-    }
-    let _ = std::fs::remove_dir_all(&dir);
 }

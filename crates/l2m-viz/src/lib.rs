@@ -29,6 +29,7 @@
 //! depends on `l2m-core` (the step frame), `l2m-record`, `png`, `serde`, `serde_json` and `thiserror`; never on the simulator
 //! (`l2m-world` is a dev-dependency for the tests and the benchmark).
 
+pub mod canvas;
 pub mod capture;
 #[cfg(feature = "rerun")]
 pub mod dataset;

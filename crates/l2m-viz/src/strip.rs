@@ -13,6 +13,7 @@ use l2m_core::classes::SEMANTIC_PALETTE;
 use l2m_core::image::RgbImage;
 use l2m_record::Array;
 
+use crate::canvas::Pixels;
 use crate::error::{Result, VizError};
 use crate::frame::{EpisodeHeader, MapSet, maps};
 use crate::recorder::labels_of;
@@ -50,82 +51,6 @@ const AGENT: [u8; 3] = [230, 30, 30];
 const GOAL: [u8; 3] = [20, 200, 20];
 const TRAJECTORY: [u8; 3] = [255, 140, 0];
 const VIEW_POINT: [u8; 3] = [0, 200, 255];
-
-/// An RGB canvas.
-struct Canvas {
-    w: usize,
-    h: usize,
-    px: Vec<u8>,
-}
-
-impl Canvas {
-    fn new(w: usize, h: usize, bg: u8) -> Self {
-        Self {
-            w,
-            h,
-            px: vec![bg; w * h * 3],
-        }
-    }
-
-    fn set(&mut self, x: i64, y: i64, c: [u8; 3]) {
-        if x >= 0 && y >= 0 && (x as usize) < self.w && (y as usize) < self.h {
-            let i = (y as usize * self.w + x as usize) * 3;
-            self.px[i..i + 3].copy_from_slice(&c);
-        }
-    }
-
-    fn disc(&mut self, cx: f32, cy: f32, r: f32, c: [u8; 3]) {
-        let ri = r.ceil() as i64;
-        for dy in -ri..=ri {
-            for dx in -ri..=ri {
-                if (dx * dx + dy * dy) as f32 <= r * r {
-                    self.set(cx as i64 + dx, cy as i64 + dy, c);
-                }
-            }
-        }
-    }
-
-    fn line(&mut self, a: [f32; 2], b: [f32; 2], c: [u8; 3], thick: f32) {
-        let n = ((b[0] - a[0]).abs().max((b[1] - a[1]).abs()).ceil() as usize).max(1);
-        for k in 0..=n {
-            let t = k as f32 / n as f32;
-            let (x, y) = (a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]));
-            self.disc(x, y, thick, c);
-        }
-    }
-
-    /// Pastes `tile` (tw x th RGB) at `(x0, y0)`.
-    fn paste(&mut self, x0: usize, y0: usize, tile: &Canvas) {
-        for y in 0..tile.h {
-            for x in 0..tile.w {
-                let i = (y * tile.w + x) * 3;
-                self.set(
-                    (x0 + x) as i64,
-                    (y0 + y) as i64,
-                    [tile.px[i], tile.px[i + 1], tile.px[i + 2]],
-                );
-            }
-        }
-    }
-
-    fn write_png(&self, path: &Path) -> Result<()> {
-        let err = |detail: String| VizError::Png {
-            path: path.to_path_buf(),
-            detail,
-        };
-        let mut bytes = Vec::new();
-        {
-            let mut enc = png::Encoder::new(&mut bytes, self.w as u32, self.h as u32);
-            enc.set_color(png::ColorType::Rgb);
-            enc.set_depth(png::BitDepth::Eight);
-            let mut w = enc.write_header().map_err(|e| err(e.to_string()))?;
-            w.write_image_data(&self.px)
-                .map_err(|e| err(e.to_string()))?;
-            w.finish().map_err(|e| err(e.to_string()))?;
-        }
-        l2m_core::fsio::write_atomic(path, &bytes).map_err(|e| err(e.to_string()))
-    }
-}
 
 /// A cell window `[r0, r1) x [c0, c1)` of the global map, shown square.
 #[derive(Clone, Copy, Debug)]
@@ -206,13 +131,13 @@ fn heat(t: f32) -> [u8; 3] {
     out
 }
 
-fn rgb_tile(rgb: &RgbImage, tile: usize) -> Canvas {
-    let mut t = Canvas::new(tile, tile, 0);
+fn rgb_tile(rgb: &RgbImage, tile: usize) -> Pixels {
+    let mut t = Pixels::new(tile, tile, [0; 3]);
     for y in 0..tile {
         for x in 0..tile {
             let (u, v) = (x * rgb.width / tile, y * rgb.height / tile);
             let p = rgb.pixel(u, v);
-            t.set(x as i64, y as i64, [p[0], p[1], p[2]]);
+            t.put(x as i64, y as i64, [p[0], p[1], p[2]]);
         }
     }
     t
@@ -225,22 +150,22 @@ fn grid_tile(
     colour: impl Fn(usize, usize) -> [u8; 3],
     h: usize,
     w: usize,
-) -> Canvas {
-    let mut t = Canvas::new(tile, tile, 128);
+) -> Pixels {
+    let mut t = Pixels::new(tile, tile, [128; 3]);
     for y in 0..tile {
         for x in 0..tile {
             let r = win.r0 + y * win.side / tile;
             let c = win.c0 + x * win.side / tile;
             if r < h && c < w {
-                t.set(x as i64, y as i64, colour(r, c));
+                t.put(x as i64, y as i64, colour(r, c));
             }
         }
     }
     t
 }
 
-fn blank(tile: usize) -> Canvas {
-    Canvas::new(tile, tile, 160)
+fn blank(tile: usize) -> Pixels {
+    Pixels::new(tile, tile, [160; 3])
 }
 
 struct Column {
@@ -254,14 +179,14 @@ struct Column {
 
 /// Draws the trajectory, agent, goal and view points over a map tile.
 fn overlay(
-    t: &mut Canvas,
+    t: &mut Pixels,
     col: &Column,
     trajectory: &[[usize; 2]],
     view_points: &[[usize; 2]],
     win: Window,
     start_yaw: f32,
 ) {
-    let tile = t.w;
+    let tile = t.width;
     let s = tile as f32 / win.side as f32;
     let r = (1.5 * s).max(2.5);
     for v in view_points {
@@ -273,7 +198,7 @@ fn overlay(
             win.to_px(w[0], tile),
             win.to_px(w[1], tile),
             TRAJECTORY,
-            0.6,
+            Some(0.6),
         );
     }
     if let Some(g) = col.goal {
@@ -285,7 +210,12 @@ fn overlay(
         let p = win.to_px(a, tile);
         let rel = col.yaw - start_yaw;
         let d = 3.0 * r;
-        t.line(p, [p[0] - rel.sin() * d, p[1] - rel.cos() * d], AGENT, 0.8);
+        t.line(
+            p,
+            [p[0] - rel.sin() * d, p[1] - rel.cos() * d],
+            AGENT,
+            Some(0.8),
+        );
         t.disc(p[0], p[1], r, AGENT);
     }
 }
@@ -367,10 +297,10 @@ pub fn write_strip(path: &Path, dir: &Path, opts: StripOptions) -> Result<PathBu
         .max(1e-12);
 
     let tile = opts.tile;
-    let mut out = Canvas::new(
+    let mut out = Pixels::new(
         PAD + cols.len() * (tile + PAD),
         PAD + ROWS.len() * (tile + PAD),
-        255,
+        [255; 3],
     );
     for (j, col) in cols.iter().enumerate() {
         let x0 = PAD + j * (tile + PAD);
@@ -388,7 +318,12 @@ pub fn write_strip(path: &Path, dir: &Path, opts: StripOptions) -> Result<PathBu
                 let mut t = grid_tile(tile, full, |r, c| semantic_colour(labels[r * w + c]), h, w);
                 let centre = (tile as f32) * ((h - 1) as f32 / 2.0 + 0.5) / h as f32;
                 let rr = (tile as f32 / h as f32 * 1.5).max(2.5);
-                t.line([centre, centre], [centre, centre - 3.0 * rr], AGENT, 0.8);
+                t.line(
+                    [centre, centre],
+                    [centre, centre - 3.0 * rr],
+                    AGENT,
+                    Some(0.8),
+                );
                 t.disc(centre, centre, rr, AGENT);
                 t
             }

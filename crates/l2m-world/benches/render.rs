@@ -1,16 +1,20 @@
-//! Rendering throughput on generated houses.
+//! Rendering throughput on generated houses (divan).
 //!
 //! Run with `cargo bench -p l2m-world --bench render`. For each resolution
-//! (256 x 256 and 128 x 128, 90 degrees HFOV, RGB + depth + semantics) it
-//! renders frames from poses spread over the navigable floor of three
-//! generated houses, first on all cores and then on one thread, and prints
-//! frames per second. Plain
-//! `std::time::Instant` timing, no statistics crate.
+//! (256 x 256 and 128 x 128, 90 degrees HFOV, RGB + depth + semantics) and
+//! thread count (0: all cores, 1) it renders frames from 180 poses spread
+//! over the navigable floor of three generated houses, one frame per
+//! iteration; divan prints the time per frame and the frames per second
+//! (`item/s`).
 
+use std::cell::Cell;
 use std::f32::consts::PI;
-use std::time::Instant;
+use std::sync::LazyLock;
 
+use divan::Bencher;
+use divan::counter::ItemsCount;
 use l2m_core::{CameraIntrinsics, Pose2, Rng};
+use l2m_world::Scene;
 use l2m_world::agent::{AgentConfig, CollisionWorld};
 use l2m_world::house::{HouseConfig, generate_house};
 use l2m_world::render::{RenderOptions, Renderer};
@@ -35,47 +39,55 @@ fn poses(scene: &l2m_world::Scene, n: usize, seed: u64) -> Vec<Pose2> {
     out
 }
 
+/// The three houses and 60 poses in each.
+static HOUSES: LazyLock<Vec<(Scene, Vec<Pose2>)>> = LazyLock::new(|| {
+    (0..3u64)
+        .map(|s| {
+            let h = generate_house(&format!("bench_{s}"), 1000 + s, &HouseConfig::default());
+            let ps = poses(&h, 60, 7 + s);
+            (h, ps)
+        })
+        .collect()
+});
+
 fn main() {
-    let frames_per_house = 60;
-    let houses: Vec<_> = (0..3u64)
-        .map(|s| generate_house(&format!("bench_{s}"), 1000 + s, &HouseConfig::default()))
-        .collect();
-    for h in &houses {
+    for (h, ps) in HOUSES.iter() {
         println!(
-            "house {}: {} rooms, {} solids",
+            "house {}: {} rooms, {} solids, {} poses",
             h.name,
             h.rooms.len(),
-            h.solids.len()
+            h.solids.len(),
+            ps.len()
         );
     }
     let all = std::thread::available_parallelism().map_or(1, |n| n.get());
-    println!("available threads: {all}");
-    for (size, threads) in [(256usize, 0usize), (128, 0), (256, 1), (128, 1)] {
-        let camera = CameraIntrinsics::default().with_size(size, size);
-        let opts = RenderOptions {
-            threads,
-            ..RenderOptions::default()
-        };
-        let mut frames = 0usize;
-        let mut secs = 0.0f64;
-        for (i, h) in houses.iter().enumerate() {
-            let r = Renderer::new(h);
-            let ps = poses(h, frames_per_house, 7 + i as u64);
-            // Warm-up frame.
-            if let Some(p) = ps.first() {
-                std::hint::black_box(r.render(p, &camera, &opts));
-            }
-            let t = Instant::now();
-            for p in &ps {
-                std::hint::black_box(r.render(p, &camera, &opts));
-            }
-            secs += t.elapsed().as_secs_f64();
-            frames += ps.len();
-        }
-        let used = if threads == 0 { all } else { threads };
-        println!(
-            "render {size}x{size} (rgb + depth + semantic), {used} thread(s): {frames} frames in {secs:.3} s = {:.1} frames/s",
-            frames as f64 / secs.max(1e-9)
-        );
-    }
+    println!("available threads: {all} (threads = 0 uses them all)");
+    divan::main();
+}
+
+/// One RGB + depth + semantic frame per iteration, cycling over the poses of
+/// the three houses.
+#[divan::bench(consts = [256, 128], args = [0, 1])]
+fn render<const SIZE: usize>(bencher: Bencher, threads: usize) {
+    let camera = CameraIntrinsics::default().with_size(SIZE, SIZE);
+    let opts = RenderOptions {
+        threads,
+        ..RenderOptions::default()
+    };
+    let renderers: Vec<(Renderer, &[Pose2])> = HOUSES
+        .iter()
+        .map(|(h, ps)| (Renderer::new(h), ps.as_slice()))
+        .collect();
+    let frames: Vec<(usize, Pose2)> = renderers
+        .iter()
+        .enumerate()
+        .flat_map(|(i, (_, ps))| ps.iter().map(move |p| (i, *p)))
+        .collect();
+    let next = Cell::new(0usize);
+    bencher.counter(ItemsCount::new(1usize)).bench_local(|| {
+        let k = next.get();
+        next.set((k + 1) % frames.len());
+        let (i, p) = frames[k];
+        renderers[i].0.render(&p, &camera, &opts)
+    });
 }

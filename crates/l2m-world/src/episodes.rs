@@ -370,14 +370,7 @@ impl EpisodeSet {
             path: name.clone(),
             source,
         };
-        let text = crate::textio::read_text(path).map_err(|e| match e {
-            crate::textio::ReadTextError::Io(e) => io(e),
-            crate::textio::ReadTextError::NotUtf8(e) => EpisodeError::Parse {
-                path: name.clone(),
-                field: ".".into(),
-                message: format!("not UTF-8 text: {e}"),
-            },
-        })?;
+        let text = crate::textio::read_text(path).map_err(io)?;
         Self::from_json_str(&text, &name)
     }
 
@@ -902,22 +895,13 @@ fn follow(
     cfg: &EpisodeConfig,
 ) -> Option<Vec<u8>> {
     let params = crate::nav::FollowerParams::from_agent(&cfg.agent, cfg.success_distance);
-    let mut pose = Pose2::new(cand.start.x, cand.start.y, cand.yaw);
-    let mut actions = Vec::new();
-    for _ in 0..500 {
-        let a = data.nav.next_action_in_field(field, &pose, &params)?;
-        actions.push(a.id());
-        if a == l2m_core::Action::Stop {
-            let d = field.geodesic_from(&data.nav, pose.position())?;
-            return (d <= cfg.success_distance).then_some(actions);
-        }
-        let (next, collided) = data.world.step(pose, a);
-        if collided {
-            return None;
-        }
-        pose = next;
+    let start = Pose2::new(cand.start.x, cand.start.y, cand.yaw);
+    let drive = data.nav.drive(&data.world, field, start, &params, 500);
+    if drive.end != crate::nav::DriveEnd::Stop {
+        return None;
     }
-    None
+    let d = field.geodesic_from(&data.nav, drive.pose.position())?;
+    (d <= cfg.success_distance).then(|| drive.actions.iter().map(|a| a.id()).collect())
 }
 
 /// Generates ObjectNav episodes over `scenes` for one split.

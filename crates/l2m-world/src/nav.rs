@@ -465,6 +465,41 @@ impl NavGrid {
         self.world.as_deref()
     }
 
+    /// Drives the greedy geodesic follower ([`NavGrid::next_action_in_field`])
+    /// from `start` on `field`, moving with `world`'s collision model, for at
+    /// most `max_actions` actions. The one follower loop of the crate:
+    /// episode generation, collection's random pairs and map evaluation all
+    /// make their shortest paths with it.
+    pub fn drive(
+        &self,
+        world: &CollisionWorld,
+        field: &DistanceField,
+        start: Pose2,
+        params: &FollowerParams,
+        max_actions: usize,
+    ) -> Drive {
+        let mut pose = start;
+        let mut actions = Vec::new();
+        let end = loop {
+            if actions.len() >= max_actions {
+                break DriveEnd::Limit;
+            }
+            let Some(a) = self.next_action_in_field(field, &pose, params) else {
+                break DriveEnd::Stuck;
+            };
+            actions.push(a);
+            if a == Action::Stop {
+                break DriveEnd::Stop;
+            }
+            let (next, collided) = world.step(pose, a);
+            pose = next;
+            if collided {
+                break DriveEnd::Collided;
+            }
+        };
+        Drive { actions, end, pose }
+    }
+
     /// True if the agent can move straight from `a` to `b`: the exact
     /// [`CollisionWorld::segment_free`] test when the grid was built from a
     /// scene, the grid test [`NavGrid::segment_clear`] otherwise; with
@@ -613,6 +648,30 @@ pub fn smooth_path(nav: &NavGrid, path: &[Vec2]) -> Vec<Vec2> {
         anchor = next;
     }
     out
+}
+
+/// Why a [`NavGrid::drive`] ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DriveEnd {
+    /// The follower chose STOP (the last action).
+    Stop,
+    /// The field has no distance at the pose (off the grid's component).
+    Stuck,
+    /// The last action, a forward move, was blocked.
+    Collided,
+    /// `max_actions` actions were taken without STOP.
+    Limit,
+}
+
+/// The actions of a [`NavGrid::drive`], why it ended and the final pose.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Drive {
+    /// The actions taken, in order (STOP last when `end` is [`DriveEnd::Stop`]).
+    pub actions: Vec<Action>,
+    /// Why the drive ended.
+    pub end: DriveEnd,
+    /// The pose after the last action.
+    pub pose: Pose2,
 }
 
 /// Parameters of the path follower of [`NavGrid::next_action_in_field`].

@@ -244,13 +244,7 @@ impl Scene {
             path: shown.clone(),
             source,
         };
-        let text = crate::textio::read_text(path).map_err(|e| match e {
-            crate::textio::ReadTextError::Io(e) => io(e),
-            crate::textio::ReadTextError::NotUtf8(e) => io(std::io::Error::new(
-                std::io::ErrorKind::InvalidData,
-                format!("not UTF-8 text: {e}"),
-            )),
-        })?;
+        let text = crate::textio::read_text(path).map_err(io)?;
         Scene::from_json_str(&text, &shown)
     }
 

@@ -9,15 +9,6 @@ use std::path::Path;
 
 use l2m_core::fsio::{WriteError, write_atomic};
 
-/// Why a file could not be read as text.
-#[derive(Debug)]
-pub enum ReadTextError {
-    /// The file could not be read or decompressed.
-    Io(std::io::Error),
-    /// The (decompressed) bytes are not UTF-8.
-    NotUtf8(std::string::FromUtf8Error),
-}
-
 /// Where JSON text failed to parse: the field path (`rooms[2].kind`) and
 /// the parser's message.
 #[derive(Debug)]
@@ -37,17 +28,21 @@ pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, JsonE
     })
 }
 
-/// The text of `path` (see the module docs).
-pub fn read_text(path: &Path) -> Result<String, ReadTextError> {
-    let bytes = std::fs::read(path).map_err(ReadTextError::Io)?;
+/// The text of `path` (see the module docs). Bytes that are not UTF-8
+/// are an `InvalidData` error, as a failed decompression is.
+pub fn read_text(path: &Path) -> std::io::Result<String> {
+    let bytes = std::fs::read(path)?;
     if bytes.starts_with(&[0x1f, 0x8b]) {
         let mut s = String::new();
-        flate2::read::GzDecoder::new(bytes.as_slice())
-            .read_to_string(&mut s)
-            .map_err(ReadTextError::Io)?;
+        flate2::read::GzDecoder::new(bytes.as_slice()).read_to_string(&mut s)?;
         Ok(s)
     } else {
-        String::from_utf8(bytes).map_err(ReadTextError::NotUtf8)
+        String::from_utf8(bytes).map_err(|e| {
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!("not UTF-8 text: {e}"),
+            )
+        })
     }
 }
 
@@ -95,10 +90,9 @@ mod tests {
         write_text(&plain_name, "x").unwrap();
         assert_eq!(std::fs::read(&plain_name).unwrap(), b"x");
         std::fs::write(&plain_name, [0xff, 0xfe]).unwrap();
-        assert!(matches!(
-            read_text(&plain_name),
-            Err(ReadTextError::NotUtf8(_))
-        ));
+        let e = read_text(&plain_name).unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::InvalidData);
+        assert!(e.to_string().contains("not UTF-8"), "{e}");
         let _ = std::fs::remove_dir_all(&d);
     }
 }

@@ -44,6 +44,7 @@ impl Overrides {
             o.checkpoint_every = c;
         }
         o.resume = self.resume;
+        o.progress = crate::progress::training();
     }
 }
 

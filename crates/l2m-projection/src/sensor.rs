@@ -1,4 +1,4 @@
-//! Where the agent's per-frame semantic evidence comes from.
+//! The semantic-sensor source of the agent's per-frame evidence.
 //!
 //! A [`SemanticSource`] (the trait is `l2m-core`'s) turns one observation into a `27 x G x G`
 //! egocentric class distribution (and optionally a per-class variance) that
@@ -11,11 +11,11 @@
 //! [`SemanticSource::wants_occupancy_input`], and returns its ensemble mean
 //! and variance.
 
+use crate::{ProjectionParams, resize_nearest, semantic_histogram};
 use l2m_core::classes::NUM_SEMANTIC;
 #[cfg(test)]
 use l2m_core::image::LabelImage;
 use l2m_core::{EgoGrid, SemanticFrame, SemanticInput, SemanticSource, SourceError};
-use l2m_projection::{ProjectionParams, resize_nearest, semantic_histogram};
 
 /// The ground projection of the simulator's semantic sensor (the paper's
 /// "Sem. Sensor Proj."): hard labels through the reference histogram of
