@@ -36,6 +36,8 @@ enum Command {
     Classes(cmd::classes::Args),
     /// Run a classical ObjectNav baseline (random walk, frontier) over episodes.
     Eval(cmd::eval::Args),
+    /// Paired comparison of two eval runs (sign test, cluster-bootstrap intervals).
+    Compare(cmd::compare::Args),
     /// Map-quality evaluation of the projection baselines (Acc / IoU / F1).
     MapEval(cmd::map_eval::Args),
     /// Collect offline map-predictor training data (MCAP) along shortest paths.
@@ -70,6 +72,7 @@ fn main() -> anyhow::Result<()> {
         Command::NnConformance(a) => a.run(),
         Command::Classes(a) => a.run(),
         Command::Eval(a) => a.run(),
+        Command::Compare(a) => a.run(),
         Command::MapEval(a) => a.run(),
         Command::Collect(a) => a.run(),
         Command::TrainSegmenter(a) => a.run(),

@@ -269,6 +269,7 @@ pub fn run_episode(
         steps,
         collisions,
     );
+    record.scene = spec.scene.clone();
     record.warnings = warnings;
     Ok(record)
 }

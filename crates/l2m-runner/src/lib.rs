@@ -14,11 +14,15 @@
 //!   [`EpisodeRecord`] and its JSON Lines files.
 //! * [`summary`]: means and standard errors overall, per category and per
 //!   difficulty, and the paper's Markdown table.
+//! * [`paired`]: paired comparisons of two runs (discordant counts and the
+//!   exact sign test for Success, cluster-bootstrap intervals over houses
+//!   for the mean differences, the verdict).
 //! * [`mapeval`]: confusion matrices, accuracy, IoU and F1.
 
 pub mod episode;
 pub mod mapeval;
 pub mod metrics;
+pub mod paired;
 pub mod summary;
 
 pub use episode::{
@@ -27,6 +31,7 @@ pub use episode::{
 };
 pub use mapeval::{ClassScores, ConfusionMatrix, MapEvalError, MapScores, argmax_labels};
 pub use metrics::{EpisodeRecord, SuccessRule, read_jsonl, soft_spl, spl, write_jsonl};
+pub use paired::{BootstrapOptions, Comparison, PairError, Verdict, compare, sign_test};
 pub use summary::{
     GroupSummary, Stat, Summary, comparison_table, fmt_metres, fmt_percent, mean_se, summarize,
     summary_markdown,

@@ -88,6 +88,11 @@ pub fn soft_spl(dts: f64, d0: f64, path_length: f64) -> f64 {
 pub struct EpisodeRecord {
     /// Episode id.
     pub id: String,
+    /// The scene (house) id: episodes of one house are resampled together
+    /// by the paired statistics ([`crate::paired`]). Empty in records
+    /// written before it was recorded.
+    #[serde(default)]
+    pub scene: String,
     /// Target category.
     pub category: GoalCategory,
     /// Difficulty split (for example `easy`, `hard`).
@@ -136,6 +141,7 @@ impl EpisodeRecord {
         let success = rule.success(stop_called, dts, success_distance);
         Self {
             id: id.into(),
+            scene: String::new(),
             category,
             difficulty: difficulty.into(),
             success,

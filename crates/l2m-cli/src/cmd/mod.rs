@@ -3,6 +3,7 @@
 pub mod classes;
 pub mod collect;
 pub mod collect_active;
+pub mod compare;
 pub mod demo;
 pub mod episodes;
 pub mod eval;
