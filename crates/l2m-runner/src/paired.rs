@@ -316,18 +316,24 @@ pub fn compare(
             continue;
         };
         let rb = &b[j];
-        if ra.scene != rb.scene {
+        if !ra.scene.is_empty() && !rb.scene.is_empty() && ra.scene != rb.scene {
             return Err(PairError::SceneMismatch {
                 id: ra.id.clone(),
                 a: ra.scene.clone(),
                 b: rb.scene.clone(),
             });
         }
-        // Records without a house each count as their own cluster.
-        let key = if ra.scene.is_empty() {
+        // The house from either record (older records have none); an
+        // episode without one counts as its own cluster.
+        let scene = if ra.scene.is_empty() {
+            &rb.scene
+        } else {
+            &ra.scene
+        };
+        let key = if scene.is_empty() {
             format!("\u{0}{}", ra.id)
         } else {
-            ra.scene.clone()
+            scene.clone()
         };
         let h = *house_of.entry(key.clone()).or_insert_with(|| {
             houses.push((key, Vec::new()));
