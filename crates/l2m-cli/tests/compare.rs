@@ -19,7 +19,7 @@ fn scratch() -> PathBuf {
 /// A record line; the measures follow from `(i, run)` by simple rules.
 fn line(i: usize, run: u8) -> String {
     let success = match run {
-        0 => i % 3 != 0,
+        0 => !i.is_multiple_of(3),
         _ => i % 4 != 1,
     };
     let spl = if success {
