@@ -38,6 +38,8 @@ enum Command {
     Eval(cmd::eval::Args),
     /// Paired comparison of two eval runs (sign test, cluster-bootstrap intervals).
     Compare(cmd::compare::Args),
+    /// Join the shard folders of one eval run (eval --shard i/n) into one.
+    Merge(cmd::merge::Args),
     /// Map-quality evaluation of the projection baselines (Acc / IoU / F1).
     MapEval(cmd::map_eval::Args),
     /// Collect offline map-predictor training data (MCAP) along shortest paths.
@@ -74,6 +76,7 @@ fn main() -> anyhow::Result<()> {
         Command::Eval(a) => a.run(),
         Command::Compare(a) => a.run(),
         Command::MapEval(a) => a.run(),
+        Command::Merge(a) => a.run(),
         Command::Collect(a) => a.run(),
         Command::TrainSegmenter(a) => a.run(),
         Command::Train(a) => a.run(),

@@ -80,6 +80,14 @@ pub enum RunError {
     /// An invalid configuration value.
     #[error("invalid run config: {0}")]
     Config(String),
+    /// A run folder cannot be resumed or merged.
+    #[error("run folder {path}: {detail}")]
+    Folder {
+        /// The folder (or its file).
+        path: String,
+        /// What is wrong and what to do.
+        detail: String,
+    },
 }
 
 /// One ObjectNav episode to run.

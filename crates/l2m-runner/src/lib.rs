@@ -17,12 +17,15 @@
 //! * [`paired`]: paired comparisons of two runs (discordant counts and the
 //!   exact sign test for Success, cluster-bootstrap intervals over houses
 //!   for the mean differences, the verdict).
+//! * [`runlog`]: run folders that resume after an interruption and merge
+//!   from shards (`run.json`, the records appended as episodes end).
 //! * [`mapeval`]: confusion matrices, accuracy, IoU and F1.
 
 pub mod episode;
 pub mod mapeval;
 pub mod metrics;
 pub mod paired;
+pub mod runlog;
 pub mod summary;
 
 pub use episode::{

@@ -17,9 +17,10 @@ use l2m_agent::{
 };
 use l2m_core::CameraIntrinsics;
 use l2m_policy::{Strategy, UncertaintyGoalConfig};
+use l2m_runner::runlog::{RunFolder, RunManifest};
 use l2m_runner::{
     EpisodeParts, EpisodeRecord, EpisodeSpec, RunConfig, RunError, run_episodes, summarize,
-    summary_markdown, write_jsonl,
+    summary_markdown,
 };
 use l2m_world::Scene;
 use l2m_world::agent::AgentConfig;
@@ -239,6 +240,14 @@ pub struct Args {
     /// final step (0: only the final step).
     #[arg(long, default_value_t = 10)]
     snapshot_interval: u32,
+    /// Run only shard i of n (episode k of the run when k mod n = i); `l2m
+    /// merge` joins the n shard folders into the unsharded run's.
+    #[arg(long, default_value = "0/1")]
+    shard: l2m_record::Shard,
+    /// Replace the records of another run found in `--out` instead of
+    /// refusing (a run with the same settings resumes instead).
+    #[arg(long)]
+    fresh: bool,
 }
 
 /// A scene with its navigable grid (built once, cloned per episode).
@@ -541,6 +550,134 @@ pub fn agent_config(policy: Policy, map: MapKind) -> MapAgentConfig {
     agent
 }
 
+/// What a run's records depend on besides the episodes, as text: the agent
+/// and runner settings (their `Debug` text) and the content of every model
+/// file it loads (`file_digest`, FNV-1a 64, of each file by name; paths are
+/// left out so that another checkout of the same models matches). The worker
+/// count is not part of it. `tables` reuses a finished run, and `eval`
+/// resumes one, only when this text is unchanged, so a changed default or
+/// retrained ensemble is never reported from stale records.
+pub fn run_settings(plan: &EvalPlan) -> Result<String> {
+    use std::fmt::Write as _;
+    let mut s = format!(
+        "agent: {:?}\nrun: {:?}\ngt_path: {}\n",
+        plan.agent, plan.run, plan.gt_path
+    );
+    if let Some(m) = &plan.models {
+        for (what, dir) in [("predictor", &m.predictor), ("segmenter", &m.segmenter)] {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+                .with_context(|| format!("listing {}", dir.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.is_file())
+                .collect();
+            files.sort();
+            for f in files {
+                let name = f
+                    .file_name()
+                    .map(|n| n.to_string_lossy())
+                    .unwrap_or_default();
+                writeln!(s, "{what} {name} {}", l2m_ensemble::train::file_digest(&f)?)?;
+            }
+        }
+    }
+    Ok(s)
+}
+
+/// What [`run_in_folder`] ran: every record of the shard in run order and
+/// the episodes that failed.
+struct FolderRun {
+    records: Vec<EpisodeRecord>,
+    failures: Vec<String>,
+}
+
+/// Runs this shard's episodes of `tasks` in the run folder `out`: the
+/// records a run with the same settings already wrote there are kept and
+/// their episodes skipped; each new record is appended as its episode ends;
+/// `episodes.jsonl` is written once every episode has a record.
+fn run_in_folder(
+    args: &Args,
+    (tasks, scenes): (&[EpisodeTask], &BTreeMap<String, SceneData>),
+    plan: &EvalPlan,
+    hooks: &EpisodeHooks,
+    (method, out): (&str, &Path),
+) -> Result<FolderRun> {
+    let settings = format!(
+        "{}episodes: {:016x}\n",
+        run_settings(plan)?,
+        l2m_core::hash::fnv1a(format!("{tasks:?}").as_bytes())
+    );
+    let manifest = RunManifest::new(
+        method,
+        &settings,
+        tasks.iter().map(|t| t.episode_id.clone()).collect(),
+        [args.shard.index(), args.shard.count()],
+    );
+    let positions = manifest.shard_positions();
+    let (folder, kept) = RunFolder::open(out, manifest, args.fresh)?;
+    let done: std::collections::BTreeSet<String> = kept.iter().map(|r| r.id.clone()).collect();
+    let todo: Vec<EpisodeTask> = positions
+        .iter()
+        .map(|&k| tasks[k].clone())
+        .filter(|t| !done.contains(&t.episode_id))
+        .collect();
+    if !kept.is_empty() {
+        eprintln!(
+            "[eval] {}: resuming with {} of {} episodes already done",
+            out.display(),
+            kept.len(),
+            positions.len()
+        );
+    }
+    let successes = AtomicUsize::new(kept.iter().filter(|r| r.success).count());
+    let folder = std::sync::Mutex::new(folder);
+    let append_error = std::sync::Mutex::new(None);
+    let bar = crate::progress::Progress::new("eval", todo.len() as u64, "episodes");
+    let results = run_tasks_with(&todo, scenes, plan, hooks, |done, _total, r| {
+        if let Ok(rec) = r {
+            if rec.success {
+                successes.fetch_add(1, Ordering::Relaxed);
+            }
+            let mut f = folder.lock().unwrap_or_else(|e| e.into_inner());
+            if let Err(e) = f.append(rec) {
+                append_error
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .get_or_insert(e);
+            }
+        }
+        bar.update(
+            done as u64,
+            format!("successes {}", successes.load(Ordering::Relaxed)),
+        );
+    });
+    bar.finish();
+    if let Some(e) = append_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        return Err(e).context("saving the episode records");
+    }
+    let mut records = kept;
+    let mut failures = Vec::new();
+    for r in results {
+        match r {
+            Ok(rec) => records.push(rec),
+            Err(e) => failures.push(e.to_string()),
+        }
+    }
+    let folder = folder.into_inner().unwrap_or_else(|e| e.into_inner());
+    // In run order, for the summary.
+    let order: BTreeMap<&str, usize> = tasks
+        .iter()
+        .enumerate()
+        .map(|(k, t)| (t.episode_id.as_str(), k))
+        .collect();
+    records.sort_by_key(|r| order.get(r.id.as_str()).copied().unwrap_or(usize::MAX));
+    if failures.is_empty() {
+        folder.finish()?;
+    }
+    // Otherwise the partial file keeps the finished episodes; a rerun
+    // resumes.
+    Ok(FolderRun { records, failures })
+}
+
 impl Args {
     pub fn run(self) -> Result<()> {
         let t0 = Instant::now();
@@ -662,7 +799,6 @@ impl Args {
             }
             PathBuf::from(name)
         });
-        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
         let recording_id = format!(
             "l2m-eval-{}",
             out.file_name()
@@ -677,30 +813,12 @@ impl Args {
             method.clone(),
         )?;
 
-        let t_run = Instant::now();
-        let successes = AtomicUsize::new(0);
-        let bar = crate::progress::Progress::new("eval", tasks.len() as u64, "episodes");
-        let results = run_tasks_with(&tasks, &scenes, &plan, &hooks, |done, _total, r| {
-            if matches!(r, Ok(rec) if rec.success) {
-                successes.fetch_add(1, Ordering::Relaxed);
-            }
-            bar.update(
-                done as u64,
-                format!("successes {}", successes.load(Ordering::Relaxed)),
-            );
-        });
-        bar.finish();
-        let mut records = Vec::with_capacity(results.len());
-        let mut failures = Vec::new();
-        for r in results {
-            match r {
-                Ok(rec) => records.push(rec),
-                Err(e) => failures.push(e.to_string()),
-            }
-        }
+        let t_run_start = Instant::now();
+        let FolderRun { records, failures } =
+            run_in_folder(&self, (&tasks, &scenes), &plan, &hooks, (&method, &out))?;
+        let t_run = t_run_start;
         let steps: usize = records.iter().map(|r| r.steps).sum();
-        let jsonl = out.join("episodes.jsonl");
-        write_jsonl(&jsonl, &records)?;
+        let jsonl = out.join(l2m_runner::runlog::RECORDS_FILE);
         let summary = summarize(&records);
         let mut md = summary_markdown(&method, &summary);
         md.push_str(&format!(

@@ -8,6 +8,7 @@ pub mod demo;
 pub mod episodes;
 pub mod eval;
 pub mod map_eval;
+pub mod merge;
 pub mod nn_conformance;
 pub mod pipeline;
 pub mod render;

@@ -29,12 +29,11 @@ use l2m_world::episodes::EpisodeTask;
 
 use crate::cmd::eval::{
     EvalPlan, MapKind, ModelArgs, Policy, agent_config, load_source, load_tasks, resolve_scenes,
-    resolve_threads, run_tasks, scene_data,
+    resolve_threads, run_settings, run_tasks, scene_data,
 };
 use crate::data;
 use crate::draw::{Pixels, text_width};
 use l2m_core::fsio::write_atomic;
-use l2m_ensemble::train::file_digest;
 
 /// Regenerate the result tables (docs/results.md).
 #[derive(clap::Args)]
@@ -399,37 +398,6 @@ impl Args {
         }
         std::fs::read_to_string(&summary).with_context(|| format!("reading {}", summary.display()))
     }
-}
-
-/// What a run's records depend on besides the episodes: the agent and
-/// runner settings (their `Debug` text) and the content of every model file
-/// it loads (`file_digest`, FNV-1a 64, of each file by name; paths are left out so that
-/// another checkout of the same models matches). `tables` reuses a finished
-/// run only when this text is unchanged, so a changed default or retrained
-/// ensemble is never reported from stale records.
-fn run_settings(plan: &EvalPlan) -> Result<String> {
-    let mut s = format!(
-        "agent: {:?}\nrun: {:?}\ngt_path: {}\n",
-        plan.agent, plan.run, plan.gt_path
-    );
-    if let Some(m) = &plan.models {
-        for (what, dir) in [("predictor", &m.predictor), ("segmenter", &m.segmenter)] {
-            let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-                .with_context(|| format!("listing {}", dir.display()))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.is_file())
-                .collect();
-            files.sort();
-            for f in files {
-                let name = f
-                    .file_name()
-                    .map(|n| n.to_string_lossy())
-                    .unwrap_or_default();
-                writeln!(s, "{what} {name} {}", file_digest(&f)?)?;
-            }
-        }
-    }
-    Ok(s)
 }
 
 /// Marks the start of the part of the results file that `tables` owns.

@@ -1,0 +1,123 @@
+//! `eval --shard i/n` and `merge` give the unsharded run record for record,
+//! and an eval killed part-way resumes, with the same arguments, to the
+//! records of an uninterrupted run.
+
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn scratch() -> PathBuf {
+    let d = std::env::temp_dir().join(format!("l2m-cli-shards-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// The frontier baseline on 6 episodes, one worker.
+fn eval(out: &Path, extra: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_l2m"));
+    c.current_dir(repo())
+        .args([
+            "eval",
+            "--policy",
+            "frontier",
+            "--map",
+            "sensor",
+            "--limit",
+            "6",
+            "--threads",
+            "1",
+        ])
+        .arg("--out")
+        .arg(out)
+        .args(extra);
+    c
+}
+
+fn run_ok(mut c: Command) -> String {
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn records(dir: &Path) -> String {
+    std::fs::read_to_string(dir.join("episodes.jsonl")).unwrap()
+}
+
+#[test]
+fn shards_merge_and_a_killed_run_resumes_to_the_unsharded_records() {
+    let d = scratch();
+    let whole = d.join("whole");
+    run_ok(eval(&whole, &[]));
+    let want = records(&whole);
+    assert_eq!(want.lines().count(), 6);
+    assert!(
+        want.contains("\"scene\":\"val_"),
+        "records name their house"
+    );
+
+    // Two shards, merged (in either order).
+    let (s0, s1) = (d.join("s0"), d.join("s1"));
+    run_ok(eval(&s0, &["--shard", "0/2"]));
+    run_ok(eval(&s1, &["--shard", "1/2"]));
+    assert_eq!(records(&s0).lines().count(), 3);
+    let merged = d.join("merged");
+    let mut m = Command::new(env!("CARGO_BIN_EXE_l2m"));
+    m.arg("merge").arg(&merged).arg(&s1).arg(&s0);
+    run_ok(m);
+    assert_eq!(records(&merged), want);
+    // A missing shard is named.
+    let o = Command::new(env!("CARGO_BIN_EXE_l2m"))
+        .arg("merge")
+        .arg(d.join("bad"))
+        .arg(&s1)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing 0/2"));
+
+    // Kill a run once two episodes are on disk, then run it again.
+    let resumed = d.join("resumed");
+    let mut child = eval(&resumed, &[])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let partial = resumed.join("episodes.partial.jsonl");
+    let t0 = Instant::now();
+    loop {
+        let lines = std::fs::read_to_string(&partial)
+            .map(|s| s.lines().count())
+            .unwrap_or(0);
+        if lines >= 2 || t0.elapsed() > Duration::from_secs(300) {
+            break;
+        }
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let killed = child.try_wait().unwrap().is_none();
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(killed, "the run ended before it could be killed part-way");
+    assert!(!resumed.join("episodes.jsonl").exists());
+    let log = run_ok(eval(&resumed, &[]));
+    assert!(log.contains("resuming with"), "{log}");
+    assert_eq!(records(&resumed), want);
+    assert!(!partial.exists());
+
+    // The same folder with other settings is refused, and --fresh replaces it.
+    let o = eval(&resumed, &["--max-steps", "50"]).output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--fresh"));
+    run_ok(eval(&resumed, &["--max-steps", "50", "--fresh"]));
+    assert_ne!(records(&resumed), want);
+    std::fs::remove_dir_all(&d).unwrap();
+}
