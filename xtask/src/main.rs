@@ -133,8 +133,31 @@ fn vulkan_icd_present() -> bool {
         })
 }
 
+/// True if Slurm's controller, node daemon and `sbatch`, and munge, are
+/// installed (the single-node Slurm of the cluster-recipe test).
+fn slurm_present() -> bool {
+    [
+        "/usr/sbin/slurmctld",
+        "/usr/sbin/slurmd",
+        "/usr/bin/sbatch",
+        "/usr/sbin/munged",
+    ]
+    .iter()
+    .all(|p| Path::new(p).exists())
+}
+
+/// Installs what the tests need from Debian when it is missing and we may:
+/// Mesa's software Vulkan driver (the wgpu tests) and Slurm with munge (the
+/// job-array test of `deploy/slurm`).
 fn ensure_system_packages() -> Result<(), String> {
-    if vulkan_icd_present() {
+    let mut missing = Vec::new();
+    if !vulkan_icd_present() {
+        missing.push("mesa-vulkan-drivers");
+    }
+    if !slurm_present() {
+        missing.extend(["slurm-wlm", "munge"]);
+    }
+    if missing.is_empty() {
         return Ok(());
     }
     let is_root = Command::new("id")
@@ -145,24 +168,24 @@ fn ensure_system_packages() -> Result<(), String> {
     let has_apt = Path::new("/usr/bin/apt-get").exists();
     if !(is_root && has_apt) {
         eprintln!(
-            "xtask: no Vulkan driver found; wgpu tests will fall back or fail. \
-             Install Mesa's software Vulkan driver (Debian: `apt-get install mesa-vulkan-drivers`)."
+            "xtask: {} not installed; the wgpu tests fall back or fail and the Slurm test is skipped. \
+             Debian: `apt-get install {}`.",
+            missing.join(", "),
+            missing.join(" ")
         );
         return Ok(());
     }
-    eprintln!("xtask: installing mesa-vulkan-drivers (software Vulkan for the wgpu tests)");
+    eprintln!(
+        "xtask: installing {} (software Vulkan for the wgpu tests, a single-node Slurm for the cluster test)",
+        missing.join(", ")
+    );
     let mut up = Command::new("apt-get");
     up.args(["-qq", "update"]);
     run(up)?;
     let mut inst = Command::new("apt-get");
-    inst.args([
-        "-qq",
-        "install",
-        "-y",
-        "--no-install-recommends",
-        "mesa-vulkan-drivers",
-    ])
-    .env("DEBIAN_FRONTEND", "noninteractive");
+    inst.args(["-qq", "install", "-y", "--no-install-recommends"])
+        .args(&missing)
+        .env("DEBIAN_FRONTEND", "noninteractive");
     run(inst)
 }
 
@@ -271,6 +294,10 @@ fn test_command(args: &[String]) -> Command {
             let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
             c.env("XDG_RUNTIME_DIR", &dir);
         }
+    }
+    if slurm_present() {
+        // Slurm is installed, so the job-array test must run.
+        c.env("L2M_REQUIRE_SLURM", "1");
     }
     if python_mcap_present() {
         // The reader is installed, so the cross-reader tests must run.
