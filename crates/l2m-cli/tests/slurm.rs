@@ -50,10 +50,10 @@ impl Drop for Cluster {
                 let _ = Command::new("kill").arg(p.trim()).status();
             }
         }
-        if self.started_munge {
-            if let Ok(p) = std::fs::read_to_string("/run/munge/munged.pid") {
-                let _ = Command::new("kill").arg(p.trim()).status();
-            }
+        if self.started_munge
+            && let Ok(p) = std::fs::read_to_string("/run/munge/munged.pid")
+        {
+            let _ = Command::new("kill").arg(p.trim()).status();
         }
     }
 }
