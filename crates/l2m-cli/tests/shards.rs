@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-fn scratch() -> PathBuf {
-    let d = std::env::temp_dir().join(format!("l2m-cli-shards-{}", std::process::id()));
+fn scratch(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("l2m-cli-shards-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
@@ -52,7 +52,7 @@ fn records(dir: &Path) -> String {
 
 #[test]
 fn shards_merge_and_a_killed_run_resumes_to_the_unsharded_records() {
-    let d = scratch();
+    let d = scratch("eval");
     let whole = d.join("whole");
     run_ok(eval(&whole, &[]));
     let want = records(&whole);
@@ -119,5 +119,53 @@ fn shards_merge_and_a_killed_run_resumes_to_the_unsharded_records() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("--fresh"));
     run_ok(eval(&resumed, &["--max-steps", "50", "--fresh"]));
     assert_ne!(records(&resumed), want);
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+fn map_doc(dir: &Path) -> serde_json::Value {
+    let mut d: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("map_metrics.json")).unwrap())
+            .unwrap();
+    let o = d.as_object_mut().unwrap();
+    o.remove("seconds");
+    o.remove("frames_per_second");
+    d
+}
+
+#[test]
+fn map_eval_shards_sum_to_the_unsharded_tables() {
+    let d = scratch("map");
+    let map_eval = |out: &Path, extra: &[&str]| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_l2m"));
+        c.current_dir(repo())
+            .args([
+                "map-eval",
+                "--baselines-only",
+                "--limit",
+                "4",
+                "--max-frames",
+                "15",
+                "--threads",
+                "1",
+            ])
+            .arg("--out")
+            .arg(out)
+            .args(extra);
+        c
+    };
+    let whole = d.join("whole");
+    run_ok(map_eval(&whole, &[]));
+    let want = map_doc(&whole);
+    assert_eq!(want["episodes"], 4);
+    assert!(want["houses"].as_object().unwrap().len() >= 2);
+    assert_eq!(want["paired"].as_array().unwrap().len(), 2);
+    let (s0, s1) = (d.join("s0"), d.join("s1"));
+    run_ok(map_eval(&s0, &["--shard", "0/2"]));
+    run_ok(map_eval(&s1, &["--shard", "1/2"]));
+    let merged = d.join("merged");
+    let mut m = Command::new(env!("CARGO_BIN_EXE_l2m"));
+    m.arg("merge").arg(&merged).arg(&s0).arg(&s1);
+    run_ok(m);
+    assert_eq!(map_doc(&merged), want);
     std::fs::remove_dir_all(&d).unwrap();
 }

@@ -46,6 +46,8 @@
 //! double) can be scored; the ensemble mean is
 //! [`l2m_core::member_mean_variance`].
 
+use std::collections::BTreeMap;
+
 use l2m_core::classes::{NUM_OCCUPANCY, NUM_SEMANTIC};
 use l2m_core::{
     BoxError, CameraIntrinsics, EgoGrid, EnvError, MapPredictor, Observation, Segmenter,
@@ -647,10 +649,58 @@ pub fn summary_markdown(layout: &Layout, all: &Matrices, episodes: usize) -> Str
     s
 }
 
+/// A run's matrices: over all frames and per house.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scored {
+    /// Every frame of the run.
+    pub all: Matrices,
+    /// Per house (scene id): its episodes' frames.
+    pub houses: BTreeMap<String, Matrices>,
+    /// Episodes per house.
+    pub episodes: BTreeMap<String, usize>,
+}
+
+impl Scored {
+    /// Empty matrices for `layout`.
+    pub fn new(layout: &Layout) -> Self {
+        Self {
+            all: layout.matrices(),
+            houses: BTreeMap::new(),
+            episodes: BTreeMap::new(),
+        }
+    }
+
+    /// Adds one episode of house `scene`.
+    pub fn add(&mut self, layout: &Layout, scene: &str, m: &Matrices) -> Result<(), ScoreError> {
+        self.all.merge(m)?;
+        self.houses
+            .entry(scene.to_string())
+            .or_insert_with(|| layout.matrices())
+            .merge(m)?;
+        *self.episodes.entry(scene.to_string()).or_insert(0) += 1;
+        Ok(())
+    }
+
+    /// Adds another run's houses (a shard of the same layout).
+    pub fn merge(&mut self, layout: &Layout, other: &Scored) -> Result<(), ScoreError> {
+        self.all.merge(&other.all)?;
+        for (h, m) in &other.houses {
+            self.houses
+                .entry(h.clone())
+                .or_insert_with(|| layout.matrices())
+                .merge(m)?;
+        }
+        for (h, n) in &other.episodes {
+            *self.episodes.entry(h.clone()).or_insert(0) += n;
+        }
+        Ok(())
+    }
+}
+
 /// Runs [`score_episode`] over `tasks` on one worker per entry of `models`
 /// ([`l2m_core::pool::run_ordered`]) and returns the matrices merged in
-/// task order; `progress(done, total, frames)` is called after each
-/// episode. `scene(id)` gives an episode's scene.
+/// task order, overall and per house; `progress(done, total, frames)` is
+/// called after each episode. `scene(id)` gives an episode's scene.
 pub fn score_tasks<'s>(
     tasks: &[EpisodeTask],
     scene: impl Fn(&str) -> Option<ScoredScene<'s>> + Sync,
@@ -658,8 +708,8 @@ pub fn score_tasks<'s>(
     layout: &Layout,
     models: Vec<Models>,
     mut progress: impl FnMut(usize, usize, usize),
-) -> Result<Matrices, ScoreError> {
-    let mut all = layout.matrices();
+) -> Result<Scored, ScoreError> {
+    let mut out = Scored::new(layout);
     let work = |worker: &mut Models, i: usize| {
         let t = &tasks[i];
         match scene(&t.scene_id) {
@@ -671,8 +721,8 @@ pub fn score_tasks<'s>(
         }
     };
     let delivered = l2m_core::pool::run_ordered(tasks.len(), models, work, |i, r| {
-        all.merge(&r?)?;
-        progress(i + 1, tasks.len(), all.frames);
+        out.add(layout, &tasks[i].scene_id, &r?)?;
+        progress(i + 1, tasks.len(), out.all.frames);
         Ok::<_, ScoreError>(())
     })?;
     if delivered != tasks.len() {
@@ -681,7 +731,129 @@ pub fn score_tasks<'s>(
             tasks.len()
         )));
     }
-    Ok(all)
+    Ok(out)
+}
+
+/// Name of the occupancy reference row of the paired differences.
+pub const OCCUPANCY_REFERENCE: &str = "Multi-view Depth Proj.";
+/// Name of the semantic reference row of the paired differences.
+pub const SEMANTIC_REFERENCE: &str = "Multi-view Sem. Sensor Proj.";
+
+/// One row against its kind's reference row (the multi-view projection of
+/// the sensors), paired over the same frames and resampled by house.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RowDiff {
+    /// The row.
+    pub row: String,
+    /// The reference row.
+    pub reference: String,
+    /// Occupancy or semantics.
+    pub kind: Kind,
+    /// Mean IoU over the scored classes: `a` the reference, `b` the row.
+    pub mean_iou: l2m_runner::paired::MeanDiff,
+    /// The verdict on the mean IoU.
+    pub verdict: l2m_runner::Verdict,
+    /// Each scored class's IoU.
+    pub per_class_iou: Vec<ClassDiff>,
+}
+
+/// One class's IoU difference.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ClassDiff {
+    /// The class name.
+    pub class: String,
+    /// Its IoU: `a` the reference, `b` the row.
+    #[serde(flatten)]
+    pub iou: l2m_runner::paired::MeanDiff,
+}
+
+/// Every row against its kind's reference row ([`OCCUPANCY_REFERENCE`],
+/// [`SEMANTIC_REFERENCE`]): the IoU differences with cluster-bootstrap
+/// intervals over houses (`l2m_runner::paired::map_iou_differences`).
+pub fn paired_rows(
+    layout: &Layout,
+    scored: &Scored,
+    opts: &l2m_runner::BootstrapOptions,
+) -> Result<Vec<RowDiff>, ScoreError> {
+    let mut out = Vec::new();
+    for (kind, reference) in [
+        (Kind::Occupancy, OCCUPANCY_REFERENCE),
+        (Kind::Semantic, SEMANTIC_REFERENCE),
+    ] {
+        let Some(ri) = layout
+            .rows
+            .iter()
+            .position(|r| r.kind == kind && r.name == reference)
+        else {
+            continue;
+        };
+        let classes: Vec<usize> = match kind {
+            Kind::Occupancy => vec![0, 1, 2],
+            Kind::Semantic => l2m_core::classes::METRIC_CLASSES
+                .iter()
+                .map(|c| c.index())
+                .collect(),
+        };
+        for (i, row) in layout.rows.iter().enumerate() {
+            if row.kind != kind || i == ri {
+                continue;
+            }
+            let houses: Vec<_> = scored
+                .houses
+                .values()
+                .map(|m| (&m.m[ri], &m.m[i]))
+                .collect();
+            let (mean, per) = l2m_runner::paired::map_iou_differences(&houses, &classes, opts)
+                .map_err(|e| ScoreError::Layout(e.to_string()))?;
+            let names = scores(&scored.all.m[i], kind).per_class;
+            out.push(RowDiff {
+                row: row.name.clone(),
+                reference: reference.to_string(),
+                kind,
+                verdict: l2m_runner::Verdict::of_interval(mean.ci, true),
+                mean_iou: mean,
+                per_class_iou: names
+                    .into_iter()
+                    .zip(per)
+                    .map(|(c, iou)| ClassDiff { class: c.name, iou })
+                    .collect(),
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// The paired differences as Markdown (mean IoU in points).
+pub fn paired_markdown(
+    diffs: &[RowDiff],
+    houses: usize,
+    opts: &l2m_runner::BootstrapOptions,
+) -> String {
+    if diffs.is_empty() {
+        return String::new();
+    }
+    let mut s = format!(
+        "Paired against the multi-view projection of the same sensor, on the same frames: mean IoU difference (points) with its {:.0} % interval from a cluster bootstrap over {houses} houses ({} resamples, seed {}).\n\n| row | reference | IoU (%) | reference IoU (%) | difference | interval | verdict |\n|---|---|---|---|---|---|---|\n",
+        100.0 * opts.level,
+        opts.resamples,
+        opts.seed
+    );
+    for d in diffs {
+        let m = &d.mean_iou;
+        s.push_str(&format!(
+            "| {} | {} | {:.1} | {:.1} | {:+.1} | [{:+.1}, {:+.1}] | {} |\n",
+            d.row,
+            d.reference,
+            100.0 * m.b,
+            100.0 * m.a,
+            100.0 * m.diff,
+            100.0 * m.ci[0],
+            100.0 * m.ci[1],
+            d.verdict.words()
+        ));
+    }
+    s.push('\n');
+    s
 }
 
 /// One row's entry of `map_metrics.json`.
@@ -705,10 +877,26 @@ struct RowMetrics<'a> {
 /// came from, as the caller describes them).
 pub fn metrics_json(
     layout: &Layout,
-    all: &Matrices,
-    episodes: usize,
+    scored: &Scored,
+    paired: &[RowDiff],
     models: Option<serde_json::Value>,
 ) -> serde_json::Value {
+    let all = &scored.all;
+    let episodes: usize = scored.episodes.values().sum();
+    let houses: serde_json::Map<String, serde_json::Value> = scored
+        .houses
+        .iter()
+        .map(|(h, m)| {
+            (
+                h.clone(),
+                serde_json::json!({
+                    "episodes": scored.episodes.get(h).copied().unwrap_or(0),
+                    "frames": m.frames,
+                    "confusion": m.m.iter().map(|c| &c.counts).collect::<Vec<_>>(),
+                }),
+            )
+        })
+        .collect();
     let scored: Vec<MapScores> = layout
         .rows
         .iter()
@@ -739,5 +927,7 @@ pub fn metrics_json(
         "trajectories": "oracle shortest paths from each episode start to its nearest goal view point",
         "models": models,
         "methods": rows,
+        "paired": paired,
+        "houses": houses,
     })
 }

@@ -187,7 +187,7 @@ impl ConfusionMatrix {
             class: k,
             name,
             accuracy: tp / (r + EPS),
-            iou: tp / (r + c - tp + EPS),
+            iou: iou(tp, r, c),
             f1: 2.0 * tp / (r + c + EPS),
         }
     }
@@ -225,6 +225,13 @@ impl ConfusionMatrix {
     pub fn occupancy_scores(&self) -> MapScores {
         self.scores_over(&[0, 1, 2])
     }
+}
+
+/// The IoU of a class from its true positives `tp`, its row sum `truth`
+/// (cells of the class) and its column sum `predicted` (cells predicted as
+/// it): `tp / (truth + predicted - tp)`, 0 for a class nowhere.
+pub fn iou(tp: f64, truth: f64, predicted: f64) -> f64 {
+    tp / (truth + predicted - tp + EPS)
 }
 
 /// Per-cell argmax labels of a channel-major probability map (`C x N`),

@@ -250,13 +250,118 @@ pub fn cluster_bootstrap(clusters: &[Vec<f64>], opts: &BootstrapOptions) -> [f64
         }
         means.push(s / n as f64);
     }
-    means.sort_by(f64::total_cmp);
-    let q = |p: f64| {
-        let x = p * (means.len() - 1) as f64;
-        let (lo, hi) = (x.floor() as usize, x.ceil() as usize);
-        means[lo] + (x - lo as f64) * (means[hi] - means[lo])
+    quantile_interval(means, opts.level)
+}
+
+/// The paired IoU differences of two map-prediction rows scored on the same
+/// frames: `houses[h] = (a, b)` are the two rows' confusion matrices summed
+/// over house `h`'s frames, `classes` the classes scored (the 9 metric
+/// classes, or the 3 occupancy classes). Returns the difference B − A of
+/// the mean IoU over `classes` and of each class's IoU, with their
+/// cluster-bootstrap intervals: each resample draws as many houses as there
+/// are, with replacement, sums the drawn houses' counts for each row and
+/// scores the sums, so a resample weighs houses by their frames as the
+/// whole-run score does. `a` and `b` are the whole run's scores, equal to
+/// those of [`crate::ConfusionMatrix::scores_over`].
+pub fn map_iou_differences(
+    houses: &[(&crate::ConfusionMatrix, &crate::ConfusionMatrix)],
+    classes: &[usize],
+    opts: &BootstrapOptions,
+) -> Result<(MeanDiff, Vec<MeanDiff>), PairError> {
+    let nan = || MeanDiff {
+        a: f64::NAN,
+        b: f64::NAN,
+        diff: f64::NAN,
+        ci: [f64::NAN, f64::NAN],
     };
-    let tail = (1.0 - opts.level) / 2.0;
+    if houses.is_empty() || classes.is_empty() {
+        return Ok((nan(), classes.iter().map(|_| nan()).collect()));
+    }
+    // Per house, per row, per class: (true positives, truth, predicted).
+    let mut stats: Vec<[Vec<[f64; 3]>; 2]> = Vec::with_capacity(houses.len());
+    for (a, b) in houses {
+        let row = |m: &crate::ConfusionMatrix| -> Result<Vec<[f64; 3]>, PairError> {
+            classes
+                .iter()
+                .map(|&k| {
+                    if k >= m.classes {
+                        return Err(PairError::Options(format!(
+                            "class {k} is not in a {}-class confusion matrix",
+                            m.classes
+                        )));
+                    }
+                    Ok([m.get(k, k) as f64, m.row_sum(k) as f64, m.col_sum(k) as f64])
+                })
+                .collect()
+        };
+        stats.push([row(a)?, row(b)?]);
+    }
+    let nc = classes.len();
+    // Scores (mean IoU, then each class) of both rows for a draw of houses.
+    let scores = |pick: &mut dyn FnMut() -> usize| {
+        let mut sum = [vec![[0.0f64; 3]; nc], vec![[0.0f64; 3]; nc]];
+        for _ in 0..stats.len() {
+            let h = pick();
+            for (r, acc) in sum.iter_mut().enumerate() {
+                for (c, v) in acc.iter_mut().enumerate() {
+                    for (x, y) in v.iter_mut().zip(stats[h][r][c]) {
+                        *x += y;
+                    }
+                }
+            }
+        }
+        sum.map(|row| {
+            let per: Vec<f64> = row
+                .iter()
+                .map(|&[tp, t, p]| crate::mapeval::iou(tp, t, p))
+                .collect();
+            let mean = per.iter().sum::<f64>() / nc as f64;
+            (mean, per)
+        })
+    };
+    let mut k = 0;
+    let [(ma, pa), (mb, pb)] = scores(&mut || {
+        k += 1;
+        k - 1
+    });
+    let mut rng = Rng::new(opts.seed);
+    let h = stats.len();
+    let mut mean_diffs = Vec::with_capacity(opts.resamples);
+    let mut class_diffs = vec![Vec::with_capacity(opts.resamples); nc];
+    for _ in 0..opts.resamples {
+        let [(ra, rpa), (rb, rpb)] = scores(&mut || rng.below(h));
+        mean_diffs.push(rb - ra);
+        for c in 0..nc {
+            class_diffs[c].push(rpb[c] - rpa[c]);
+        }
+    }
+    let diff = |a: f64, b: f64, d: Vec<f64>| MeanDiff {
+        a,
+        b,
+        diff: b - a,
+        ci: quantile_interval(d, opts.level),
+    };
+    let per_class = class_diffs
+        .into_iter()
+        .enumerate()
+        .map(|(c, d)| diff(pa[c], pb[c], d))
+        .collect();
+    Ok((diff(ma, mb, mean_diffs), per_class))
+}
+
+/// The `(1 - level) / 2` and `(1 + level) / 2` quantiles of `values`
+/// (linear interpolation between order statistics); NaNs when empty.
+fn quantile_interval(mut values: Vec<f64>, level: f64) -> [f64; 2] {
+    if values.is_empty() {
+        return [f64::NAN, f64::NAN];
+    }
+    values.sort_by(f64::total_cmp);
+    let q = |p: f64| {
+        let x = p * (values.len() - 1) as f64;
+        let (lo, hi) = (x.floor() as usize, x.ceil() as usize);
+        values[lo] + (x - lo as f64) * (values[hi] - values[lo])
+    };
+    let tail = (1.0 - level) / 2.0;
     [q(tail), q(1.0 - tail)]
 }
 
@@ -502,6 +607,40 @@ mod tests {
             Verdict::of_interval([-2.0, 1.0], false),
             Verdict::NotDistinguishable
         );
+    }
+
+    /// Two rows on three houses: B is better on every house, so the
+    /// interval lies above 0; the whole-run scores are those of the summed
+    /// matrices.
+    #[test]
+    fn map_differences_resample_houses_and_score_the_sums() {
+        let m = |counts: [u64; 4]| crate::ConfusionMatrix {
+            classes: 2,
+            counts: counts.to_vec(),
+        };
+        let a = [m([8, 2, 2, 8]), m([5, 5, 5, 5]), m([9, 1, 3, 7])];
+        let b = [m([9, 1, 1, 9]), m([7, 3, 3, 7]), m([10, 0, 1, 9])];
+        let houses: Vec<_> = a.iter().zip(&b).collect();
+        let (d, per) = map_iou_differences(&houses, &[0, 1], &BootstrapOptions::default()).unwrap();
+        // Against the whole-run scores of the summed matrices.
+        let (mut sa, mut sb) = (
+            crate::ConfusionMatrix::new(2),
+            crate::ConfusionMatrix::new(2),
+        );
+        for (x, y) in &houses {
+            sa.merge(x).unwrap();
+            sb.merge(y).unwrap();
+        }
+        let (wa, wb) = (sa.scores_over(&[0, 1]), sb.scores_over(&[0, 1]));
+        assert_eq!((d.a, d.b), (wa.mean_iou, wb.mean_iou));
+        assert_eq!(per[1].a, wa.per_class[1].iou);
+        // IoU of class 0 in A: 22 / (22 + 8 + 10) = 0.55.
+        assert!((per[0].a - 22.0 / 40.0).abs() < 1e-9, "{}", per[0].a);
+        assert!(
+            d.ci[0] > 0.0 && d.ci[0] <= d.diff && d.diff <= d.ci[1],
+            "{d:?}"
+        );
+        assert_eq!(Verdict::of_interval(d.ci, true), Verdict::Better);
     }
 
     #[test]

@@ -12,7 +12,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use l2m_collect::map_eval::{
-    DEFAULT_LABEL, Layout, Models, ScoredScene, metrics_json, score_tasks, summary_markdown,
+    DEFAULT_LABEL, IMAGE_SEGM_PROJ, Layout, Matrices, Models, Scored, ScoredScene, metrics_json,
+    paired_markdown, paired_rows, score_tasks, summary_markdown,
 };
 use l2m_ensemble::models::ENSEMBLE_MANIFEST;
 use l2m_ensemble::{Ensemble, ImageSegmenter, MapPredictor};
@@ -20,6 +21,180 @@ use l2m_world::agent::AgentConfig;
 use l2m_world::topdown::{TopDownConfig, TopDownMaps, topdown_maps};
 
 use crate::cmd::eval::{load_tasks, resolve_scenes, resolve_threads, scene_data};
+
+/// The metrics file of a run folder.
+pub const MAP_METRICS_FILE: &str = "map_metrics.json";
+
+/// Joins the folders of the `n` shards of one map-eval run (`--shard i/n`)
+/// into `out`: the per-house matrices summed, then the tables, the paired
+/// differences and `map_metrics.json` made from them as the unsharded run
+/// makes them (its run time aside). Returns the summary.
+pub fn merge_shards(out: &Path, inputs: &[PathBuf]) -> Result<String> {
+    let mut base: Option<serde_json::Value> = None;
+    let mut seen = BTreeSet::new();
+    let mut merged: Option<(Layout, Scored)> = None;
+    for dir in inputs {
+        let file = dir.join(MAP_METRICS_FILE);
+        let doc: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(&file)
+                .with_context(|| format!("reading {}", file.display()))?,
+        )
+        .with_context(|| format!("{}: invalid JSON", file.display()))?;
+        let shard = &doc["run"]["shard"];
+        let (i, n) = (shard[0].as_u64(), shard[1].as_u64());
+        let (Some(i), Some(n)) = (i, n) else {
+            bail!(
+                "{}: no `run.shard` [i, n] (written by map-eval --shard)",
+                file.display()
+            );
+        };
+        let key = |d: &serde_json::Value| {
+            (
+                d["run"]["episodes"].clone(),
+                d["run"]["max_frames"].clone(),
+                d["models"].clone(),
+                d["run"]["shard"][1].clone(),
+            )
+        };
+        if let Some(b) = &base
+            && key(b) != key(&doc)
+        {
+            bail!(
+                "{} is not a shard of the run in {} (other episodes, models, max frames or shard count)",
+                dir.display(),
+                inputs[0].display()
+            );
+        }
+        if !seen.insert(i) {
+            bail!("{}: shard {i}/{n} is given twice", dir.display());
+        }
+        let names: Vec<(String, String)> = doc["methods"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .map(|m| {
+                        (
+                            m["name"].as_str().unwrap_or_default().to_string(),
+                            m["kind"].as_str().unwrap_or_default().to_string(),
+                        )
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        let labels: Vec<String> = doc["models"]["predictors"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .filter_map(|p| p["label"].as_str().map(String::from))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let segmenter = names.iter().any(|(name, _)| name == IMAGE_SEGM_PROJ);
+        let layout = Layout::new(segmenter, &labels)?;
+        let want: Vec<(String, String)> = layout
+            .rows
+            .iter()
+            .map(|r| {
+                let kind = serde_json::to_value(r.kind).unwrap_or_default();
+                (
+                    r.name.clone(),
+                    kind.as_str().unwrap_or_default().to_string(),
+                )
+            })
+            .collect();
+        if names != want {
+            bail!(
+                "{}: its rows are not those of a map-eval run with these models",
+                file.display()
+            );
+        }
+        let mut scored = Scored::new(&layout);
+        let houses = doc["houses"]
+            .as_object()
+            .with_context(|| format!("{}: no per-house matrices", file.display()))?;
+        for (h, v) in houses {
+            let conf = v["confusion"]
+                .as_array()
+                .with_context(|| format!("{}: houses.{h}.confusion", file.display()))?;
+            let mut m = layout.matrices();
+            if conf.len() != m.m.len() {
+                bail!(
+                    "{}: houses.{h}.confusion has {} rows, expected {}",
+                    file.display(),
+                    conf.len(),
+                    m.m.len()
+                );
+            }
+            for (c, row) in m.m.iter_mut().zip(conf) {
+                let counts: Vec<u64> = serde_json::from_value(row.clone())
+                    .with_context(|| format!("{}: houses.{h}.confusion", file.display()))?;
+                if counts.len() != c.counts.len() {
+                    bail!(
+                        "{}: houses.{h}: a matrix of {} counts, expected {}",
+                        file.display(),
+                        counts.len(),
+                        c.counts.len()
+                    );
+                }
+                c.counts = counts;
+            }
+            m.frames = v["frames"].as_u64().unwrap_or(0) as usize;
+            let one = Matrices {
+                m: m.m,
+                frames: m.frames,
+            };
+            let mut part = Scored::new(&layout);
+            part.all = one.clone();
+            part.houses.insert(h.clone(), one);
+            part.episodes
+                .insert(h.clone(), v["episodes"].as_u64().unwrap_or(0) as usize);
+            scored.merge(&layout, &part)?;
+        }
+        match &mut merged {
+            None => merged = Some((layout, scored)),
+            Some((l, total)) => total.merge(l, &scored)?,
+        }
+        base.get_or_insert(doc);
+    }
+    let (Some(base), Some((layout, scored))) = (base, merged) else {
+        bail!("merge needs at least one map-eval shard folder");
+    };
+    let n = base["run"]["shard"][1].as_u64().unwrap_or(1);
+    let missing: Vec<String> = (0..n)
+        .filter(|i| !seen.contains(i))
+        .map(|i| format!("{i}/{n}"))
+        .collect();
+    if !missing.is_empty() {
+        bail!(
+            "the map-eval run has {n} shards; missing {}",
+            missing.join(", ")
+        );
+    }
+    let opts = l2m_runner::BootstrapOptions::default();
+    let paired = paired_rows(&layout, &scored, &opts)?;
+    let mut doc = metrics_json(
+        &layout,
+        &scored,
+        &paired,
+        Some(base["models"].clone()).filter(|m| !m.is_null()),
+    );
+    doc["run"] = serde_json::json!({
+        "episodes": base["run"]["episodes"],
+        "shard": [0, 1],
+        "max_frames": base["run"]["max_frames"],
+    });
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    l2m_core::fsio::write_atomic(
+        out.join(MAP_METRICS_FILE),
+        serde_json::to_string_pretty(&doc)?.as_bytes(),
+    )?;
+    let episodes: usize = scored.episodes.values().sum();
+    let mut md = summary_markdown(&layout, &scored.all, episodes);
+    md.push_str(&paired_markdown(&paired, scored.houses.len(), &opts));
+    md.push_str(&format!("\nMerged from {} shards.\n", inputs.len()));
+    l2m_core::fsio::write_atomic(out.join("summary.md"), md.as_bytes())?;
+    Ok(md)
+}
 
 /// The bundled ensemble, relative to the `datasets/` folder.
 pub const DEFAULT_PREDICTOR: &str = "models/small/offline";
@@ -68,6 +243,10 @@ pub struct Args {
     /// cpu, gpu or auto (the backend of the learned models).
     #[arg(long, default_value = "cpu")]
     device: String,
+    /// Score only shard i of n (episode k of the run when k mod n = i);
+    /// `l2m merge` sums the n shard folders into the unsharded run's.
+    #[arg(long, default_value = "0/1")]
+    shard: l2m_record::Shard,
 }
 
 /// A predictor to score: its row name and directory.
@@ -248,7 +427,14 @@ impl Args {
         let t0 = Instant::now();
         let threads = resolve_threads(self.threads);
         let paths = self.model_paths()?;
-        let (tasks, _) = load_tasks(self.episodes.as_deref(), self.limit)?;
+        let (all_tasks, _) = load_tasks(self.episodes.as_deref(), self.limit)?;
+        let run_ids: Vec<String> = all_tasks.iter().map(|t| t.episode_id.clone()).collect();
+        let tasks: Vec<_> = all_tasks
+            .into_iter()
+            .enumerate()
+            .filter(|(k, _)| self.shard.contains(*k as u64))
+            .map(|(_, t)| t)
+            .collect();
         let workers = threads.clamp(1, tasks.len().max(1));
         let (layout, models) = match &paths {
             None => (
@@ -297,7 +483,7 @@ impl Args {
                 topdown: tds.get(id)?,
             })
         };
-        let all = score_tasks(
+        let scored = score_tasks(
             &tasks,
             scene,
             self.max_frames,
@@ -321,12 +507,21 @@ impl Args {
                 })).collect::<Vec<_>>(),
             })
         });
-        let mut doc = metrics_json(&layout, &all, tasks.len(), models_doc);
+        let all = &scored.all;
+        let opts = l2m_runner::BootstrapOptions::default();
+        let paired = paired_rows(&layout, &scored, &opts)?;
+        let mut doc = metrics_json(&layout, &scored, &paired, models_doc);
+        doc["run"] = serde_json::json!({
+            "episodes": run_ids,
+            "shard": [self.shard.index(), self.shard.count()],
+            "max_frames": self.max_frames,
+        });
         doc["seconds"] = serde_json::json!(secs);
         doc["frames_per_second"] = serde_json::json!(all.frames as f64 / secs.max(1e-9));
-        let json_path = self.out.join("map_metrics.json");
+        let json_path = self.out.join(MAP_METRICS_FILE);
         l2m_core::fsio::write_atomic(&json_path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
-        let mut md = summary_markdown(&layout, &all, tasks.len());
+        let mut md = summary_markdown(&layout, all, tasks.len());
+        md.push_str(&paired_markdown(&paired, scored.houses.len(), &opts));
         if let Some(p) = &paths {
             md.push_str(&format!("Segmenter: `{}`.", p.segmenter.display()));
             for s in &p.predictors {
@@ -702,12 +897,20 @@ mod tests {
         for (r, m) in layout.rows.iter().zip(&all.m) {
             assert_eq!(m.total(), (2 * CELLS) as u64, "row {}", r.name);
         }
+        let mut scored = Scored::new(&layout);
+        scored.add(&layout, &e.0.scene_id, &all).unwrap();
+        let paired =
+            paired_rows(&layout, &scored, &l2m_runner::BootstrapOptions::default()).unwrap();
+        // Every row but the two references is paired with its reference.
+        assert_eq!(paired.len(), layout.rows.len() - 2);
         let doc = metrics_json(
             &layout,
-            &all,
-            1,
+            &scored,
+            &paired,
             Some(serde_json::json!({"predictors": [{"label": paths.predictors[0].label}]})),
         );
+        assert_eq!(doc["episodes"], 1);
+        assert_eq!(doc["houses"][&e.0.scene_id]["frames"], 2);
         let names: Vec<&str> = doc["methods"]
             .as_array()
             .unwrap()
@@ -746,6 +949,7 @@ mod tests {
             segmenter: None,
             baselines_only: false,
             device: "cpu".into(),
+            shard: l2m_record::Shard::FULL,
         };
         let e = format!("{:#}", args.model_paths().unwrap_err());
         assert!(e.contains("/nonexistent/ens/ensemble.json"), "{e}");

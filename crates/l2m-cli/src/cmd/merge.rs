@@ -1,7 +1,9 @@
 //! `l2m merge OUT IN...`: joins the shard folders of one `eval` run
 //! (`eval --shard i/n`, all `n` of them, any order) into `OUT`, which then
 //! holds what the unsharded run writes: `run.json`, `episodes.jsonl` in the
-//! run's order and `summary.md` (`l2m_runner::runlog::merge`).
+//! run's order and `summary.md` (`l2m_runner::runlog::merge`). Shard folders
+//! of a `map-eval` run (they hold `map_metrics.json`) are summed house by
+//! house into the unsharded run's tables.
 
 use std::path::PathBuf;
 
@@ -22,6 +24,21 @@ pub struct Args {
 impl Args {
     /// Runs the command.
     pub fn run(self) -> Result<()> {
+        if self
+            .inputs
+            .first()
+            .is_some_and(|d| d.join(crate::cmd::map_eval::MAP_METRICS_FILE).is_file())
+        {
+            let md = crate::cmd::map_eval::merge_shards(&self.out, &self.inputs)?;
+            println!("{md}");
+            eprintln!(
+                "[merge] wrote {}",
+                self.out
+                    .join(crate::cmd::map_eval::MAP_METRICS_FILE)
+                    .display()
+            );
+            return Ok(());
+        }
         let merged = merge(&self.inputs)
             .with_context(|| format!("merging {} shard folders", self.inputs.len()))?;
         write_merged(&self.out, &merged)?;
