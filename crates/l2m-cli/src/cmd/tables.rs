@@ -455,7 +455,13 @@ fn select_runs(keys: &[String]) -> Result<Vec<RunSpec>> {
         .collect())
 }
 
-fn table(results: &BTreeMap<String, (RunSpec, Vec<EpisodeRecord>)>, keys: &[&str]) -> String {
+/// A table of `keys` and, when `reference` ran, every other row paired
+/// against it ([`paired_rows`]).
+fn table_against(
+    results: &BTreeMap<String, (RunSpec, Vec<EpisodeRecord>)>,
+    reference: Option<&str>,
+    keys: &[&str],
+) -> String {
     let rows: Vec<(&str, GroupSummary)> = keys.iter().filter_map(|k| group(results, k)).collect();
     if rows.is_empty() {
         return format!(
@@ -464,7 +470,65 @@ fn table(results: &BTreeMap<String, (RunSpec, Vec<EpisodeRecord>)>, keys: &[&str
         );
     }
     let refs: Vec<(&str, &GroupSummary)> = rows.iter().map(|(l, g)| (*l, g)).collect();
-    comparison_table(&refs)
+    let mut out = comparison_table(&refs);
+    if let Some(r) = reference {
+        out.push_str(&paired_rows(results, r, keys));
+    }
+    out
+}
+
+/// Every row of `keys` but `reference` against the reference run, episode
+/// by episode (`l2m_runner::paired`, the protocol of EVALUATION.md): the
+/// Success difference with its discordant episodes and exact sign test,
+/// the SPL difference with its 95 % cluster-bootstrap interval over houses,
+/// and the words "better", "worse" or "not distinguishable" for each.
+fn paired_rows(
+    results: &BTreeMap<String, (RunSpec, Vec<EpisodeRecord>)>,
+    reference: &str,
+    keys: &[&str],
+) -> String {
+    let Some((rspec, rrecs)) = results.get(reference) else {
+        return String::new();
+    };
+    let opts = l2m_runner::BootstrapOptions::default();
+    let mut out = format!(
+        "\nPaired against {} (B − A with A = the reference, the same episodes; 95 % intervals from a cluster bootstrap over houses, {} resamples):\n\n\
+         | Method | episodes (houses) | Success B − A (pts) | A only / B only, sign test p | Success | SPL B − A (pts) | SPL |\n|---|---|---|---|---|---|---|\n",
+        rspec.label, opts.resamples
+    );
+    for k in keys.iter().filter(|k| **k != reference) {
+        let Some((spec, recs)) = results.get(*k) else {
+            continue;
+        };
+        match l2m_runner::compare(rrecs, recs, &opts) {
+            Ok(c) => {
+                let v = c.verdicts();
+                let pts = |x: f64| format!("{:+.1}", 100.0 * x);
+                let _ = writeln!(
+                    out,
+                    "| {} | {} ({}) | {} [{}, {}] | {} / {}, p = {:.3} | {} | {} [{}, {}] | {} |",
+                    spec.label,
+                    c.n,
+                    c.houses,
+                    pts(c.success.diff),
+                    pts(c.success.ci[0]),
+                    pts(c.success.ci[1]),
+                    c.success.a_only,
+                    c.success.b_only,
+                    c.success.p,
+                    v[0].words(),
+                    pts(c.spl.diff),
+                    pts(c.spl.ci[0]),
+                    pts(c.spl.ci[1]),
+                    v[1].words()
+                );
+            }
+            Err(e) => {
+                let _ = writeln!(out, "| {} | not paired: {e} | | | | | |", spec.label);
+            }
+        }
+    }
+    out
 }
 
 fn render(
@@ -505,8 +569,9 @@ fn render(
     let _ = writeln!(
         md,
         "## 1. Active-training strategies (navigation, all with UpperBound)\n\n{}",
-        table(
+        table_against(
             results,
+            Some("offline-ub"),
             &["entropy-ub", "offline-ub", "bald-ub", "active-ub"]
         )
     );
@@ -520,8 +585,9 @@ fn render(
     let _ = writeln!(
         md,
         "## 2. Baselines and goal-selection variants (a1 = 0.1, a2 = 0.75)\n\n{}",
-        table(
+        table_against(
             results,
+            Some("offline-fbe"),
             &[
                 "random",
                 "offline-fbe",
@@ -548,8 +614,9 @@ fn render(
     let _ = writeln!(
         md,
         "## 3. Error analysis on hard episodes (L2M = L2M-Active-UpperBound)\n\n{}",
-        table(
+        table_against(
             results,
+            Some("hard-l2m"),
             &["hard-l2m", "hard-gtpath", "hard-oraclestop", "hard-both"]
         )
     );
@@ -896,7 +963,77 @@ mod tests {
             err.contains("active-ubb") && err.contains("offline-fbe"),
             "{err}"
         );
-        let empty = table(&BTreeMap::new(), &["random", "offline-fbe"]);
+        let empty = table_against(&BTreeMap::new(), Some("random"), &["random", "offline-fbe"]);
         assert!(empty.contains("Not in this generation"), "{empty}");
+    }
+
+    /// The rows of a table are paired with its reference run: a run that
+    /// succeeds on 30 more of 40 episodes over 8 houses is "better", one
+    /// that differs in one episode "not distinguishable".
+    #[test]
+    fn tables_pair_each_row_with_the_reference() {
+        let rec = |i: usize, success: bool| {
+            let mut r = EpisodeRecord::from_episode(
+                format!("val_{i}"),
+                GoalCategory::Chair,
+                "easy",
+                &l2m_runner::SuccessRule::default(),
+                1.0,
+                true,
+                if success { 0.2 } else { 4.0 },
+                5.0,
+                6.0,
+                50,
+                0,
+            );
+            r.scene = format!("val_{:03}", i % 8);
+            r
+        };
+        let spec = |k: &str| runs().into_iter().find(|r| r.key == k).unwrap();
+        let mut results = BTreeMap::new();
+        results.insert(
+            "offline-fbe".to_string(),
+            (
+                spec("offline-fbe"),
+                (0..40).map(|i| rec(i, i < 5)).collect(),
+            ),
+        );
+        results.insert(
+            "offline-ub".to_string(),
+            (
+                spec("offline-ub"),
+                (0..40).map(|i| rec(i, i < 35)).collect(),
+            ),
+        );
+        results.insert(
+            "active-ub".to_string(),
+            (spec("active-ub"), (0..40).map(|i| rec(i, i < 6)).collect()),
+        );
+        let md = table_against(
+            &results,
+            Some("offline-fbe"),
+            &["offline-fbe", "offline-ub", "active-ub"],
+        );
+        assert!(md.contains("Paired against L2M-Offline-FBE"), "{md}");
+        let line = |label: &str| {
+            md.lines()
+                .find(|l| {
+                    l.starts_with(&format!("| {label} |"))
+                        && !l.contains("sign test")
+                        && l.contains(" / ")
+                })
+                .unwrap_or_else(|| panic!("no paired row for {label} in {md}"))
+                .to_string()
+        };
+        let ub = line(&spec("offline-ub").label);
+        assert!(
+            ub.contains("| 40 (8) | +75.0") && ub.contains("0 / 30") && ub.contains("| better |"),
+            "{ub}"
+        );
+        let active = line(&spec("active-ub").label);
+        assert!(
+            active.contains("0 / 1, p = 1.000 | not distinguishable"),
+            "{active}"
+        );
     }
 }
