@@ -3,9 +3,15 @@
 //! goal selection, stop test, grid planner), on a default validation house.
 //!
 //! `cargo bench -p l2m-agent --bench step`. One iteration is one step of a
-//! single episode from the middle of the house (300 steps, render on one
-//! thread); divan prints the time per step and the steps per second
-//! (`item/s`), and the bench prints the time per stage after it.
+//! single episode from the middle of the house (render on one thread);
+//! divan prints the time per step and the steps per second (`item/s`), and
+//! the bench prints the time per stage after it.
+//!
+//! * `frontier_step`: the frontier agent on the semantic sensor (300 steps);
+//! * `learned_step`: L2M, UpperBound goals on the learned map of the bundled
+//!   small models (`datasets/models/small/segmenter` and `active`): the
+//!   segmenter, the 4 members and the registration of their mean and
+//!   variance at every step (100 steps, CPU backend, its default threads).
 
 #![allow(clippy::unwrap_used)]
 
@@ -75,6 +81,60 @@ fn frontier_step(bencher: Bencher) {
         "frontier_step, {} x {} camera, {steps} steps: render+move {:.2} ms, project {:.2} ms, register {:.2} ms, plan {:.2} ms per step; goal selections {}, planner errors {}, pipeline errors {}",
         camera.width,
         camera.height,
+        per(env_s),
+        per(st.timings.project_s),
+        per(st.timings.register_s),
+        per(st.timings.plan_s),
+        st.nav.selections,
+        st.nav.plan_errors,
+        st.errors
+    ));
+}
+
+/// L2M with the bundled small ensemble, exploring without a stop rule so
+/// that every step runs the whole learned pipeline.
+#[divan::bench(sample_count = 100, sample_size = 1)]
+fn learned_step(bencher: Bencher) {
+    let models =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/models/small");
+    let backend = l2m_nn::backend_for(l2m_nn::Device::Cpu).unwrap();
+    let source = l2m_ensemble::LearnedSource::load(
+        &models.join("segmenter"),
+        &models.join("active"),
+        backend,
+        "l2m-active",
+    )
+    .unwrap();
+    let scene = generate_scene(Split::Val, 0);
+    let body = AgentConfig::default();
+    let nav = NavGrid::build(&scene, &body, NAV_CELL);
+    let p = nav.cell_center(nav.middle_cell_of_largest_component().unwrap());
+    let start = Pose2::new(p.x, p.y, 0.0);
+    let camera = body.camera();
+    let mut env = SimEnv::new(scene, camera, body).with_semantic(false);
+    env.set_render_threads(1);
+    let cfg = MapAgentConfig {
+        stop: None,
+        ..MapAgentConfig::default()
+    };
+    let mut agent = SensorMapAgent::with_source(cfg, camera, None, Box::new(source)).unwrap();
+    let mut obs = env.reset(start).unwrap();
+    agent.reset(&obs, GoalCategory::Chair, 0);
+    let mut steps = 0u32;
+    let mut env_s = 0.0f64;
+    bencher.counter(ItemsCount::new(1usize)).bench_local(|| {
+        let a = agent.act(&obs);
+        let t = std::time::Instant::now();
+        let out = env.step(a).unwrap();
+        obs = env.observe().unwrap();
+        env_s += t.elapsed().as_secs_f64();
+        agent.notify(&out);
+        steps += 1;
+    });
+    let st = agent.stats();
+    let per = |s: f64| 1e3 * s / f64::from(steps.max(1));
+    NOTES.lock().unwrap().push(format!(
+        "learned_step, {steps} steps: render+move {:.2} ms, project+predict {:.2} ms, register {:.2} ms, plan {:.2} ms per step; goal selections {}, planner errors {}, pipeline errors {}",
         per(env_s),
         per(st.timings.project_s),
         per(st.timings.register_s),

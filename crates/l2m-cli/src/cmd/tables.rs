@@ -39,15 +39,23 @@ use l2m_core::fsio::write_atomic;
 #[derive(clap::Args)]
 pub struct Args {
     /// Episodes per run, evenly spaced over the validation file (keeps the
-    /// category and difficulty mix); 0 runs all of them. The default (22,
-    /// two per category) is what `docs/results.md` is generated with: about
-    /// an hour on 2 cores for every table.
-    #[arg(long, default_value_t = 22)]
+    /// category and difficulty mix); 0 runs all of them. The default, 220,
+    /// is EVALUATION.md's least sample for a row (the headline comparisons
+    /// want 500 or more: `--limit 0` on a large enough episode set); every
+    /// table then takes about ten hours on 2 cores, or a cluster
+    /// (`docs/scale.md`). The v1 tables of `docs/results.md` used 22.
+    #[arg(long, default_value_t = 220)]
     limit: usize,
     /// Hard episodes in the error analysis (evenly spaced over the hard
-    /// ones); 0 runs all of them.
-    #[arg(long, default_value_t = 6)]
+    /// ones); 0 runs all of them. Default: EVALUATION.md's 150.
+    #[arg(long, default_value_t = 150)]
     hard_limit: usize,
+    /// Folder of the committed per-episode records: each finished run is
+    /// copied to `DIR/<key>/episodes.jsonl` and listed in `DIR/index.json`
+    /// (label, settings, file), and a run whose settings match a committed
+    /// one is reused from there.
+    #[arg(long, default_value = "docs/results/runs")]
+    committed: PathBuf,
     /// Folder of the bundled models (segmenter, offline, entropy, bald, active).
     #[arg(long)]
     models: Option<PathBuf>,
@@ -61,7 +69,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     threads: usize,
     /// Episodes used by map-eval for the map-prediction table.
-    #[arg(long, default_value_t = 22)]
+    #[arg(long, default_value_t = 220)]
     map_limit: usize,
     /// Skip the map-prediction table.
     #[arg(long)]
@@ -325,12 +333,21 @@ impl Args {
         };
         let plan = r.plan(models, threads);
         let stamp = run_settings(&plan)?;
+        if let Some(recs) = self.committed_run(r, &stamp, &ids)? {
+            eprintln!(
+                "[tables] {}: reusing the committed records in {}",
+                r.label,
+                self.committed.join(&r.key).display()
+            );
+            return Ok(recs);
+        }
         if file.is_file() {
             let recs = read_jsonl(&file)?;
             let same_ids = recs.iter().map(|r| r.id.as_str()).eq(ids.iter().copied());
             let same_settings = std::fs::read_to_string(&stamp_file).is_ok_and(|s| s == stamp);
             if same_ids && same_settings {
                 eprintln!("[tables] {}: reusing {}", r.label, file.display());
+                self.commit_run(r, &stamp, &ids, &file)?;
                 return Ok(recs);
             }
             eprintln!(
@@ -364,7 +381,83 @@ impl Args {
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         write_jsonl(&file, &records)?;
         write_atomic(&stamp_file, stamp.as_bytes())?;
+        self.commit_run(r, &stamp, &ids, &file)?;
         Ok(records)
+    }
+
+    /// The committed index (`DIR/index.json`), empty when there is none.
+    fn committed_index(&self) -> Result<serde_json::Map<String, serde_json::Value>> {
+        let path = self.committed.join("index.json");
+        match std::fs::read_to_string(&path) {
+            Ok(text) => {
+                let v: serde_json::Value = serde_json::from_str(&text)
+                    .with_context(|| format!("{}: invalid JSON", path.display()))?;
+                match v {
+                    serde_json::Value::Object(m) => Ok(m),
+                    _ => bail!("{}: expected an object keyed by run", path.display()),
+                }
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(serde_json::Map::new()),
+            Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+        }
+    }
+
+    /// The settings object of a committed run.
+    fn committed_settings(stamp: &str, ids: &[&str]) -> serde_json::Value {
+        serde_json::json!({
+            "stamp": stamp,
+            "episodes": ids.len(),
+            "episode_ids_fnv1a": format!("{:016x}", l2m_core::hash::fnv1a(ids.join("\n").as_bytes())),
+        })
+    }
+
+    /// The committed records of `r` when their settings and episodes match.
+    fn committed_run(
+        &self,
+        r: &RunSpec,
+        stamp: &str,
+        ids: &[&str],
+    ) -> Result<Option<Vec<EpisodeRecord>>> {
+        let index = self.committed_index()?;
+        let Some(entry) = index.get(&r.key) else {
+            return Ok(None);
+        };
+        if entry["settings"] != Self::committed_settings(stamp, ids) {
+            return Ok(None);
+        }
+        let Some(file) = entry["episodes"].as_str() else {
+            return Ok(None);
+        };
+        let recs = read_jsonl(&self.committed.join(file))?;
+        Ok(recs
+            .iter()
+            .map(|x| x.id.as_str())
+            .eq(ids.iter().copied())
+            .then_some(recs))
+    }
+
+    /// Copies the finished run's records into the committed folder and
+    /// lists them in its index.
+    fn commit_run(&self, r: &RunSpec, stamp: &str, ids: &[&str], file: &Path) -> Result<()> {
+        let rel = format!("{}/episodes.jsonl", r.key);
+        let dest = self.committed.join(&rel);
+        let bytes = std::fs::read(file).with_context(|| format!("reading {}", file.display()))?;
+        if let Some(dir) = dest.parent() {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        write_atomic(&dest, &bytes)?;
+        let mut index = self.committed_index()?;
+        index.insert(
+            r.key.clone(),
+            serde_json::json!({
+                "label": r.label,
+                "settings": Self::committed_settings(stamp, ids),
+                "episodes": rel,
+            }),
+        );
+        let text = serde_json::to_string_pretty(&serde_json::Value::Object(index))?;
+        write_atomic(self.committed.join("index.json"), text.as_bytes())?;
+        Ok(())
     }
 
     fn map_table(&self, models: &Path) -> Result<String> {
@@ -1035,5 +1128,66 @@ mod tests {
             active.contains("0 / 1, p = 1.000 | not distinguishable"),
             "{active}"
         );
+    }
+
+    /// A finished run is committed (records copied, index entry with label
+    /// and settings) and reused from there only while its settings and
+    /// episodes match.
+    #[test]
+    fn committed_runs_are_listed_and_reused_only_when_they_match() {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Cli {
+            #[command(flatten)]
+            args: Args,
+        }
+        let root = std::env::temp_dir().join(format!("l2m-tables-commit-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let committed = root.join("runs");
+        let args = Cli::try_parse_from(["tables", "--committed", committed.to_str().unwrap()])
+            .unwrap()
+            .args;
+        assert_eq!((args.limit, args.hard_limit), (220, 150));
+        let spec = runs().into_iter().find(|r| r.key == "offline-fbe").unwrap();
+        let recs: Vec<EpisodeRecord> = (0..3)
+            .map(|i| {
+                EpisodeRecord::from_episode(
+                    format!("val_{i}"),
+                    GoalCategory::Bed,
+                    "easy",
+                    &l2m_runner::SuccessRule::default(),
+                    1.0,
+                    true,
+                    0.3,
+                    4.0,
+                    5.0,
+                    40,
+                    0,
+                )
+            })
+            .collect();
+        std::fs::create_dir_all(&root).unwrap();
+        let file = root.join("episodes.jsonl");
+        write_jsonl(&file, &recs).unwrap();
+        let ids = ["val_0", "val_1", "val_2"];
+        args.commit_run(&spec, "stamp A", &ids, &file).unwrap();
+        let index: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(committed.join("index.json")).unwrap())
+                .unwrap();
+        assert_eq!(index["offline-fbe"]["label"], "L2M-Offline-FBE");
+        assert_eq!(
+            index["offline-fbe"]["episodes"],
+            "offline-fbe/episodes.jsonl"
+        );
+        assert_eq!(
+            args.committed_run(&spec, "stamp A", &ids).unwrap(),
+            Some(recs.clone())
+        );
+        assert_eq!(args.committed_run(&spec, "stamp B", &ids).unwrap(), None);
+        assert_eq!(
+            args.committed_run(&spec, "stamp A", &ids[..2]).unwrap(),
+            None
+        );
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }
