@@ -229,6 +229,44 @@ pub(crate) fn view_to_labels(file: &str, name: &str, v: &TensorView<'_>) -> Resu
     Labels::new(v.shape(), data)
 }
 
+/// `bytes` (a safetensors file without metadata, as `safetensors::serialize`
+/// writes it) with `metadata` added to its header in key order. The crate
+/// takes the metadata as a `HashMap`, whose order changes from run to run,
+/// so identical models would be written with different bytes; written this
+/// way, the same tensors and metadata always give the same file.
+fn with_metadata(
+    bytes: Vec<u8>,
+    metadata: &BTreeMap<String, String>,
+) -> std::result::Result<Vec<u8>, String> {
+    let n = bytes
+        .get(..8)
+        .map(|b| u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as usize)
+        .ok_or("a safetensors buffer shorter than its 8-byte header length")?;
+    let header = bytes
+        .get(8..8 + n)
+        .and_then(|h| std::str::from_utf8(h).ok())
+        .ok_or("a safetensors header that is not UTF-8 text of its stated length")?
+        .trim_end();
+    let rest = header
+        .strip_prefix('{')
+        .ok_or("a safetensors header that is not a JSON object")?;
+    let meta = serde_json::to_string(metadata).map_err(|e| e.to_string())?;
+    let mut new = if rest.trim() == "}" {
+        format!("{{\"__metadata__\":{meta}}}")
+    } else {
+        format!("{{\"__metadata__\":{meta},{rest}")
+    };
+    // The header is padded with spaces to a multiple of 8 bytes.
+    while new.len() % 8 != 0 {
+        new.push(' ');
+    }
+    let mut out = Vec::with_capacity(8 + new.len() + bytes.len() - 8 - n);
+    out.extend_from_slice(&(new.len() as u64).to_le_bytes());
+    out.extend_from_slice(new.as_bytes());
+    out.extend_from_slice(&bytes[8 + n..]);
+    Ok(out)
+}
+
 /// Writes named f32 tensors to a safetensors file, atomically: a temporary
 /// file beside it (`tempfile`, the crate `l2m_core::fsio` is built on; this
 /// crate depends on no other l2m crate), synced, then renamed into place.
@@ -253,9 +291,11 @@ pub fn write_safetensors(
         .map(|(k, b, s)| TensorView::new(Dtype::F32, s.clone(), b).map(|v| (k.clone(), v)))
         .collect::<std::result::Result<Vec<_>, _>>()
         .map_err(|e| st_err(&file, e))?;
-    let meta: Option<std::collections::HashMap<String, String>> =
-        metadata.map(|m| m.into_iter().collect());
-    let out = safetensors::serialize(views, &meta).map_err(|e| st_err(&file, e))?;
+    let out = safetensors::serialize(views, &None).map_err(|e| st_err(&file, e))?;
+    let out = match &metadata {
+        Some(m) => with_metadata(out, m).map_err(|message| st_err(&file, message))?,
+        None => out,
+    };
     let io = |source| NnError::Io {
         path: file.clone(),
         source,
@@ -277,4 +317,51 @@ pub fn write_safetensors(
     tmp.as_file().sync_all().map_err(io)?;
     tmp.persist(path).map_err(|e| io(e.error))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The same tensors and metadata give the same bytes, and safetensors
+    /// reads the metadata and the tensors back.
+    #[test]
+    fn safetensors_files_are_byte_for_byte_reproducible() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut tensors = BTreeMap::new();
+        tensors.insert("b.weight".to_string(), Tensor::full(&[2, 3], 0.5));
+        tensors.insert("a.bias".to_string(), Tensor::full(&[3], -1.0));
+        let meta: BTreeMap<String, String> = (0..20)
+            .map(|i| (format!("key{i}"), format!("value \"{i}\"")))
+            .collect();
+        let (p1, p2) = (
+            dir.path().join("1.safetensors"),
+            dir.path().join("2.safetensors"),
+        );
+        write_safetensors(&p1, &tensors, Some(meta.clone())).unwrap();
+        write_safetensors(&p2, &tensors, Some(meta.clone())).unwrap();
+        let (b1, b2) = (std::fs::read(&p1).unwrap(), std::fs::read(&p2).unwrap());
+        assert_eq!(b1, b2);
+        let (n, header) = SafeTensors::read_metadata(&b1).unwrap();
+        assert_eq!(n % 8, 0);
+        let got: BTreeMap<String, String> =
+            header.metadata().clone().unwrap().into_iter().collect();
+        assert_eq!(got, meta);
+        let st = SafeTensors::deserialize(&b1).unwrap();
+        let t = view_to_tensor("x", "b.weight", &st.tensor("b.weight").unwrap()).unwrap();
+        assert_eq!(t.shape(), &[2, 3]);
+        assert!(t.data().iter().all(|&v| v == 0.5));
+        // Without metadata, and with no tensors at all.
+        write_safetensors(&p1, &tensors, None).unwrap();
+        assert!(SafeTensors::deserialize(&std::fs::read(&p1).unwrap()).is_ok());
+        write_safetensors(&p2, &BTreeMap::new(), Some(meta)).unwrap();
+        let b = std::fs::read(&p2).unwrap();
+        assert!(
+            SafeTensors::read_metadata(&b)
+                .unwrap()
+                .1
+                .metadata()
+                .is_some()
+        );
+    }
 }
