@@ -39,29 +39,23 @@ fn main() {
     }
 }
 
-/// The frontier agent with the semantic sensor, exploring only: no stop
-/// rule and no heading for detected targets (with them the agent reaches
-/// the target and stops, or, without the stop, circles it), so every step
-/// runs the whole loop.
-#[divan::bench(sample_count = STEPS, sample_size = 1)]
-fn frontier_step(bencher: Bencher) {
+/// The bench house (the first default validation house), with the semantic
+/// sensor on or off, the start in the middle of its largest navigable
+/// component, rendering on one thread.
+fn house(semantic: bool) -> (SimEnv, Pose2) {
     let scene = generate_scene(Split::Val, 0);
     let body = AgentConfig::default();
     let nav = NavGrid::build(&scene, &body, NAV_CELL);
     let p = nav.cell_center(nav.middle_cell_of_largest_component().unwrap());
-    let start = Pose2::new(p.x, p.y, 0.0);
-    let camera = body.camera();
-    let mut env = SimEnv::new(scene, camera, body).with_semantic(true);
+    let mut env = SimEnv::new(scene, body.camera(), body).with_semantic(semantic);
     env.set_render_threads(1);
-    let cfg = MapAgentConfig {
-        stop: None,
-        frontier: FrontierConfig {
-            target_first: false,
-            ..FrontierConfig::default()
-        },
-        ..MapAgentConfig::frontier()
-    };
-    let mut agent = SensorMapAgent::new(cfg, camera, None).unwrap();
+    (env, Pose2::new(p.x, p.y, 0.0))
+}
+
+/// One episode of `agent` from the middle of the house, one step per
+/// iteration; the time per stage goes to [`NOTES`] under `name`.
+fn episode(bencher: Bencher, name: &str, mut agent: SensorMapAgent<'_>, semantic: bool) {
+    let (mut env, start) = house(semantic);
     let mut obs = env.reset(start).unwrap();
     agent.reset(&obs, GoalCategory::Chair, 0);
     let mut steps = 0u32;
@@ -75,10 +69,11 @@ fn frontier_step(bencher: Bencher) {
         agent.notify(&out);
         steps += 1;
     });
+    let camera = env.camera();
     let st = agent.stats();
     let per = |s: f64| 1e3 * s / f64::from(steps.max(1));
     NOTES.lock().unwrap().push(format!(
-        "frontier_step, {} x {} camera, {steps} steps: render+move {:.2} ms, project {:.2} ms, register {:.2} ms, plan {:.2} ms per step; goal selections {}, planner errors {}, pipeline errors {}",
+        "{name}, {} x {} camera, {steps} steps: render+move {:.2} ms, project (+ predict) {:.2} ms, register {:.2} ms, plan {:.2} ms per step; goal selections {}, planner errors {}, pipeline errors {}",
         camera.width,
         camera.height,
         per(env_s),
@@ -89,6 +84,24 @@ fn frontier_step(bencher: Bencher) {
         st.nav.plan_errors,
         st.errors
     ));
+}
+
+/// The frontier agent with the semantic sensor, exploring only: no stop
+/// rule and no heading for detected targets (with them the agent reaches
+/// the target and stops, or, without the stop, circles it), so every step
+/// runs the whole loop.
+#[divan::bench(sample_count = STEPS, sample_size = 1)]
+fn frontier_step(bencher: Bencher) {
+    let cfg = MapAgentConfig {
+        stop: None,
+        frontier: FrontierConfig {
+            target_first: false,
+            ..FrontierConfig::default()
+        },
+        ..MapAgentConfig::frontier()
+    };
+    let agent = SensorMapAgent::new(cfg, AgentConfig::default().camera(), None).unwrap();
+    episode(bencher, "frontier_step", agent, true);
 }
 
 /// L2M with the bundled small ensemble, exploring without a stop rule so
@@ -105,42 +118,11 @@ fn learned_step(bencher: Bencher) {
         "l2m-active",
     )
     .unwrap();
-    let scene = generate_scene(Split::Val, 0);
-    let body = AgentConfig::default();
-    let nav = NavGrid::build(&scene, &body, NAV_CELL);
-    let p = nav.cell_center(nav.middle_cell_of_largest_component().unwrap());
-    let start = Pose2::new(p.x, p.y, 0.0);
-    let camera = body.camera();
-    let mut env = SimEnv::new(scene, camera, body).with_semantic(false);
-    env.set_render_threads(1);
     let cfg = MapAgentConfig {
         stop: None,
         ..MapAgentConfig::default()
     };
-    let mut agent = SensorMapAgent::with_source(cfg, camera, None, Box::new(source)).unwrap();
-    let mut obs = env.reset(start).unwrap();
-    agent.reset(&obs, GoalCategory::Chair, 0);
-    let mut steps = 0u32;
-    let mut env_s = 0.0f64;
-    bencher.counter(ItemsCount::new(1usize)).bench_local(|| {
-        let a = agent.act(&obs);
-        let t = std::time::Instant::now();
-        let out = env.step(a).unwrap();
-        obs = env.observe().unwrap();
-        env_s += t.elapsed().as_secs_f64();
-        agent.notify(&out);
-        steps += 1;
-    });
-    let st = agent.stats();
-    let per = |s: f64| 1e3 * s / f64::from(steps.max(1));
-    NOTES.lock().unwrap().push(format!(
-        "learned_step, {steps} steps: render+move {:.2} ms, project+predict {:.2} ms, register {:.2} ms, plan {:.2} ms per step; goal selections {}, planner errors {}, pipeline errors {}",
-        per(env_s),
-        per(st.timings.project_s),
-        per(st.timings.register_s),
-        per(st.timings.plan_s),
-        st.nav.selections,
-        st.nav.plan_errors,
-        st.errors
-    ));
+    let camera = AgentConfig::default().camera();
+    let agent = SensorMapAgent::with_source(cfg, camera, None, Box::new(source)).unwrap();
+    episode(bencher, "learned_step", agent, false);
 }

@@ -62,7 +62,7 @@ use l2m_world::Scene;
 use l2m_world::agent::AgentConfig;
 use l2m_world::env::SimEnv;
 use l2m_world::episodes::EpisodeTask;
-use l2m_world::nav::{FollowerParams, NavGrid, SUCCESS_DISTANCE, SceneOracle};
+use l2m_world::nav::{FollowerParams, NavGrid, SUCCESS_DISTANCE};
 use l2m_world::topdown::TopDownMaps;
 use serde::Serialize;
 
@@ -350,19 +350,17 @@ pub fn walk_trajectory(
     let camera = body.camera();
     let grid = EgoGrid::default();
     let params = ProjectionParams::default();
-    let oracle = SceneOracle::new(sd.nav.clone(), task.view_points.clone(), &body);
+    // The oracle's goal field (what `SceneOracle` builds), without copying
+    // the navigable grid into an oracle.
+    let goal_field = sd.nav.distance_field(&task.view_points);
     let follower = FollowerParams::from_agent(&body, SUCCESS_DISTANCE);
     let world = sd
         .nav
         .collision_world()
         .ok_or_else(|| ScoreError::NoCollisionModel(episode()))?;
-    let drive = sd.nav.drive(
-        world,
-        oracle.goal_field(),
-        task.start,
-        &follower,
-        max_frames,
-    );
+    let drive = sd
+        .nav
+        .drive(world, &goal_field, task.start, &follower, max_frames);
     let traj = Trajectory {
         start: task.start,
         actions: drive.actions,
@@ -670,30 +668,26 @@ impl Scored {
         }
     }
 
-    /// Adds one episode of house `scene`.
-    pub fn add(&mut self, layout: &Layout, scene: &str, m: &Matrices) -> Result<(), ScoreError> {
+    /// Adds `episodes` episodes of house `scene` whose matrices are `m`.
+    pub fn add_house(
+        &mut self,
+        layout: &Layout,
+        scene: &str,
+        m: &Matrices,
+        episodes: usize,
+    ) -> Result<(), ScoreError> {
         self.all.merge(m)?;
         self.houses
             .entry(scene.to_string())
             .or_insert_with(|| layout.matrices())
             .merge(m)?;
-        *self.episodes.entry(scene.to_string()).or_insert(0) += 1;
+        *self.episodes.entry(scene.to_string()).or_insert(0) += episodes;
         Ok(())
     }
 
-    /// Adds another run's houses (a shard of the same layout).
-    pub fn merge(&mut self, layout: &Layout, other: &Scored) -> Result<(), ScoreError> {
-        self.all.merge(&other.all)?;
-        for (h, m) in &other.houses {
-            self.houses
-                .entry(h.clone())
-                .or_insert_with(|| layout.matrices())
-                .merge(m)?;
-        }
-        for (h, n) in &other.episodes {
-            *self.episodes.entry(h.clone()).or_insert(0) += n;
-        }
-        Ok(())
+    /// Adds one episode of house `scene`.
+    pub fn add(&mut self, layout: &Layout, scene: &str, m: &Matrices) -> Result<(), ScoreError> {
+        self.add_house(layout, scene, m, 1)
     }
 }
 

@@ -929,42 +929,22 @@ fn check_resumable(
             Ok(())
         }
     };
-    same(
-        "model",
-        s.model != fresh.model,
-        s.model.clone(),
-        fresh.model.clone(),
-    )?;
-    same(
-        "seed",
-        s.seed != fresh.seed,
-        s.seed.to_string(),
-        fresh.seed.to_string(),
-    )?;
-    same(
-        "width",
-        s.width != fresh.width,
-        s.width.to_string(),
-        fresh.width.to_string(),
-    )?;
-    same(
-        "batch",
-        s.batch_sequences != fresh.batch_sequences,
-        s.batch_sequences.to_string(),
-        fresh.batch_sequences.to_string(),
-    )?;
-    same(
-        "sequence count",
-        s.sequences != fresh.sequences,
-        s.sequences.to_string(),
-        fresh.sequences.to_string(),
-    )?;
-    same(
-        "balanced semantic loss",
-        s.balanced_semantic_loss != fresh.balanced_semantic_loss,
-        s.balanced_semantic_loss.to_string(),
-        fresh.balanced_semantic_loss.to_string(),
-    )?;
+    macro_rules! same_field {
+        ($what:expr, $field:ident) => {
+            same(
+                $what,
+                s.$field != fresh.$field,
+                s.$field.to_string(),
+                fresh.$field.to_string(),
+            )?
+        };
+    }
+    same_field!("model", model);
+    same_field!("seed", seed);
+    same_field!("width", width);
+    same_field!("batch", batch_sequences);
+    same_field!("sequence count", sequences);
+    same_field!("balanced semantic loss", balanced_semantic_loss);
     same(
         "semantic weight floor",
         fresh.balanced_semantic_loss && s.semantic_weight_floor != fresh.semantic_weight_floor,
@@ -977,18 +957,8 @@ fn check_resumable(
         s.lr_schedule.name().to_string(),
         fresh.lr_schedule.name().to_string(),
     )?;
-    same(
-        "frame stride",
-        s.frame_stride != fresh.frame_stride,
-        s.frame_stride.to_string(),
-        fresh.frame_stride.to_string(),
-    )?;
-    same(
-        "loss scale",
-        s.loss_scale != fresh.loss_scale,
-        s.loss_scale.to_string(),
-        fresh.loss_scale.to_string(),
-    )?;
+    same_field!("frame stride", frame_stride);
+    same_field!("loss scale", loss_scale);
     if let (Some(a), Some(b)) = (&s.data_digest, &fresh.data_digest)
         && a != b
     {

@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use l2m_collect::map_eval::{
-    DEFAULT_LABEL, IMAGE_SEGM_PROJ, Layout, Matrices, Models, Scored, ScoredScene, metrics_json,
+    DEFAULT_LABEL, IMAGE_SEGM_PROJ, Layout, Models, Scored, ScoredScene, metrics_json,
     paired_markdown, paired_rows, score_tasks, summary_markdown,
 };
 use l2m_ensemble::models::ENSEMBLE_MANIFEST;
@@ -108,7 +108,10 @@ pub fn merge_shards(out: &Path, inputs: &[PathBuf]) -> Result<String> {
                 file.display()
             );
         }
-        let mut scored = Scored::new(&layout);
+        let (_, total) = merged.get_or_insert_with(|| {
+            let empty = Scored::new(&layout);
+            (layout.clone(), empty)
+        });
         let houses = doc["houses"]
             .as_object()
             .with_context(|| format!("{}: no per-house matrices", file.display()))?;
@@ -139,20 +142,8 @@ pub fn merge_shards(out: &Path, inputs: &[PathBuf]) -> Result<String> {
                 c.counts = counts;
             }
             m.frames = v["frames"].as_u64().unwrap_or(0) as usize;
-            let one = Matrices {
-                m: m.m,
-                frames: m.frames,
-            };
-            let mut part = Scored::new(&layout);
-            part.all = one.clone();
-            part.houses.insert(h.clone(), one);
-            part.episodes
-                .insert(h.clone(), v["episodes"].as_u64().unwrap_or(0) as usize);
-            scored.merge(&layout, &part)?;
-        }
-        match &mut merged {
-            None => merged = Some((layout, scored)),
-            Some((l, total)) => total.merge(l, &scored)?,
+            let episodes = v["episodes"].as_u64().unwrap_or(0) as usize;
+            total.add_house(&layout, h, &m, episodes)?;
         }
         base.get_or_insert(doc);
     }
