@@ -180,11 +180,7 @@ impl CollisionWorld {
             })
             .map(Footprint::of_solid)
             .collect();
-        let rooms = scene
-            .rooms
-            .iter()
-            .map(|r: &Room| (r.min(), r.max()))
-            .collect();
+        let rooms = scene.rooms.iter().flat_map(Room::rects).collect();
         let doors: Vec<Footprint> = scene.doors.iter().map(Footprint::of_door).collect();
 
         let r = cfg.radius.max(0.0);
@@ -327,6 +323,7 @@ mod tests {
             yaw,
             class: SemanticClass::Structure,
             instance: id,
+            material: None,
         }
     }
 
@@ -340,6 +337,7 @@ mod tests {
             yaw: 0.0,
             class: SemanticClass::Other,
             instance: 2,
+            material: None,
         });
         // A box rotated by 45 degrees at (1, 3.2), half extents 0.2.
         solids.push(Solid {
@@ -348,6 +346,7 @@ mod tests {
             yaw: std::f32::consts::FRAC_PI_4,
             class: SemanticClass::Cabinet,
             instance: 3,
+            material: None,
         });
         // A high shelf above the agent does not block.
         solids.push(Solid {
@@ -356,6 +355,7 @@ mod tests {
             yaw: 0.0,
             class: SemanticClass::Other,
             instance: 4,
+            material: None,
         });
         Scene {
             format_version: SCENE_FORMAT_VERSION,
@@ -367,10 +367,15 @@ mod tests {
                 kind: RoomKind::LivingRoom,
                 min: [0.0, 0.0],
                 max: [4.0, 4.0],
+                ambient: None,
+                floor_material: None,
+                parts: Vec::new(),
             }],
             doors: vec![],
             instances: vec![],
             solids,
+            lighting: None,
+            materials: Vec::new(),
         }
     }
 
@@ -483,6 +488,9 @@ mod tests {
             kind: RoomKind::Hallway,
             min: [0.0, 4.1],
             max: [4.0, 6.0],
+            ambient: None,
+            floor_material: None,
+            parts: Vec::new(),
         });
         s.doors.push(Door {
             id: 0,

@@ -51,6 +51,9 @@ use crate::scene::{
     Door, Instance, Room, RoomKind, SCENE_FORMAT_VERSION, Scene, Solid, wall_boxes,
 };
 
+mod plan;
+pub mod v2;
+
 /// Parameters of the house generator. The defaults give houses of 3 to 10
 /// rooms that fit in about 25 m x 25 m.
 #[derive(Clone, Debug, PartialEq)]
@@ -1447,7 +1450,12 @@ struct Furnisher<'a> {
 
 impl<'a> Furnisher<'a> {
     fn new(cfg: &'a HouseConfig, room: &Room, gaps: [Vec<(f32, f32)>; 4]) -> Self {
-        let (min, max) = (room.min(), room.max());
+        Self::with_rect(cfg, room.min(), room.max(), gaps)
+    }
+
+    /// A furnisher for the rectangle `min..max` with clear openings `gaps`
+    /// (door openings, or stretches open to the rest of the room) per side.
+    fn with_rect(cfg: &'a HouseConfig, min: Vec2, max: Vec2, gaps: [Vec<(f32, f32)>; 4]) -> Self {
         let sd = sides(min, max);
         let nx = ((max.x - min.x) / CELL).ceil() as usize;
         let ny = ((max.y - min.y) / CELL).ceil() as usize;
@@ -1647,6 +1655,7 @@ impl<'a> Furnisher<'a> {
                     yaw: l2m_core::wrap_angle(w.yaw),
                     class: part.class,
                     instance: 0,
+                    material: None,
                 });
             }
             solids.push((part.class, ss));
@@ -2307,6 +2316,9 @@ fn build_house(name: &str, seed: u64, cfg: &HouseConfig) -> Scene {
             kind: lay.kinds[i],
             min: [p.x0 as f32 * U + t / 2.0, p.y0 as f32 * U + t / 2.0],
             max: [p.x1 as f32 * U - t / 2.0, p.y1 as f32 * U - t / 2.0],
+            ambient: None,
+            floor_material: None,
+            parts: Vec::new(),
         })
         .collect();
     let doors: Vec<Door> = lay
@@ -2350,6 +2362,7 @@ fn build_house(name: &str, seed: u64, cfg: &HouseConfig) -> Scene {
             yaw: 0.0,
             class: C::Structure,
             instance: 0,
+            material: None,
         };
         push(C::Structure, None, vec![s], &mut instances, &mut solids);
     }
@@ -2369,6 +2382,7 @@ fn build_house(name: &str, seed: u64, cfg: &HouseConfig) -> Scene {
                 yaw: 0.0,
                 class: C::Door,
                 instance: 0,
+                material: None,
             }
         };
         let off = d.width / 2.0 + f / 2.0;
@@ -2419,5 +2433,7 @@ fn build_house(name: &str, seed: u64, cfg: &HouseConfig) -> Scene {
         doors,
         instances,
         solids,
+        lighting: None,
+        materials: Vec::new(),
     }
 }

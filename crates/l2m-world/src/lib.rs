@@ -21,6 +21,7 @@ pub mod nav;
 pub mod render;
 pub mod scene;
 pub mod sets;
+pub mod stats;
 pub mod textio;
 pub mod topdown;
 

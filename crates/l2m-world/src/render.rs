@@ -69,7 +69,7 @@ use l2m_core::image::{DepthImage, LabelImage, RgbImage};
 use l2m_core::{CameraIntrinsics, Observation, Pose2, SemanticClass};
 
 use crate::agent::Footprint;
-use crate::scene::Scene;
+use crate::scene::{Material, MaterialKind, Scene};
 
 /// Rendering options.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -260,16 +260,57 @@ fn instance_albedo(base: [f32; 3], key: u32) -> Vec3 {
     (Vec3::from(base) * bright + tint).clamp(Vec3::splat(0.02), Vec3::ONE)
 }
 
+/// The per-instance albedo of a material (format-2 scenes): a smaller
+/// hashed brightness and tint than [`instance_albedo`], so that the
+/// material, not the instance, sets the colour.
+fn material_albedo(base: [f32; 3], key: u32) -> Vec3 {
+    let h0 = mix32(key.wrapping_mul(0x2C1B_3C6D) ^ 0x7A7A_7A7A);
+    let h1 = mix32(h0 ^ 0x0123_4567);
+    let h2 = mix32(h1 ^ 0x89AB_CDEF);
+    let h3 = mix32(h2 ^ 0x7654_3210);
+    let bright = 0.88 + 0.24 * unit(h0);
+    let tint = Vec3::new(unit(h1), unit(h2), unit(h3)) * 0.06 - Vec3::splat(0.03);
+    (Vec3::from(base) * bright + tint).clamp(Vec3::splat(0.02), Vec3::ONE)
+}
+
+/// How a surface looks: albedo, texture and the ambient light on it.
+#[derive(Clone, Copy, Debug)]
+struct Look {
+    albedo: Vec3,
+    freq: f32,
+    amp: f32,
+    salt: u32,
+    /// Unit grain direction (wood), or zero for isotropic noise.
+    grain: Vec3,
+    ambient: f32,
+}
+
+impl Look {
+    /// A format-2 material, varied by `key`, in a room with `ambient`.
+    fn of_material(m: &Material, key: u32, grain: Vec3, ambient: f32) -> Look {
+        let grain = if m.kind == MaterialKind::Wood {
+            grain
+        } else {
+            Vec3::ZERO
+        };
+        Look {
+            albedo: material_albedo(m.colour, key),
+            freq: m.frequency,
+            amp: m.contrast,
+            salt: mix32(key ^ 0xA5A5_0001),
+            grain,
+            ambient,
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 struct RBox {
     fp: Footprint,
     z0: f32,
     z1: f32,
     class: u8,
-    albedo: Vec3,
-    freq: f32,
-    amp: f32,
-    salt: u32,
+    look: Look,
     corners: [Vec2; 4],
 }
 
@@ -277,9 +318,8 @@ struct RBox {
 struct FloorPatch {
     /// Room-interior rectangle (axis aligned) or door opening.
     fp: Footprint,
-    floor_albedo: Vec3,
-    ceiling_albedo: Vec3,
-    salt: u32,
+    floor: Look,
+    ceiling: Look,
 }
 
 /// A box seen by the current frame, in camera-relative coordinates.
@@ -324,6 +364,9 @@ pub struct Renderer {
     boxes: Vec<RBox>,
     patches: Vec<FloorPatch>,
     ceiling: f32,
+    /// Key light: unit direction and intensity; fill light likewise.
+    key: (Vec3, f32),
+    fill: (Vec3, f32),
 }
 
 const NEAR: f32 = 1e-5;
@@ -331,58 +374,140 @@ const NEAR: f32 = 1e-5;
 impl Renderer {
     /// Prepares the scene's solids, rooms and doors for rendering.
     pub fn new(scene: &Scene) -> Self {
+        let v2 = scene.lighting.is_some() || !scene.materials.is_empty();
+        let ambient_of = |room: Option<u32>| -> f32 {
+            match &scene.lighting {
+                None => AMBIENT,
+                Some(l) => room
+                    .and_then(|r| scene.room(r))
+                    .and_then(|r| r.ambient)
+                    .unwrap_or(l.ambient),
+            }
+        };
+        let instance_room: std::collections::HashMap<u32, Option<u32>> =
+            scene.instances.iter().map(|i| (i.id, i.room)).collect();
         let boxes = scene
             .solids
             .iter()
             .map(|s| {
                 let (z0, z1) = s.z_range();
                 let ci = s.class.index();
-                let (freq, amp) = TEXTURE[ci];
                 let key = s.instance.wrapping_mul(31).wrapping_add(ci as u32);
+                let room = instance_room.get(&s.instance).copied().flatten();
+                let look = match s.material.and_then(|m| scene.materials.get(m as usize)) {
+                    Some(m) => {
+                        let h = s.half_extents;
+                        let (sn, cs) = s.yaw.sin_cos();
+                        let grain = if h[2] >= h[0].max(h[1]) {
+                            Vec3::Z
+                        } else if h[0] >= h[1] {
+                            Vec3::new(cs, sn, 0.0)
+                        } else {
+                            Vec3::new(-sn, cs, 0.0)
+                        };
+                        Look::of_material(m, key, grain, ambient_of(room))
+                    }
+                    None => {
+                        let (freq, amp) = TEXTURE[ci];
+                        Look {
+                            albedo: instance_albedo(BASE[ci], key),
+                            freq,
+                            amp,
+                            salt: mix32(key ^ 0xA5A5_0001),
+                            grain: Vec3::ZERO,
+                            ambient: ambient_of(room),
+                        }
+                    }
+                };
                 RBox {
                     fp: Footprint::of_solid(s),
                     z0,
                     z1,
                     class: ci as u8,
-                    albedo: instance_albedo(BASE[ci], key),
-                    freq,
-                    amp,
-                    salt: mix32(key ^ 0xA5A5_0001),
+                    look,
                     corners: s.footprint(),
                 }
             })
             .collect();
-        let mut patches: Vec<FloorPatch> = scene
-            .rooms
-            .iter()
-            .map(|r| {
-                let c = 0.5 * (r.min() + r.max());
-                let key = r.id.wrapping_mul(7919).wrapping_add(1);
-                FloorPatch {
+        let (ffr, fam) = TEXTURE[SemanticClass::FreeSpace.index()];
+        let v1_patch = |key: u32, ambient: f32| {
+            let floor = Look {
+                albedo: instance_albedo(BASE[SemanticClass::FreeSpace.index()], key),
+                freq: ffr,
+                amp: fam,
+                salt: mix32(key),
+                grain: Vec3::ZERO,
+                ambient,
+            };
+            let ceiling = Look {
+                albedo: instance_albedo(CEILING_BASE, key ^ 0xFFFF),
+                amp: 0.25 * fam,
+                salt: mix32(key) ^ 1,
+                ..floor
+            };
+            (floor, ceiling)
+        };
+        let ceiling_material = Material {
+            kind: MaterialKind::Painted,
+            colour: CEILING_BASE,
+            frequency: 1.5,
+            contrast: 0.02,
+        };
+        let mut patches = Vec::new();
+        for r in &scene.rooms {
+            let key = r.id.wrapping_mul(7919).wrapping_add(1);
+            let ambient = ambient_of(Some(r.id));
+            let (floor, ceiling) = match r
+                .floor_material
+                .and_then(|m| scene.materials.get(m as usize))
+            {
+                Some(m) => (
+                    Look::of_material(m, key, Vec3::X, ambient),
+                    Look::of_material(&ceiling_material, key ^ 0xFFFF, Vec3::ZERO, ambient),
+                ),
+                None => v1_patch(key, ambient),
+            };
+            for (lo, hi) in r.rects() {
+                patches.push(FloorPatch {
                     fp: Footprint {
-                        center: c,
+                        center: 0.5 * (lo + hi),
                         axis: Vec2::X,
-                        half: 0.5 * (r.max() - r.min()),
+                        half: 0.5 * (hi - lo),
                     },
-                    floor_albedo: instance_albedo(BASE[SemanticClass::FreeSpace.index()], key),
-                    ceiling_albedo: instance_albedo(CEILING_BASE, key ^ 0xFFFF),
-                    salt: mix32(key),
-                }
-            })
-            .collect();
+                    floor,
+                    ceiling,
+                });
+            }
+        }
         for d in &scene.doors {
             let key = d.id.wrapping_mul(104_729).wrapping_add(0x00D0_0000);
+            // A door opening takes the look of the first room it joins.
+            let room = if v2 {
+                patches
+                    .iter()
+                    .find(|p| p.fp.contains(Vec2::from(d.center)))
+                    .map(|p| (p.floor, p.ceiling))
+            } else {
+                None
+            };
+            let (floor, ceiling) =
+                room.unwrap_or_else(|| v1_patch(key, ambient_of(Some(d.rooms[0]))));
             patches.push(FloorPatch {
                 fp: Footprint::of_door(d),
-                floor_albedo: instance_albedo(BASE[SemanticClass::FreeSpace.index()], key),
-                ceiling_albedo: instance_albedo(CEILING_BASE, key ^ 0xFFFF),
-                salt: mix32(key),
+                floor,
+                ceiling,
             });
         }
+        let (key, fill) = match &scene.lighting {
+            None => ((key_light(), KEY), (fill_light(), FILL)),
+            Some(l) => ((Vec3::from(l.direction), l.intensity), (Vec3::Z, 0.0)),
+        };
         Self {
             boxes,
             patches,
             ceiling: scene.ceiling_height,
+            key,
+            fill,
         }
     }
 
@@ -789,31 +914,28 @@ impl Renderer {
 
     /// Class index and colour of a hit.
     fn shade(&self, surf: Surface, point: Vec3, d: f32) -> (u8, [u8; 3]) {
-        let (cls, albedo, normal, freq, amp, salt) = match surf {
+        let (cls, look, normal) = match surf {
             Surface::Solid { idx, normal } => {
                 let b = &self.boxes[idx as usize];
-                (b.class, b.albedo, normal, b.freq, b.amp, b.salt)
+                (b.class, &b.look, normal)
             }
-            Surface::Floor(pi) => {
-                let f = &self.patches[pi as usize];
-                let (fr, am) = TEXTURE[SemanticClass::FreeSpace.index()];
-                (17, f.floor_albedo, Vec3::Z, fr, am, f.salt)
-            }
-            Surface::Ceiling(pi) => {
-                let f = &self.patches[pi as usize];
-                let (fr, am) = TEXTURE[SemanticClass::FreeSpace.index()];
-                (17, f.ceiling_albedo, Vec3::NEG_Z, fr, 0.25 * am, f.salt ^ 1)
-            }
+            Surface::Floor(pi) => (17, &self.patches[pi as usize].floor, Vec3::Z),
+            Surface::Ceiling(pi) => (17, &self.patches[pi as usize].ceiling, Vec3::NEG_Z),
         };
-        let q = point * freq;
+        let mut q = point * look.freq;
+        if look.grain != Vec3::ZERO {
+            // Wood: stretch the noise along the grain.
+            q -= look.grain * (0.85 * q.dot(look.grain));
+        }
+        let (amp, salt) = (look.amp, look.salt);
         let tex =
             1.0 + amp * value_noise(q, salt) + 0.5 * amp * value_noise(q * 2.7, salt ^ 0x5EED);
-        let shade = AMBIENT
-            + KEY * normal.dot(key_light()).max(0.0)
-            + FILL * normal.dot(fill_light()).max(0.0);
+        let shade = look.ambient
+            + self.key.1 * normal.dot(self.key.0).max(0.0)
+            + self.fill.1 * normal.dot(self.fill.0).max(0.0);
         let att = 1.0 / (1.0 + ATTENUATION * d);
         // Non-negative, so truncating `c + 0.5` rounds to nearest.
-        let c = (albedo * (tex * shade * att)).clamp(Vec3::ZERO, Vec3::ONE) * 255.0 + 0.5;
+        let c = (look.albedo * (tex * shade * att)).clamp(Vec3::ZERO, Vec3::ONE) * 255.0 + 0.5;
         (cls, [c.x as u8, c.y as u8, c.z as u8])
     }
 }

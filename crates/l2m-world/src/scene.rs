@@ -15,8 +15,14 @@ use glam::{Vec2, Vec3};
 use l2m_core::{GoalCategory, SemanticClass};
 use serde::{Deserialize, Serialize};
 
-/// Version written into every scene file.
+/// Version of scene files without appearance data (world v1's houses and
+/// hand-built scenes).
 pub const SCENE_FORMAT_VERSION: u32 = 1;
+/// Version of scene files that carry the world-v2 fields: rooms made of
+/// several rectangles (`parts`), a material library (`materials`,
+/// `solids[].material`, `rooms[].floor_material`) and lighting (`lighting`,
+/// `rooms[].ambient`). Readers accept both versions.
+pub const SCENE_FORMAT_VERSION_2: u32 = 2;
 
 /// Room kinds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -51,20 +57,46 @@ impl RoomKind {
     ];
 }
 
-/// A rectangular room (interior floor area, inside the walls).
+/// A room: a rectangle `min..max`, or, when `parts` is not empty, the union
+/// of the rectangles in `parts` (an L- or T-shaped room) with `min..max`
+/// their bounding box.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Room {
     /// Room id, unique in the scene.
     pub id: u32,
     /// Kind.
     pub kind: RoomKind,
-    /// South-west interior corner `[x, y]`, metres.
+    /// South-west corner `[x, y]`, metres (of the bounding box when the room
+    /// has parts).
     pub min: [f32; 2],
-    /// North-east interior corner `[x, y]`, metres.
+    /// North-east corner `[x, y]`, metres.
     pub max: [f32; 2],
+    /// The room's floor as axis-aligned rectangles `[x0, y0, x1, y1]` that
+    /// do not overlap (they may share edges); empty: the room is `min..max`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub parts: Vec<[f32; 4]>,
+    /// Index into [`Scene::materials`] of the floor's material (format 2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub floor_material: Option<u32>,
+    /// Ambient light level of the room in `[0, 1]` (format 2, with
+    /// [`Scene::lighting`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ambient: Option<f32>,
 }
 
 impl Room {
+    /// A rectangular room with no appearance data.
+    pub fn rect(id: u32, kind: RoomKind, min: [f32; 2], max: [f32; 2]) -> Room {
+        Room {
+            id,
+            kind,
+            min,
+            max,
+            parts: Vec::new(),
+            floor_material: None,
+            ambient: None,
+        }
+    }
     /// South-west corner.
     pub fn min(&self) -> Vec2 {
         Vec2::from(self.min)
@@ -73,10 +105,101 @@ impl Room {
     pub fn max(&self) -> Vec2 {
         Vec2::from(self.max)
     }
+    /// The room's floor rectangles `(south-west, north-east)`: its parts, or
+    /// `min..max` when it has none.
+    pub fn rects(&self) -> Vec<(Vec2, Vec2)> {
+        if self.parts.is_empty() {
+            vec![(self.min(), self.max())]
+        } else {
+            self.parts
+                .iter()
+                .map(|p| (Vec2::new(p[0], p[1]), Vec2::new(p[2], p[3])))
+                .collect()
+        }
+    }
+    /// Floor area, square metres (of the rectangles, walls not subtracted).
+    pub fn area(&self) -> f32 {
+        self.rects()
+            .iter()
+            .map(|(a, b)| (b.x - a.x) * (b.y - a.y))
+            .sum()
+    }
     /// True if the floor point is inside the room's interior.
     pub fn contains(&self, p: Vec2) -> bool {
-        p.x >= self.min[0] && p.x <= self.max[0] && p.y >= self.min[1] && p.y <= self.max[1]
+        let inside =
+            |a: [f32; 2], b: [f32; 2]| p.x >= a[0] && p.x <= b[0] && p.y >= a[1] && p.y <= b[1];
+        if self.parts.is_empty() {
+            inside(self.min, self.max)
+        } else {
+            self.parts
+                .iter()
+                .any(|q| inside([q[0], q[1]], [q[2], q[3]]))
+        }
     }
+}
+
+/// Kinds of surface in the material library (world v2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MaterialKind {
+    /// Wood: grain along one axis.
+    Wood,
+    /// Woven fabric: fine grain.
+    Fabric,
+    /// Leather: soft mottling.
+    Leather,
+    /// Metal: smooth, bright highlights.
+    Metal,
+    /// Glazed ceramic: smooth.
+    Ceramic,
+    /// Painted surface: nearly flat.
+    Painted,
+    /// Stone: blotches.
+    Stone,
+    /// Glass (a dark, smooth screen or a pane).
+    Glass,
+    /// Leaves.
+    Foliage,
+}
+
+impl MaterialKind {
+    /// All kinds.
+    pub const ALL: [MaterialKind; 9] = [
+        Self::Wood,
+        Self::Fabric,
+        Self::Leather,
+        Self::Metal,
+        Self::Ceramic,
+        Self::Painted,
+        Self::Stone,
+        Self::Glass,
+        Self::Foliage,
+    ];
+}
+
+/// One entry of a scene's material library.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Material {
+    /// Surface kind (chooses the procedural texture).
+    pub kind: MaterialKind,
+    /// Base colour, linear RGB in `[0, 1]`.
+    pub colour: [f32; 3],
+    /// Texture frequency, cycles per metre.
+    pub frequency: f32,
+    /// Texture contrast in `[0, 1]`.
+    pub contrast: f32,
+}
+
+/// Scene-wide lighting (format 2): each room's ambient level plus one
+/// directional light with Lambert shading.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Lighting {
+    /// Unit direction towards the light, world frame (z up).
+    pub direction: [f32; 3],
+    /// Intensity of the directional light.
+    pub intensity: f32,
+    /// Ambient level where a hit is in no room.
+    pub ambient: f32,
 }
 
 /// A door opening in a wall between two rooms (or a room and a hallway).
@@ -109,6 +232,10 @@ pub struct Solid {
     pub class: SemanticClass,
     /// Instance id of the object this box belongs to.
     pub instance: u32,
+    /// Index into [`Scene::materials`] (format 2); `None`: the class's
+    /// colour (format 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub material: Option<u32>,
 }
 
 impl Solid {
@@ -167,6 +294,12 @@ pub struct Scene {
     pub instances: Vec<Instance>,
     /// Every solid.
     pub solids: Vec<Solid>,
+    /// Material library (format 2).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub materials: Vec<Material>,
+    /// Lighting (format 2); `None`: the fixed lights of format 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lighting: Option<Lighting>,
 }
 
 /// Errors reading or validating a scene.
@@ -208,6 +341,25 @@ pub enum SceneError {
 
 /// The path used in errors for scenes that did not come from a file.
 pub const MEMORY_PATH: &str = "<memory>";
+
+/// Every value finite and in `lo..=hi`, or an error naming `field[k]`.
+fn finite_in(path: &str, field: &str, v: &[f32], lo: f32, hi: f32) -> Result<(), SceneError> {
+    for (k, x) in v.iter().enumerate() {
+        if !(x.is_finite() && *x >= lo && *x <= hi) {
+            let f = if v.len() == 1 {
+                field.to_string()
+            } else {
+                format!("{field}[{k}]")
+            };
+            return Err(invalid(
+                path,
+                f,
+                format!("must be finite and in [{lo}, {hi}], got {x}"),
+            ));
+        }
+    }
+    Ok(())
+}
 
 fn invalid(path: &str, field: impl Into<String>, message: impl Into<String>) -> SceneError {
     SceneError::Invalid {
@@ -267,15 +419,62 @@ impl Scene {
     /// [`Scene::validate`], naming `path` as the source in errors.
     pub fn validate_at(&self, path: &str) -> Result<(), SceneError> {
         let err = |field: String, msg: String| invalid(path, field, msg);
-        if self.format_version != SCENE_FORMAT_VERSION {
+        if self.format_version != SCENE_FORMAT_VERSION
+            && self.format_version != SCENE_FORMAT_VERSION_2
+        {
             return Err(err(
                 "format_version".into(),
                 format!(
-                    "unsupported version {}, expected {SCENE_FORMAT_VERSION}",
+                    "unsupported version {}, expected {SCENE_FORMAT_VERSION} or {SCENE_FORMAT_VERSION_2}",
                     self.format_version
                 ),
             ));
         }
+        if self.format_version == SCENE_FORMAT_VERSION
+            && (!self.materials.is_empty() || self.lighting.is_some())
+        {
+            return Err(err(
+                "format_version".into(),
+                format!("materials and lighting need format_version {SCENE_FORMAT_VERSION_2}"),
+            ));
+        }
+        for (k, m) in self.materials.iter().enumerate() {
+            finite_in(path, &format!("materials[{k}].colour"), &m.colour, 0.0, 1.0)?;
+            finite_in(
+                path,
+                &format!("materials[{k}].frequency"),
+                &[m.frequency],
+                0.0,
+                1000.0,
+            )?;
+            finite_in(
+                path,
+                &format!("materials[{k}].contrast"),
+                &[m.contrast],
+                0.0,
+                1.0,
+            )?;
+        }
+        if let Some(l) = &self.lighting {
+            finite_in(path, "lighting.direction", &l.direction, -1.0, 1.0)?;
+            let n = Vec3::from(l.direction).length();
+            if (n - 1.0).abs() > 1e-3 {
+                return Err(err(
+                    "lighting.direction".into(),
+                    format!("must be a unit vector, got length {n}"),
+                ));
+            }
+            finite_in(path, "lighting.intensity", &[l.intensity], 0.0, 4.0)?;
+            finite_in(path, "lighting.ambient", &[l.ambient], 0.0, 1.0)?;
+        }
+        let n_mat = self.materials.len() as u32;
+        let material_ok = |field: String, m: Option<u32>| match m {
+            Some(m) if m >= n_mat => Err(err(
+                field,
+                format!("material {m} out of range: the scene has {n_mat} materials"),
+            )),
+            _ => Ok(()),
+        };
         if self.name.trim().is_empty() {
             return Err(err("name".into(), "must not be empty".into()));
         }
@@ -313,6 +512,42 @@ impl Scene {
                         format!("must exceed min[{k}] = {}, got {}", r.min[k], r.max[k]),
                     ));
                 }
+            }
+            for (j, q) in r.parts.iter().enumerate() {
+                finite(format!("rooms[{i}].parts[{j}]"), q)?;
+                let tol = 1e-3;
+                if q[0] >= q[2] || q[1] >= q[3] {
+                    return Err(err(
+                        format!("rooms[{i}].parts[{j}]"),
+                        format!("must be [x0, y0, x1, y1] with x0 < x1 and y0 < y1, got {q:?}"),
+                    ));
+                }
+                if q[0] < r.min[0] - tol
+                    || q[1] < r.min[1] - tol
+                    || q[2] > r.max[0] + tol
+                    || q[3] > r.max[1] + tol
+                {
+                    return Err(err(
+                        format!("rooms[{i}].parts[{j}]"),
+                        format!(
+                            "{q:?} lies outside the room's min..max {:?}..{:?}",
+                            r.min, r.max
+                        ),
+                    ));
+                }
+                for (k, o) in r.parts.iter().enumerate().take(j) {
+                    let ov = (q[2].min(o[2]) - q[0].max(o[0])).min(q[3].min(o[3]) - q[1].max(o[1]));
+                    if ov > tol {
+                        return Err(err(
+                            format!("rooms[{i}].parts[{j}]"),
+                            format!("overlaps rooms[{i}].parts[{k}]"),
+                        ));
+                    }
+                }
+            }
+            material_ok(format!("rooms[{i}].floor_material"), r.floor_material)?;
+            if let Some(a) = r.ambient {
+                finite_in(path, &format!("rooms[{i}].ambient"), &[a], 0.0, 1.0)?;
             }
         }
         let mut door_ids = HashSet::new();
@@ -390,6 +625,7 @@ impl Scene {
                     format!("must be finite, got {}", s.yaw),
                 ));
             }
+            material_ok(format!("solids[{i}].material"), s.material)?;
             match instances.get(&s.instance) {
                 None => {
                     return Err(err(
@@ -674,6 +910,8 @@ impl SceneBuilder {
                 doors: Vec::new(),
                 instances: Vec::new(),
                 solids: Vec::new(),
+                materials: Vec::new(),
+                lighting: None,
             },
         }
     }
@@ -693,7 +931,7 @@ impl SceneBuilder {
     /// Adds a room (interior floor rectangle) and returns its id.
     pub fn add_room(&mut self, kind: RoomKind, min: [f32; 2], max: [f32; 2]) -> u32 {
         let id = self.scene.rooms.iter().map(|r| r.id + 1).max().unwrap_or(0);
-        self.scene.rooms.push(Room { id, kind, min, max });
+        self.scene.rooms.push(Room::rect(id, kind, min, max));
         id
     }
 
@@ -771,6 +1009,7 @@ impl SceneBuilder {
                 yaw,
                 class,
                 instance: id,
+                material: None,
             });
         }
         id
@@ -818,6 +1057,7 @@ impl SceneBuilder {
             yaw: 0.0,
             class: SemanticClass::Structure,
             instance: id,
+            material: None,
         });
     }
 
@@ -934,6 +1174,9 @@ mod tests {
             kind: RoomKind::Hallway,
             min,
             max,
+            ambient: None,
+            floor_material: None,
+            parts: Vec::new(),
         }
     }
 

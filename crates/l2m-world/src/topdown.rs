@@ -103,8 +103,7 @@ pub fn topdown_maps_in(scene: &Scene, spec: GridSpec, cfg: &TopDownConfig) -> To
             }
         });
     };
-    for room in &scene.rooms {
-        let (lo, hi) = (room.min(), room.max());
+    for (lo, hi) in scene.rooms.iter().flat_map(|r| r.rects()) {
         mark_floor(lo, hi, &|p: Vec2| {
             p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y
         });

@@ -13,6 +13,9 @@ fn room(id: u32, min: [f32; 2], max: [f32; 2]) -> Room {
         kind: RoomKind::Hallway,
         min,
         max,
+        ambient: None,
+        floor_material: None,
+        parts: Vec::new(),
     }
 }
 
@@ -24,6 +27,7 @@ fn wall(instance: u32, min: [f32; 2], max: [f32; 2]) -> Solid {
         yaw: 0.0,
         class: SemanticClass::Structure,
         instance,
+        material: None,
     }
 }
 
@@ -45,6 +49,8 @@ fn scene(rooms: Vec<Room>, solids: Vec<Solid>) -> Scene {
         doors: Vec::new(),
         instances,
         solids,
+        lighting: None,
+        materials: Vec::new(),
     }
 }
 
@@ -233,6 +239,7 @@ fn navigable_cells_are_exactly_where_the_agent_fits() {
             yaw: 0.3,
             class: SemanticClass::Table,
             instance: 7,
+            material: None,
         }],
     );
     let cfg = AgentConfig::default();

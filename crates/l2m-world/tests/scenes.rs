@@ -849,6 +849,7 @@ fn hand_built_scenes_have_the_documented_geometry() {
                 yaw: 0.0,
                 class: SemanticClass::Void,
                 instance: 0,
+                material: None,
             };
             assert!(
                 overlap_depth(s, &inside) == 0.0,
