@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use l2m_world::Scene;
 use l2m_world::episodes::{EpisodeConfig, EpisodeSet, generate_episodes};
-use l2m_world::sets::{Split, default_scene_names, default_set};
+use l2m_world::sets::{DEFAULT_WORLD, Split, World, world_scene_names, world_set};
 
 /// Seed of the default episode sets.
 pub const EPISODE_SEED: u64 = l2m_world::episodes::DEFAULT_EPISODE_SEED;
@@ -35,6 +35,11 @@ pub fn default_episodes_path(split: Split) -> PathBuf {
 }
 
 /// Parses `train` or `val`.
+pub fn parse_world(s: &str) -> Result<World, String> {
+    s.parse()
+}
+
+/// Parses `train` / `val`.
 pub fn parse_split(s: &str) -> Result<Split, String> {
     Split::from_name(s).ok_or_else(|| format!("unknown split `{s}`: expected `train` or `val`"))
 }
@@ -52,14 +57,25 @@ pub fn scene_file(dir: &Path, name: &str) -> Option<PathBuf> {
 /// the set is generated from its seeds instead. A folder with only some of
 /// the files is an error, so a partial copy is never mistaken for the set.
 pub fn load_scenes(split: Split, dir: Option<&Path>) -> Result<Vec<Scene>> {
+    load_world_scenes(DEFAULT_WORLD, split, dir)
+}
+
+/// [`load_scenes`] for the set of `world` (its house count and, when the
+/// folder is empty, its generator).
+pub fn load_world_scenes(world: World, split: Split, dir: Option<&Path>) -> Result<Vec<Scene>> {
+    // The default folders hold the default world; another world without a
+    // folder is generated.
+    if dir.is_none() && world != DEFAULT_WORLD {
+        return Ok(world_set(world, split));
+    }
     let dir = dir
         .map(Path::to_path_buf)
         .unwrap_or_else(|| default_scenes_dir(split));
-    let names = default_scene_names(split);
+    let names = world_scene_names(world, split);
     let files: Vec<Option<PathBuf>> = names.iter().map(|n| scene_file(&dir, n)).collect();
     let found = files.iter().filter(|f| f.is_some()).count();
     if found == 0 {
-        return Ok(default_set(split));
+        return Ok(world_set(world, split));
     }
     if found != names.len() {
         let missing: Vec<&str> = names

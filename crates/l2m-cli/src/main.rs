@@ -60,6 +60,8 @@ enum Command {
     Tables(cmd::tables::Args),
     /// Turn an episode recording (eval --record) into a rerun recording or PNG strips.
     Replay(cmd::viz::ReplayArgs),
+    /// Statistics of a scene set beside WORLD.md's targets.
+    WorldStats(cmd::world_stats::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -86,5 +88,6 @@ fn main() -> anyhow::Result<()> {
         Command::Tables(a) => a.run(),
         Command::SegEval(a) => a.run(),
         Command::Replay(a) => a.run(),
+        Command::WorldStats(a) => a.run(),
     }
 }

@@ -553,6 +553,16 @@ impl Default for EpisodeConfig {
 }
 
 impl EpisodeConfig {
+    /// The validation set of world v2: 1,100 episodes (100 per category, 70
+    /// easy and 30 hard).
+    pub fn world_v2() -> Self {
+        Self {
+            easy_total: 770,
+            hard_total: 330,
+            ..Self::default()
+        }
+    }
+
     /// The paper-sized test set: 2,480 episodes, 1,685 easy and 795 hard.
     pub fn paper() -> Self {
         Self {

@@ -81,6 +81,84 @@ impl std::str::FromStr for Split {
     }
 }
 
+/// A version of the procedural world (`docs/world.md`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum World {
+    /// The first world: rectangular rooms, fixed recipes, colour per class
+    /// (56 training and 11 validation houses).
+    V1,
+    /// World v2: grid floor plans, probabilistic furnishing, a material
+    /// library and lighting (200 training and 40 validation houses).
+    V2,
+}
+
+/// The world the default sets and bundled models come from.
+pub const DEFAULT_WORLD: World = World::V1;
+
+impl World {
+    /// Both worlds.
+    pub const ALL: [World; 2] = [World::V1, World::V2];
+
+    /// `"v1"` or `"v2"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            World::V1 => "v1",
+            World::V2 => "v2",
+        }
+    }
+
+    /// Houses in the set of `split`.
+    pub fn count(self, split: Split) -> usize {
+        match (self, split) {
+            (World::V1, s) => s.count(),
+            (World::V2, Split::Train) => 200,
+            (World::V2, Split::Val) => 40,
+        }
+    }
+}
+
+impl std::fmt::Display for World {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for World {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        World::ALL
+            .into_iter()
+            .find(|w| w.name() == s)
+            .ok_or_else(|| format!("unknown world `{s}`, expected `v1` or `v2`"))
+    }
+}
+
+/// House `index` of `split` in `world`. Both worlds use the same seed per
+/// house ([`scene_seed`]) and the same names; the splits of a world differ
+/// only in their seeds.
+pub fn generate_world_scene(world: World, split: Split, index: usize) -> Scene {
+    let (name, seed) = (scene_name(split, index), scene_seed(split, index));
+    match world {
+        World::V1 => generate_house(&name, seed, &HouseConfig::default()),
+        World::V2 => crate::house::v2::generate_house_v2(&name, seed, &HouseConfig::default()),
+    }
+}
+
+/// The whole set of `split` in `world`, in index order.
+pub fn world_set(world: World, split: Split) -> Vec<Scene> {
+    (0..world.count(split))
+        .map(|i| generate_world_scene(world, split, i))
+        .collect()
+}
+
+/// The names of the set of `split` in `world`, in index order.
+pub fn world_scene_names(world: World, split: Split) -> Vec<String> {
+    (0..world.count(split))
+        .map(|i| scene_name(split, i))
+        .collect()
+}
+
 /// The seed of house `index` of `split`.
 pub fn scene_seed(split: Split, index: usize) -> u64 {
     Rng::derive(split.master_seed(), index as u64).next_u64()

@@ -13,7 +13,7 @@ use glam::Vec2;
 use l2m_core::{GoalCategory, SemanticClass};
 use l2m_world::house::{HouseConfig, generate_house, try_generate_house};
 use l2m_world::scene::{SceneBuilder, hand_built};
-use l2m_world::sets::{Split, default_scene_names, generate_scene};
+use l2m_world::sets::{Split, World, default_scene_names, generate_scene, world_set};
 use l2m_world::{RoomKind, Scene, SceneError, Solid};
 
 fn all_scenes() -> &'static [Scene] {
@@ -31,6 +31,23 @@ fn all_scenes() -> &'static [Scene] {
 
 fn val_scenes() -> &'static [Scene] {
     &all_scenes()[Split::Train.count()..]
+}
+
+/// The world-v2 validation set and the first 60 training houses.
+fn v2_scenes() -> &'static [Scene] {
+    static CELL: OnceLock<Vec<Scene>> = OnceLock::new();
+    CELL.get_or_init(|| {
+        let mut v = world_set(World::V2, Split::Val);
+        v.extend(
+            (0..60).map(|i| l2m_world::sets::generate_world_scene(World::V2, Split::Train, i)),
+        );
+        v
+    })
+}
+
+/// Every house the geometric checks run over: both worlds.
+fn checked_scenes() -> impl Iterator<Item = &'static Scene> {
+    all_scenes().iter().chain(v2_scenes())
 }
 
 fn temp_dir(tag: &str) -> PathBuf {
@@ -552,7 +569,7 @@ fn at_least_twenty_classes_appear() {
 
 #[test]
 fn every_room_is_reachable_by_the_agent() {
-    for s in all_scenes() {
+    for s in checked_scenes() {
         for (r, (reached, free)) in reachability(s, 0.18).into_iter().enumerate() {
             assert!(reached > 0, "{}: room {r} not reachable", s.name);
             // Nearly all of a room's navigable floor is one region.
@@ -567,32 +584,32 @@ fn every_room_is_reachable_by_the_agent() {
 
 #[test]
 fn objects_stay_in_their_rooms_and_out_of_walls() {
-    for s in all_scenes() {
+    for s in checked_scenes() {
         let walls: Vec<&Solid> = s
             .solids
             .iter()
             .filter(|x| x.class == SemanticClass::Structure)
             .collect();
         for inst in &s.instances {
+            let fixed = matches!(inst.class, SemanticClass::Structure | SemanticClass::Door);
             let Some(room) = inst.room else {
-                assert!(matches!(
-                    inst.class,
-                    SemanticClass::Structure | SemanticClass::Door
-                ));
+                assert!(fixed);
                 continue;
             };
-            assert!(!matches!(
-                inst.class,
-                SemanticClass::Structure | SemanticClass::Door
-            ));
+            // World v2 gives walls and door frames the room they face.
+            if fixed {
+                assert_eq!(s.format_version, 2, "{}", s.name);
+                continue;
+            }
             let r = s.room(room).unwrap();
+            let rects = r.rects();
             for sol in s.solids_of_instance(inst.id) {
                 for c in sol.footprint() {
                     assert!(
-                        c.x >= r.min[0] - 1e-3
-                            && c.x <= r.max[0] + 1e-3
-                            && c.y >= r.min[1] - 1e-3
-                            && c.y <= r.max[1] + 1e-3,
+                        rects.iter().any(|(a, b)| c.x >= a.x - 1e-3
+                            && c.x <= b.x + 1e-3
+                            && c.y >= a.y - 1e-3
+                            && c.y <= b.y + 1e-3),
                         "{}: {:?} {} pokes out of room {room}",
                         s.name,
                         inst.class,
@@ -621,7 +638,7 @@ fn objects_stay_in_their_rooms_and_out_of_walls() {
 
 #[test]
 fn doors_are_open_and_framed() {
-    for s in all_scenes() {
+    for s in checked_scenes() {
         for d in &s.doors {
             let along = if d.yaw.abs() < 1e-3 { Vec2::X } else { Vec2::Y };
             let c = Vec2::from(d.center);
@@ -960,4 +977,108 @@ fn houses_from_other_seeds_stay_connected() {
             );
         }
     }
+}
+
+#[test]
+fn world_v2_objects_do_not_intersect() {
+    for s in v2_scenes() {
+        let movable: Vec<&Solid> = s
+            .solids
+            .iter()
+            .filter(|x| !matches!(x.class, SemanticClass::Structure | SemanticClass::Door))
+            .collect();
+        for (i, a) in movable.iter().enumerate() {
+            let (a0, a1) = a.z_range();
+            for b in &movable[i + 1..] {
+                if a.instance == b.instance {
+                    continue;
+                }
+                let (b0, b1) = b.z_range();
+                if a0 >= b1 - 1e-3 || b0 >= a1 - 1e-3 {
+                    continue;
+                }
+                assert!(
+                    overlap_depth(a, b) < 1e-3,
+                    "{}: {:?} {} intersects {:?} {}",
+                    s.name,
+                    a.class,
+                    a.instance,
+                    b.class,
+                    b.instance
+                );
+            }
+        }
+    }
+}
+
+/// WORLD.md's targets for version 2, measured on the generated validation
+/// set and 60 training houses (the full sets are `world-stats`' job).
+#[test]
+fn world_v2_meets_the_world_md_targets() {
+    use l2m_world::stats::world_stats;
+    let val = world_stats(&v2_scenes()[..40]);
+    let train = world_stats(&v2_scenes()[40..]);
+    for st in [&val, &train] {
+        assert!((7.0..=9.0).contains(&st.rooms.mean), "{:?}", st.rooms);
+        assert!(
+            st.rooms.min >= 3.0 && st.rooms.max <= 14.0,
+            "{:?}",
+            st.rooms
+        );
+        assert!(
+            (120.0..=180.0).contains(&st.area_m2.mean),
+            "{:?}",
+            st.area_m2
+        );
+        assert!(
+            st.area_m2.min >= 50.0 && st.area_m2.max <= 300.0,
+            "{:?}",
+            st.area_m2
+        );
+        assert!(st.objects.mean >= 120.0, "{:?}", st.objects);
+        assert!(st.deterministic.is_empty(), "{:?}", st.deterministic);
+        assert!(st.non_rect_room_share > 0.1, "{}", st.non_rect_room_share);
+    }
+    let close = |a: f32, b: f32| (a - b).abs() <= 0.1 * a.max(b);
+    assert!(close(val.rooms.mean, train.rooms.mean));
+    assert!(close(val.area_m2.mean, train.area_m2.mean));
+    assert!(close(val.objects.mean, train.objects.mean));
+    // Every goal category occurs in the validation houses, and each one
+    // that is not usual everywhere also occurs outside its usual kinds.
+    let cats: BTreeSet<GoalCategory> = v2_scenes()[..40]
+        .iter()
+        .flat_map(|s| s.categories_present())
+        .collect();
+    assert_eq!(cats.len(), GoalCategory::ALL.len());
+    for (c, n) in &val.atypical {
+        let usual_everywhere = val
+            .presence
+            .values()
+            .all(|m| m.get(c).is_some_and(|x| x.share >= l2m_world::stats::USUAL));
+        assert!(usual_everywhere || *n > 0, "{c:?} never atypical");
+    }
+}
+
+#[test]
+fn world_v2_houses_are_reproducible_and_round_trip() {
+    let a = l2m_world::sets::generate_world_scene(World::V2, Split::Val, 5);
+    let b = l2m_world::sets::generate_world_scene(World::V2, Split::Val, 5);
+    assert_eq!(a, b);
+    assert_eq!(a.format_version, 2);
+    let dir = temp_dir("v2");
+    let p = dir.join("v2.json.gz");
+    a.save(&p).unwrap();
+    assert_eq!(Scene::load(&p).unwrap(), a);
+    // A format-1 file may not carry materials.
+    let mut bad = a.clone();
+    bad.format_version = 1;
+    let e = bad.validate().unwrap_err();
+    assert!(e.to_string().contains("format_version"), "{e}");
+    // A material index out of range is named.
+    let mut bad = a.clone();
+    bad.solids[3].material = Some(10_000);
+    assert_eq!(field_of(&bad.validate().unwrap_err()), "solids[3].material");
+    let mut bad = a;
+    bad.rooms[0].parts.push([-50.0, -50.0, -49.0, -49.0]);
+    assert!(field_of(&bad.validate().unwrap_err()).starts_with("rooms[0].parts["));
 }

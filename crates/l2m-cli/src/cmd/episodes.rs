@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use l2m_world::sets::Split;
+use l2m_world::sets::{DEFAULT_WORLD, Split, World};
 
 use crate::data;
 
@@ -27,18 +27,26 @@ pub struct Args {
     /// Seed.
     #[arg(long, default_value_t = data::EPISODE_SEED)]
     seed: u64,
+    /// Which world's scene set (v2: 1,100 validation episodes by default).
+    #[arg(long, value_parser = data::parse_world, default_value_t = DEFAULT_WORLD)]
+    world: World,
 }
 
 impl Args {
     pub fn run(self) -> Result<()> {
         let t0 = Instant::now();
-        let scenes = data::load_scenes(self.split, self.scenes.as_deref())?;
+        let scenes = data::load_world_scenes(self.world, self.split, self.scenes.as_deref())?;
         eprintln!(
             "loaded {} {} scenes; generating episodes ...",
             scenes.len(),
             self.split.name()
         );
-        let set = data::generate_default_episodes(self.split, &scenes, self.paper_size, self.seed)?;
+        let set = if self.world == World::V2 && !self.paper_size {
+            let cfg = l2m_world::EpisodeConfig::world_v2();
+            l2m_world::generate_episodes(&scenes, self.split, &cfg, self.seed)?
+        } else {
+            data::generate_default_episodes(self.split, &scenes, self.paper_size, self.seed)?
+        };
         let out = self
             .out
             .unwrap_or_else(|| data::default_episodes_path(self.split));

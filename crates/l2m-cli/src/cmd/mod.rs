@@ -17,3 +17,4 @@ pub mod seg_eval;
 pub mod tables;
 pub mod train;
 pub mod viz;
+pub mod world_stats;

@@ -4,12 +4,12 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use l2m_world::sets::{Split, generate_scene};
+use l2m_world::sets::{DEFAULT_WORLD, Split, World, generate_world_scene};
 
 use crate::data;
 
-/// Generate a default scene set (56 train or 11 val houses) and write one
-/// JSON scene file per house. The sets are reproduced exactly from their
+/// Generate a default scene set (world v1: 56 train or 11 val houses; world
+/// v2: 200 or 40) and write one JSON scene file per house. The sets are reproduced exactly from their
 /// documented seeds.
 #[derive(clap::Args)]
 pub struct Args {
@@ -22,6 +22,9 @@ pub struct Args {
     /// Write plain `.json` instead of `.json.gz`.
     #[arg(long)]
     plain: bool,
+    /// Which world's generator: v1 (the default sets) or v2.
+    #[arg(long, value_parser = data::parse_world, default_value_t = DEFAULT_WORLD)]
+    world: World,
 }
 
 impl Args {
@@ -30,10 +33,10 @@ impl Args {
             .out
             .unwrap_or_else(|| data::default_scenes_dir(self.split));
         std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-        let n = self.split.count();
+        let n = self.world.count(self.split);
         let t0 = Instant::now();
         for i in 0..n {
-            let scene = generate_scene(self.split, i);
+            let scene = generate_world_scene(self.world, self.split, i);
             let ext = if self.plain { "json" } else { "json.gz" };
             let path = out.join(format!("{}.{ext}", scene.name));
             scene

@@ -249,12 +249,12 @@ fn draw_spec(rng: &mut Rng, min_rooms: usize, max_rooms: usize) -> (Vec<SpecRoom
         .iter()
         .map(|&kind| {
             let target = match kind {
-                RoomKind::LivingRoom => rng.range_f32(20.0, 36.0),
-                RoomKind::Kitchen => rng.range_f32(10.0, 18.0),
-                RoomKind::DiningRoom => rng.range_f32(11.0, 18.0),
-                RoomKind::Bedroom => rng.range_f32(10.0, 16.0),
-                RoomKind::Bathroom => rng.range_f32(4.0, 8.0),
-                RoomKind::Office => rng.range_f32(8.0, 12.0),
+                RoomKind::LivingRoom => rng.range_f32(22.0, 40.0),
+                RoomKind::Kitchen => rng.range_f32(11.0, 20.0),
+                RoomKind::DiningRoom => rng.range_f32(12.0, 20.0),
+                RoomKind::Bedroom => rng.range_f32(11.0, 18.0),
+                RoomKind::Bathroom => rng.range_f32(4.5, 8.5),
+                RoomKind::Office => rng.range_f32(9.0, 13.0),
                 RoomKind::Hallway => 6.0,
             };
             SpecRoom {

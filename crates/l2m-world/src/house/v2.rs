@@ -810,6 +810,8 @@ fn sofa_v2(rng: &mut Rng, w: f32, cushions: usize) -> Group {
     b.extend(legs4(hw, hd, 0.06, 0.03, 0.1));
     let mut g = Group::one(C::Sofa, b);
     let seat = w - 0.4;
+    // At most one 0.4 m cushion per half metre of seat, clear of the arms.
+    let cushions = cushions.min((seat / 0.5).floor() as usize);
     for i in 0..cushions {
         let x = -seat / 2.0 + seat * (i as f32 + 0.5) / cushions as f32;
         g = g.add(cushion_upright(x, -hd + 0.28, 0.42), Vec2::ZERO, 0.0);
@@ -906,11 +908,9 @@ fn chair_v2(rng: &mut Rng) -> Group {
 /// A dining set: a table of some shape with chairs around it.
 fn dining_v2(rng: &mut Rng, w: f32, d: f32, per_side: usize, ends: bool) -> Group {
     let mut g = table_v2(rng, w, d, 0.76);
-    let ch = if rng.chance(0.8) {
-        chair()
-    } else {
-        chair_v2(rng)
-    };
+    // Side chairs only: armchairs and office chairs would reach into the
+    // table's legs.
+    let ch = chair();
     for i in 0..per_side {
         let x = -w / 2.0 + w * (i as f32 + 0.5) / per_side as f32;
         g = g.add(ch.clone(), Vec2::new(x, -d / 2.0 - 0.2), 0.0);
@@ -941,8 +941,9 @@ fn floor_cushion(rng: &mut Rng) -> Group {
     )
 }
 
-fn small_plant(rng: &mut Rng, z0: f32) -> Group {
-    let r = rng.range_f32(0.07, 0.12);
+/// A potted plant standing at `z0`, at most `max_half` wide on each side.
+fn small_plant(rng: &mut Rng, z0: f32, max_half: f32) -> Group {
+    let r = rng.range_f32(0.07, 0.12).min(max_half / 1.3);
     let h = rng.range_f32(0.2, 0.45);
     Group::one(
         C::Plant,
@@ -951,6 +952,31 @@ fn small_plant(rng: &mut Rng, z0: f32) -> Group {
             lb(0.0, 0.0, r * 1.3, r * 1.3, z0 + 0.12, z0 + h),
         ],
     )
+}
+
+/// A shelf board on a wall with a few things on it.
+fn wall_shelf(rng: &mut Rng) -> Group {
+    let w = rng.range_f32(0.6, 1.2);
+    let z = rng.range_f32(1.1, 1.7);
+    let d = 0.22;
+    let mut g = Group::one(C::Other, vec![lb(0.0, 0.0, w / 2.0, d / 2.0, z, z + 0.025)]);
+    let n = rng.range_usize(1, 3);
+    for i in 0..n {
+        let slot = w / n as f32;
+        let sx = rng.range_f32(0.04, (slot / 2.0 - 0.03).max(0.05));
+        let x = -w / 2.0 + slot * (i as f32 + 0.5);
+        let hh = rng.range_f32(0.08, 0.3);
+        let item = if rng.chance(0.15) {
+            small_plant(rng, z + 0.025, slot / 2.0 - 0.02)
+        } else {
+            Group::one(
+                C::Other,
+                vec![lb(0.0, 0.0, sx, 0.07, z + 0.025, z + 0.025 + hh)],
+            )
+        };
+        g = g.add(item, Vec2::new(x, 0.0), 0.0);
+    }
+    g.keep(lb(0.0, d / 2.0 + 0.15, w / 2.0, 0.15, z - 0.3, z + 0.35))
 }
 
 fn floor_clutter(rng: &mut Rng) -> Group {
@@ -1345,12 +1371,21 @@ impl Furnisher<'_> {
                 }
             }
         }
+        if !small && ctx.kind != Hallway && rng.chance(0.6 * scale) {
+            let g = wall_shelf(rng);
+            let o = self.shuffled_sides(rng);
+            self.try_wall(rng, &g, &o, 4, 0.005, false);
+        }
         if !small {
             if rng.chance(0.5 * scale + 0.1) {
                 let k = rng.range_usize(1, 2);
                 self.plants(rng, k);
             }
-            let k = rng.range_usize(0, if main { 3 } else { 1 });
+            let k = if main {
+                rng.range_usize(1, 3)
+            } else {
+                rng.range_usize(0, 1)
+            };
             self.wall_items(rng, k, picture);
         }
     }
@@ -1375,8 +1410,58 @@ impl Furnisher<'_> {
                 ))
             })
             .collect();
+        // Books and boxes on the shelves of bookshelves.
+        let shelves: Vec<(Vec2, Vec2, f32, f32)> = self
+            .objects
+            .iter()
+            .filter(|(c, b)| *c == C::Other && b.len() >= 6)
+            .flat_map(|(_, boxes)| {
+                let top = boxes
+                    .iter()
+                    .map(|b| b.center[2] + b.half_extents[2])
+                    .fold(0.0f32, f32::max);
+                boxes
+                    .iter()
+                    .filter(move |b| {
+                        b.half_extents[2] < 0.02
+                            && b.half_extents[0] > 0.2
+                            && b.center[2] + b.half_extents[2] < top - 0.1
+                    })
+                    .map(|b| {
+                        (
+                            Vec2::new(b.center[0], b.center[1]),
+                            Vec2::new(b.half_extents[0], b.half_extents[1]),
+                            b.yaw,
+                            b.center[2] + b.half_extents[2],
+                        )
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        for (c, he, yaw, z1) in shelves {
+            if rng.chance(0.75) {
+                let sx = rng.range_f32(0.1, 0.3).min(he.x * 0.9);
+                let x = rng.range_f32(-he.x + sx, he.x - sx);
+                let g = Group::one(
+                    C::Other,
+                    vec![lb(
+                        0.0,
+                        0.0,
+                        sx,
+                        he.y * 0.7,
+                        z1,
+                        z1 + rng.range_f32(0.15, 0.27),
+                    )],
+                );
+                self.try_at(&g, c + rot(Vec2::new(x, 0.0), yaw), yaw);
+            }
+        }
         for (c, he, yaw, z1) in tops {
-            let n = rng.range_usize(0, 3);
+            let n = if he.x * he.y > 0.075 {
+                rng.range_usize(1, 5)
+            } else {
+                rng.range_usize(0, 2)
+            };
             for _ in 0..n {
                 let sx = rng.range_f32(0.04, 0.15).min(he.x * 0.8);
                 let sy = rng.range_f32(0.04, 0.12).min(he.y * 0.8);
@@ -1386,7 +1471,7 @@ impl Furnisher<'_> {
                 );
                 let p = c + rot(local, yaw);
                 let g = if rng.chance(0.12) {
-                    small_plant(rng, z1)
+                    small_plant(rng, z1, sx.max(sy))
                 } else {
                     Group::one(
                         C::Other,
@@ -1397,7 +1482,8 @@ impl Furnisher<'_> {
             }
         }
         if self.area() > 4.0 {
-            for _ in 0..rng.range_usize(0, 2) {
+            let most = if self.area() > 8.0 { 3 } else { 1 };
+            for _ in 0..rng.range_usize(most / 2, most) {
                 let g = floor_clutter(rng);
                 self.anywhere(rng, &g, 0.02);
             }
