@@ -410,34 +410,9 @@ impl Scene {
         Ok(crate::textio::write_text(path, &self.to_json_string())?)
     }
 
-    /// Checks every field for impossible values (see `docs/formats.md`,
-    /// "Validation"); the error names the field by its JSON path.
-    pub fn validate(&self) -> Result<(), SceneError> {
-        self.validate_at(MEMORY_PATH)
-    }
-
-    /// [`Scene::validate`], naming `path` as the source in errors.
-    pub fn validate_at(&self, path: &str) -> Result<(), SceneError> {
+    /// The format-2 material library and lighting.
+    fn validate_appearance(&self, path: &str) -> Result<(), SceneError> {
         let err = |field: String, msg: String| invalid(path, field, msg);
-        if self.format_version != SCENE_FORMAT_VERSION
-            && self.format_version != SCENE_FORMAT_VERSION_2
-        {
-            return Err(err(
-                "format_version".into(),
-                format!(
-                    "unsupported version {}, expected {SCENE_FORMAT_VERSION} or {SCENE_FORMAT_VERSION_2}",
-                    self.format_version
-                ),
-            ));
-        }
-        if self.format_version == SCENE_FORMAT_VERSION
-            && (!self.materials.is_empty() || self.lighting.is_some())
-        {
-            return Err(err(
-                "format_version".into(),
-                format!("materials and lighting need format_version {SCENE_FORMAT_VERSION_2}"),
-            ));
-        }
         for (k, m) in self.materials.iter().enumerate() {
             finite_in(path, &format!("materials[{k}].colour"), &m.colour, 0.0, 1.0)?;
             finite_in(
@@ -467,6 +442,76 @@ impl Scene {
             finite_in(path, "lighting.intensity", &[l.intensity], 0.0, 4.0)?;
             finite_in(path, "lighting.ambient", &[l.ambient], 0.0, 1.0)?;
         }
+        Ok(())
+    }
+
+    /// `rooms[i].parts`: finite, ordered, inside the bounding box, disjoint.
+    fn validate_parts(path: &str, i: usize, r: &Room) -> Result<(), SceneError> {
+        let err = |field: String, msg: String| invalid(path, field, msg);
+        for (j, q) in r.parts.iter().enumerate() {
+            finite_in(path, &format!("rooms[{i}].parts[{j}]"), q, -1e6, 1e6)?;
+            let tol = 1e-3;
+            if q[0] >= q[2] || q[1] >= q[3] {
+                return Err(err(
+                    format!("rooms[{i}].parts[{j}]"),
+                    format!("must be [x0, y0, x1, y1] with x0 < x1 and y0 < y1, got {q:?}"),
+                ));
+            }
+            if q[0] < r.min[0] - tol
+                || q[1] < r.min[1] - tol
+                || q[2] > r.max[0] + tol
+                || q[3] > r.max[1] + tol
+            {
+                return Err(err(
+                    format!("rooms[{i}].parts[{j}]"),
+                    format!(
+                        "{q:?} lies outside the room's min..max {:?}..{:?}",
+                        r.min, r.max
+                    ),
+                ));
+            }
+            for (k, o) in r.parts.iter().enumerate().take(j) {
+                let ov = (q[2].min(o[2]) - q[0].max(o[0])).min(q[3].min(o[3]) - q[1].max(o[1]));
+                if ov > tol {
+                    return Err(err(
+                        format!("rooms[{i}].parts[{j}]"),
+                        format!("overlaps rooms[{i}].parts[{k}]"),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks every field for impossible values (see `docs/formats.md`,
+    /// "Validation"); the error names the field by its JSON path.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        self.validate_at(MEMORY_PATH)
+    }
+
+    /// [`Scene::validate`], naming `path` as the source in errors.
+    pub fn validate_at(&self, path: &str) -> Result<(), SceneError> {
+        let err = |field: String, msg: String| invalid(path, field, msg);
+        if self.format_version != SCENE_FORMAT_VERSION
+            && self.format_version != SCENE_FORMAT_VERSION_2
+        {
+            return Err(err(
+                "format_version".into(),
+                format!(
+                    "unsupported version {}, expected {SCENE_FORMAT_VERSION} or {SCENE_FORMAT_VERSION_2}",
+                    self.format_version
+                ),
+            ));
+        }
+        if self.format_version == SCENE_FORMAT_VERSION
+            && (!self.materials.is_empty() || self.lighting.is_some())
+        {
+            return Err(err(
+                "format_version".into(),
+                format!("materials and lighting need format_version {SCENE_FORMAT_VERSION_2}"),
+            ));
+        }
+        self.validate_appearance(path)?;
         let n_mat = self.materials.len() as u32;
         let material_ok = |field: String, m: Option<u32>| match m {
             Some(m) if m >= n_mat => Err(err(
@@ -513,38 +558,7 @@ impl Scene {
                     ));
                 }
             }
-            for (j, q) in r.parts.iter().enumerate() {
-                finite(format!("rooms[{i}].parts[{j}]"), q)?;
-                let tol = 1e-3;
-                if q[0] >= q[2] || q[1] >= q[3] {
-                    return Err(err(
-                        format!("rooms[{i}].parts[{j}]"),
-                        format!("must be [x0, y0, x1, y1] with x0 < x1 and y0 < y1, got {q:?}"),
-                    ));
-                }
-                if q[0] < r.min[0] - tol
-                    || q[1] < r.min[1] - tol
-                    || q[2] > r.max[0] + tol
-                    || q[3] > r.max[1] + tol
-                {
-                    return Err(err(
-                        format!("rooms[{i}].parts[{j}]"),
-                        format!(
-                            "{q:?} lies outside the room's min..max {:?}..{:?}",
-                            r.min, r.max
-                        ),
-                    ));
-                }
-                for (k, o) in r.parts.iter().enumerate().take(j) {
-                    let ov = (q[2].min(o[2]) - q[0].max(o[0])).min(q[3].min(o[3]) - q[1].max(o[1]));
-                    if ov > tol {
-                        return Err(err(
-                            format!("rooms[{i}].parts[{j}]"),
-                            format!("overlaps rooms[{i}].parts[{k}]"),
-                        ));
-                    }
-                }
-            }
+            Self::validate_parts(path, i, r)?;
             material_ok(format!("rooms[{i}].floor_material"), r.floor_material)?;
             if let Some(a) = r.ambient {
                 finite_in(path, &format!("rooms[{i}].ambient"), &[a], 0.0, 1.0)?;

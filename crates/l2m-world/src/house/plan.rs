@@ -451,6 +451,53 @@ fn try_plan(rng: &mut Rng, spec: &(Vec<SpecRoom>, bool)) -> Option<GridPlan> {
         seeds.push(s);
         gr.set(s.0, s.1, i as i32);
     }
+    grow(&mut gr, &rooms, &seeds, c2)?;
+    let nrooms = rooms.len();
+    let owner: Vec<i32> = gr.g.iter().map(|&v| if v < 0 { -1 } else { v }).collect();
+    let mut plan = GridPlan {
+        cell,
+        w,
+        h,
+        owner,
+        rooms,
+        open: Vec::new(),
+        doors: Vec::new(),
+    };
+    // Checks.
+    for i in 0..nrooms {
+        let cells = plan.cells(i);
+        let r = &plan.rooms[i];
+        if cells.is_empty() {
+            return None;
+        }
+        let area = cells.len() as f32 * c2;
+        if r.kind != RoomKind::Hallway {
+            if area < (0.45 * r.target).max(3.5) || area > 2.2 * r.target + 4.0 {
+                return None;
+            }
+            if cells
+                .iter()
+                .any(|&(x, y)| spur_plan(&plan, x as i64, y as i64, i as i32))
+            {
+                return None;
+            }
+            if plan.rects(i).len() > 4 {
+                return None;
+            }
+        }
+        if !connected(&plan, i, &cells) {
+            return None;
+        }
+    }
+    place_openings(gr.rng, &mut plan)?;
+    Some(plan)
+}
+
+/// Grows the seeded rooms: rectangles up to their targets, then strips
+/// (L-shapes), then the remaining cells join a neighbour, then spurs move.
+fn grow(gr: &mut Grower<'_>, rooms: &[SpecRoom], seeds: &[(usize, usize)], c2: f32) -> Option<()> {
+    let (w, h) = (gr.w, gr.h);
+    let n_grow = seeds.len();
     // Phase 1: rectangles.
     let mut rect: Vec<(i64, i64, i64, i64)> = seeds
         .iter()
@@ -575,7 +622,6 @@ fn try_plan(rng: &mut Rng, spec: &(Vec<SpecRoom>, bool)) -> Option<GridPlan> {
         }
     }
     // Phase 3: the rest joins its neighbour with the largest deficit.
-    let nrooms = rooms.len();
     loop {
         let mut changed = false;
         let mut any_free = false;
@@ -628,7 +674,7 @@ fn try_plan(rng: &mut Rng, spec: &(Vec<SpecRoom>, bool)) -> Option<GridPlan> {
         for y in 0..h as i64 {
             for x in 0..w as i64 {
                 let r = gr.get(x, y);
-                if r < 0 || rooms[r as usize].kind == RoomKind::Hallway || !spur(&gr, x, y, r) {
+                if r < 0 || rooms[r as usize].kind == RoomKind::Hallway || !spur(gr, x, y, r) {
                     continue;
                 }
                 let mut cands: Vec<i32> = DIRS
@@ -652,44 +698,7 @@ fn try_plan(rng: &mut Rng, spec: &(Vec<SpecRoom>, bool)) -> Option<GridPlan> {
             break;
         }
     }
-    let owner: Vec<i32> = gr.g.iter().map(|&v| if v < 0 { -1 } else { v }).collect();
-    let mut plan = GridPlan {
-        cell,
-        w,
-        h,
-        owner,
-        rooms,
-        open: Vec::new(),
-        doors: Vec::new(),
-    };
-    // Checks.
-    for i in 0..nrooms {
-        let cells = plan.cells(i);
-        let r = &plan.rooms[i];
-        if cells.is_empty() {
-            return None;
-        }
-        let area = cells.len() as f32 * c2;
-        if r.kind != RoomKind::Hallway {
-            if area < (0.45 * r.target).max(3.5) || area > 2.2 * r.target + 4.0 {
-                return None;
-            }
-            if cells
-                .iter()
-                .any(|&(x, y)| spur_plan(&plan, x as i64, y as i64, i as i32))
-            {
-                return None;
-            }
-            if plan.rects(i).len() > 4 {
-                return None;
-            }
-        }
-        if !connected(&plan, i, &cells) {
-            return None;
-        }
-    }
-    place_openings(gr.rng, &mut plan)?;
-    Some(plan)
+    Some(())
 }
 
 fn spur_plan(p: &GridPlan, x: i64, y: i64, r: i32) -> bool {

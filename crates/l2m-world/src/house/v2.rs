@@ -521,82 +521,7 @@ fn assemble(
         instances: Vec::new(),
         solids: Vec::new(),
     };
-    // Walls: every grid edge between cells that are neither the same room
-    // nor open to each other; half a wall on each side.
-    let is_wall =
-        |a: i32, b: i32| a != b && !(a >= 0 && b >= 0 && plan.is_open(a as usize, b as usize));
-    for vertical in [true, false] {
-        let (lines, len) = if vertical {
-            (plan.w + 1, plan.h)
-        } else {
-            (plan.h + 1, plan.w)
-        };
-        for line in 0..lines {
-            let pair = |k: usize| -> (i32, i32) {
-                if vertical {
-                    (
-                        plan.at(line as i64 - 1, k as i64),
-                        plan.at(line as i64, k as i64),
-                    )
-                } else {
-                    (
-                        plan.at(k as i64, line as i64 - 1),
-                        plan.at(k as i64, line as i64),
-                    )
-                }
-            };
-            let mut k = 0;
-            while k < len {
-                let (a, b) = pair(k);
-                if !is_wall(a, b) {
-                    k += 1;
-                    continue;
-                }
-                let mut e = k + 1;
-                while e < len && pair(e) == (a, b) {
-                    e += 1;
-                }
-                let x = line as f32 * c;
-                let gaps: Vec<(f32, f32)> = doors
-                    .iter()
-                    .filter(|d| (d.yaw != 0.0) == vertical)
-                    .filter(|d| {
-                        let across = if vertical { d.center[0] } else { d.center[1] };
-                        (across - x).abs() < 1e-3
-                    })
-                    .map(|d| {
-                        let al = if vertical { d.center[1] } else { d.center[0] };
-                        (
-                            al - d.width / 2.0 - cfg.door_frame,
-                            al + d.width / 2.0 + cfg.door_frame,
-                        )
-                    })
-                    .collect();
-                let (s0, s1) = (k as f32 * c - t / 2.0, e as f32 * c + t / 2.0);
-                for (side, room) in [(-1.0f32, a), (1.0, b)] {
-                    let material = if room >= 0 {
-                        wall_paint[room as usize]
-                    } else {
-                        style.exterior
-                    };
-                    let (q0, q1) = if side < 0.0 {
-                        (x - t / 2.0, x)
-                    } else {
-                        (x, x + t / 2.0)
-                    };
-                    for (u0, u1) in minus(s0, s1, &gaps) {
-                        let s = if vertical {
-                            slab(q0, u0, q1, u1, h, material)
-                        } else {
-                            slab(u0, q0, u1, q1, h, material)
-                        };
-                        out.push(C::Structure, (room >= 0).then_some(room as u32), vec![s]);
-                    }
-                }
-                k = e;
-            }
-        }
-    }
+    walls(plan, &doors, cfg, &style, &wall_paint, &mut out);
     // Door frames.
     let mut drng = Rng::derive(hs, 0x444F_4F52);
     for d in &doors {
@@ -682,6 +607,95 @@ fn assemble(
             ambient: 0.35,
         }),
     })
+}
+
+/// Walls: every grid edge between cells that are neither the same room nor
+/// open to each other; half a wall on each side, cut at doors.
+fn walls(
+    plan: &GridPlan,
+    doors: &[Door],
+    cfg: &HouseConfig,
+    style: &Style,
+    wall_paint: &[u32],
+    out: &mut Out,
+) {
+    let (c, t, h) = (plan.cell, cfg.wall_thickness, cfg.ceiling_height);
+    // Walls: every grid edge between cells that are neither the same room
+    // nor open to each other; half a wall on each side.
+    let is_wall =
+        |a: i32, b: i32| a != b && !(a >= 0 && b >= 0 && plan.is_open(a as usize, b as usize));
+    for vertical in [true, false] {
+        let (lines, len) = if vertical {
+            (plan.w + 1, plan.h)
+        } else {
+            (plan.h + 1, plan.w)
+        };
+        for line in 0..lines {
+            let pair = |k: usize| -> (i32, i32) {
+                if vertical {
+                    (
+                        plan.at(line as i64 - 1, k as i64),
+                        plan.at(line as i64, k as i64),
+                    )
+                } else {
+                    (
+                        plan.at(k as i64, line as i64 - 1),
+                        plan.at(k as i64, line as i64),
+                    )
+                }
+            };
+            let mut k = 0;
+            while k < len {
+                let (a, b) = pair(k);
+                if !is_wall(a, b) {
+                    k += 1;
+                    continue;
+                }
+                let mut e = k + 1;
+                while e < len && pair(e) == (a, b) {
+                    e += 1;
+                }
+                let x = line as f32 * c;
+                let gaps: Vec<(f32, f32)> = doors
+                    .iter()
+                    .filter(|d| (d.yaw != 0.0) == vertical)
+                    .filter(|d| {
+                        let across = if vertical { d.center[0] } else { d.center[1] };
+                        (across - x).abs() < 1e-3
+                    })
+                    .map(|d| {
+                        let al = if vertical { d.center[1] } else { d.center[0] };
+                        (
+                            al - d.width / 2.0 - cfg.door_frame,
+                            al + d.width / 2.0 + cfg.door_frame,
+                        )
+                    })
+                    .collect();
+                let (s0, s1) = (k as f32 * c - t / 2.0, e as f32 * c + t / 2.0);
+                for (side, room) in [(-1.0f32, a), (1.0, b)] {
+                    let material = if room >= 0 {
+                        wall_paint[room as usize]
+                    } else {
+                        style.exterior
+                    };
+                    let (q0, q1) = if side < 0.0 {
+                        (x - t / 2.0, x)
+                    } else {
+                        (x, x + t / 2.0)
+                    };
+                    for (u0, u1) in minus(s0, s1, &gaps) {
+                        let s = if vertical {
+                            slab(q0, u0, q1, u1, h, material)
+                        } else {
+                            slab(u0, q0, u1, q1, h, material)
+                        };
+                        out.push(C::Structure, (room >= 0).then_some(room as u32), vec![s]);
+                    }
+                }
+                k = e;
+            }
+        }
+    }
 }
 
 /// The furnishable interior of grid rectangle `rc` of room `r` (inset by
@@ -1134,13 +1148,6 @@ impl Furnisher<'_> {
     fn extras(&mut self, rng: &mut Rng, ctx: &RoomCtx, main: bool) {
         let small = self.area() < 3.0;
         let scale = if main { 1.0 } else { 0.5 };
-        let maybe =
-            |f: &mut Self, rng: &mut Rng, p: f32, g: &dyn Fn(&mut Rng) -> Group, gap: f32| {
-                if rng.chance(p * scale) {
-                    let g = g(rng);
-                    f.anywhere(rng, &g, gap);
-                }
-            };
         use RoomKind::*;
         match ctx.kind {
             LivingRoom => {
@@ -1154,28 +1161,25 @@ impl Furnisher<'_> {
                         }
                     }
                 }
-                maybe(self, rng, 0.3, &|r: &mut Rng| tv_on_stand(r), 0.04);
-                maybe(self, rng, 0.35, &|_| armchair(), 0.1);
-                maybe(
-                    self,
+                self.maybe(rng, scale * 0.3, &|r: &mut Rng| tv_on_stand(r), 0.04);
+                self.maybe(rng, scale * 0.35, &|_| armchair(), 0.1);
+                self.maybe(
                     rng,
-                    0.3,
+                    scale * 0.3,
                     &|r: &mut Rng| table_v2(r, 0.5, 0.5, 0.55),
                     0.05,
                 );
-                maybe(self, rng, 0.3, &|r: &mut Rng| fireplace(r), 0.01);
-                maybe(self, rng, 0.45, &|r: &mut Rng| bookshelf(r), 0.02);
-                maybe(
-                    self,
+                self.maybe(rng, scale * 0.3, &|r: &mut Rng| fireplace(r), 0.01);
+                self.maybe(rng, scale * 0.45, &|r: &mut Rng| bookshelf(r), 0.02);
+                self.maybe(
                     rng,
-                    0.4,
+                    scale * 0.4,
                     &|r: &mut Rng| lamp(r.range_f32(1.4, 1.7), 0.0),
                     0.1,
                 );
-                maybe(
-                    self,
+                self.maybe(
                     rng,
-                    0.35,
+                    scale * 0.35,
                     &|r: &mut Rng| {
                         box_furniture(
                             C::Cabinet,
@@ -1187,18 +1191,17 @@ impl Furnisher<'_> {
                     },
                     0.02,
                 );
-                maybe(self, rng, 0.15, &|_| ottoman(), 0.1);
-                maybe(self, rng, 0.12, &|r: &mut Rng| floor_cushion(r), 0.2);
-                maybe(
-                    self,
+                self.maybe(rng, scale * 0.15, &|_| ottoman(), 0.1);
+                self.maybe(rng, scale * 0.12, &|r: &mut Rng| floor_cushion(r), 0.2);
+                self.maybe(
                     rng,
-                    0.1,
+                    scale * 0.1,
                     &|r: &mut Rng| dining_v2(r, 0.9, 0.8, 1, false),
                     0.2,
                 );
-                maybe(self, rng, 0.04, &|r: &mut Rng| island(r), 0.3);
-                maybe(self, rng, 0.02, &|r: &mut Rng| bed_v2(r, 0.9), 0.05);
-                maybe(self, rng, 0.05, &|r: &mut Rng| gym(r), 0.1);
+                self.maybe(rng, scale * 0.04, &|r: &mut Rng| island(r), 0.3);
+                self.maybe(rng, scale * 0.02, &|r: &mut Rng| bed_v2(r, 0.9), 0.05);
+                self.maybe(rng, scale * 0.05, &|r: &mut Rng| gym(r), 0.1);
             }
             Kitchen => {
                 if main && self.area() > 14.0 && rng.chance(0.35) {
@@ -1210,11 +1213,10 @@ impl Furnisher<'_> {
                     let g = dining_v2(rng, w, 0.75, if w > 1.0 { 2 } else { 1 }, false);
                     self.try_center(rng, &g, 8, 1.0);
                 }
-                maybe(self, rng, 0.3, &|_| stool(), 0.1);
-                maybe(
-                    self,
+                self.maybe(rng, scale * 0.3, &|_| stool(), 0.1);
+                self.maybe(
                     rng,
-                    0.25,
+                    scale * 0.25,
                     &|r: &mut Rng| {
                         box_furniture(
                             C::Cabinet,
@@ -1226,104 +1228,31 @@ impl Furnisher<'_> {
                     },
                     0.02,
                 );
-                maybe(self, rng, 0.06, &|r: &mut Rng| tv_wall(r), 0.006);
-                maybe(self, rng, 0.03, &|r: &mut Rng| sofa_v2(r, 1.5, 0), 0.05);
-                maybe(self, rng, 0.05, &|_| armchair(), 0.1);
+                self.maybe(rng, scale * 0.06, &|r: &mut Rng| tv_wall(r), 0.006);
+                self.maybe(rng, scale * 0.03, &|r: &mut Rng| sofa_v2(r, 1.5, 0), 0.05);
+                self.maybe(rng, scale * 0.05, &|_| armchair(), 0.1);
             }
-            Bathroom => {
-                let tub_first = rng.chance(0.55);
-                if main && rng.chance(0.85) {
-                    for k in 0..2 {
-                        let g = if (k == 0) == tub_first {
-                            bathtub(rng)
-                        } else {
-                            shower()
-                        };
-                        let o = self.long_sides(rng);
-                        if self.try_wall(rng, &g, &o, 2, 0.01, true).is_some() {
-                            break;
-                        }
-                    }
-                }
-                if !self.has(C::Sink) && main && rng.chance(0.7) {
-                    let sk = sink_unit(rng);
-                    self.anywhere(rng, &sk, 0.02);
-                }
-                if rng.chance(0.75 * scale) {
-                    let k = rng.range_usize(1, 2);
-                    self.wall_items(rng, k, towel);
-                }
-                maybe(self, rng, 0.25, &|_| hamper(), 0.05);
-                maybe(
-                    self,
-                    rng,
-                    0.25,
-                    &|_| box_furniture(C::Cabinet, 0.5, 0.35, 1.8, 0.05),
-                    0.02,
-                );
-                maybe(self, rng, 0.06, &|_| stool(), 0.05);
-                maybe(self, rng, 0.04, &|_| chair(), 0.05);
-                maybe(self, rng, 0.04, &|r: &mut Rng| floor_cushion(r), 0.1);
-            }
-            Bedroom => {
-                maybe(self, rng, 0.65, &|r: &mut Rng| wardrobe(r), 0.02);
-                maybe(self, rng, 0.45, &|r: &mut Rng| dresser(r), 0.02);
-                maybe(self, rng, 0.2, &|r: &mut Rng| desk_set(r), 0.02);
-                maybe(self, rng, 0.15, &|r: &mut Rng| tv_wall(r), 0.006);
-                maybe(self, rng, 0.15, &|r: &mut Rng| chair_v2(r), 0.1);
-                maybe(self, rng, 0.15, &|_| bench(), 0.05);
-                maybe(self, rng, 0.15, &|r: &mut Rng| floor_cushion(r), 0.1);
-                maybe(
-                    self,
-                    rng,
-                    0.2,
-                    &|r: &mut Rng| {
-                        box_furniture(
-                            C::Cabinet,
-                            r.range_f32(0.5, 1.0),
-                            0.45,
-                            r.range_f32(0.6, 1.2),
-                            0.05,
-                        )
-                    },
-                    0.02,
-                );
-                maybe(self, rng, 0.15, &|r: &mut Rng| clothes_rack(r), 0.05);
-                maybe(self, rng, 0.15, &|_| hamper(), 0.05);
-                maybe(self, rng, 0.05, &|r: &mut Rng| sofa_v2(r, 1.5, 0), 0.05);
-                maybe(self, rng, 0.04, &|r: &mut Rng| fireplace(r), 0.01);
-                maybe(self, rng, 0.06, &|r: &mut Rng| gym(r), 0.1);
-                maybe(self, rng, 0.02, &|_| toilet(), 0.02);
-                maybe(
-                    self,
-                    rng,
-                    0.02,
-                    &|r: &mut Rng| counter_run(r, 1, false, false),
-                    0.01,
-                );
-            }
+            Bathroom | Bedroom => self.extras_private(rng, ctx, main, scale),
             DiningRoom => {
-                maybe(
-                    self,
+                self.maybe(
                     rng,
-                    0.55,
+                    scale * 0.55,
                     &|r: &mut Rng| {
                         box_furniture(C::Cabinet, r.range_f32(1.2, 1.8), 0.45, 0.85, 0.08)
                     },
                     0.02,
                 );
-                maybe(self, rng, 0.25, &|r: &mut Rng| dresser(r), 0.02);
-                maybe(self, rng, 0.12, &|r: &mut Rng| fireplace(r), 0.01);
-                maybe(self, rng, 0.06, &|r: &mut Rng| tv_wall(r), 0.006);
-                maybe(
-                    self,
+                self.maybe(rng, scale * 0.25, &|r: &mut Rng| dresser(r), 0.02);
+                self.maybe(rng, scale * 0.12, &|r: &mut Rng| fireplace(r), 0.01);
+                self.maybe(rng, scale * 0.06, &|r: &mut Rng| tv_wall(r), 0.006);
+                self.maybe(
                     rng,
-                    0.08,
+                    scale * 0.08,
                     &|r: &mut Rng| counter_run(r, 2, false, false),
                     0.01,
                 );
-                maybe(self, rng, 0.05, &|r: &mut Rng| sofa_v2(r, 1.6, 1), 0.05);
-                maybe(self, rng, 0.06, &|_| armchair(), 0.1);
+                self.maybe(rng, scale * 0.05, &|r: &mut Rng| sofa_v2(r, 1.6, 1), 0.05);
+                self.maybe(rng, scale * 0.06, &|_| armchair(), 0.1);
             }
             Office => {
                 if rng.chance(0.75 * scale) {
@@ -1332,20 +1261,19 @@ impl Furnisher<'_> {
                         self.anywhere(rng, &g, 0.02);
                     }
                 }
-                maybe(
-                    self,
+                self.maybe(
                     rng,
-                    0.45,
+                    scale * 0.45,
                     &|_| box_furniture(C::Cabinet, 0.45, 0.55, 0.72, 0.04),
                     0.02,
                 );
-                maybe(self, rng, 0.3, &|_| armchair(), 0.1);
-                maybe(self, rng, 0.1, &|r: &mut Rng| sofa_v2(r, 1.6, 1), 0.05);
-                maybe(self, rng, 0.08, &|r: &mut Rng| bed_v2(r, 0.9), 0.03);
-                maybe(self, rng, 0.12, &|r: &mut Rng| tv_wall(r), 0.006);
-                maybe(self, rng, 0.2, &|r: &mut Rng| gym(r), 0.1);
-                maybe(self, rng, 0.1, &|r: &mut Rng| floor_cushion(r), 0.1);
-                maybe(self, rng, 0.05, &|r: &mut Rng| fireplace(r), 0.01);
+                self.maybe(rng, scale * 0.3, &|_| armchair(), 0.1);
+                self.maybe(rng, scale * 0.1, &|r: &mut Rng| sofa_v2(r, 1.6, 1), 0.05);
+                self.maybe(rng, scale * 0.08, &|r: &mut Rng| bed_v2(r, 0.9), 0.03);
+                self.maybe(rng, scale * 0.12, &|r: &mut Rng| tv_wall(r), 0.006);
+                self.maybe(rng, scale * 0.2, &|r: &mut Rng| gym(r), 0.1);
+                self.maybe(rng, scale * 0.1, &|r: &mut Rng| floor_cushion(r), 0.1);
+                self.maybe(rng, scale * 0.05, &|r: &mut Rng| fireplace(r), 0.01);
             }
             Hallway => {
                 let order = self.long_sides(rng);
@@ -1387,6 +1315,91 @@ impl Furnisher<'_> {
                 rng.range_usize(0, 1)
             };
             self.wall_items(rng, k, picture);
+        }
+    }
+
+    /// With probability `p`, `g` against a wall or in a corner.
+    fn maybe(&mut self, rng: &mut Rng, p: f32, g: &dyn Fn(&mut Rng) -> Group, gap: f32) {
+        if rng.chance(p) {
+            let g = g(rng);
+            self.anywhere(rng, &g, gap);
+        }
+    }
+
+    /// [`Furnisher::extras`] of bathrooms and bedrooms.
+    fn extras_private(&mut self, rng: &mut Rng, ctx: &RoomCtx, main: bool, scale: f32) {
+        use RoomKind::*;
+        match ctx.kind {
+            Bathroom => {
+                let tub_first = rng.chance(0.55);
+                if main && rng.chance(0.85) {
+                    for k in 0..2 {
+                        let g = if (k == 0) == tub_first {
+                            bathtub(rng)
+                        } else {
+                            shower()
+                        };
+                        let o = self.long_sides(rng);
+                        if self.try_wall(rng, &g, &o, 2, 0.01, true).is_some() {
+                            break;
+                        }
+                    }
+                }
+                if !self.has(C::Sink) && main && rng.chance(0.7) {
+                    let sk = sink_unit(rng);
+                    self.anywhere(rng, &sk, 0.02);
+                }
+                if rng.chance(0.75 * scale) {
+                    let k = rng.range_usize(1, 2);
+                    self.wall_items(rng, k, towel);
+                }
+                self.maybe(rng, scale * 0.25, &|_| hamper(), 0.05);
+                self.maybe(
+                    rng,
+                    scale * 0.25,
+                    &|_| box_furniture(C::Cabinet, 0.5, 0.35, 1.8, 0.05),
+                    0.02,
+                );
+                self.maybe(rng, scale * 0.06, &|_| stool(), 0.05);
+                self.maybe(rng, scale * 0.04, &|_| chair(), 0.05);
+                self.maybe(rng, scale * 0.04, &|r: &mut Rng| floor_cushion(r), 0.1);
+            }
+            Bedroom => {
+                self.maybe(rng, scale * 0.65, &|r: &mut Rng| wardrobe(r), 0.02);
+                self.maybe(rng, scale * 0.45, &|r: &mut Rng| dresser(r), 0.02);
+                self.maybe(rng, scale * 0.2, &|r: &mut Rng| desk_set(r), 0.02);
+                self.maybe(rng, scale * 0.15, &|r: &mut Rng| tv_wall(r), 0.006);
+                self.maybe(rng, scale * 0.15, &|r: &mut Rng| chair_v2(r), 0.1);
+                self.maybe(rng, scale * 0.15, &|_| bench(), 0.05);
+                self.maybe(rng, scale * 0.15, &|r: &mut Rng| floor_cushion(r), 0.1);
+                self.maybe(
+                    rng,
+                    scale * 0.2,
+                    &|r: &mut Rng| {
+                        box_furniture(
+                            C::Cabinet,
+                            r.range_f32(0.5, 1.0),
+                            0.45,
+                            r.range_f32(0.6, 1.2),
+                            0.05,
+                        )
+                    },
+                    0.02,
+                );
+                self.maybe(rng, scale * 0.15, &|r: &mut Rng| clothes_rack(r), 0.05);
+                self.maybe(rng, scale * 0.15, &|_| hamper(), 0.05);
+                self.maybe(rng, scale * 0.05, &|r: &mut Rng| sofa_v2(r, 1.5, 0), 0.05);
+                self.maybe(rng, scale * 0.04, &|r: &mut Rng| fireplace(r), 0.01);
+                self.maybe(rng, scale * 0.06, &|r: &mut Rng| gym(r), 0.1);
+                self.maybe(rng, scale * 0.02, &|_| toilet(), 0.02);
+                self.maybe(
+                    rng,
+                    scale * 0.02,
+                    &|r: &mut Rng| counter_run(r, 1, false, false),
+                    0.01,
+                );
+            }
+            _ => {}
         }
     }
 
