@@ -228,14 +228,59 @@ fn pip_install(what: &str, why: &str) {
     }
 }
 
+/// habitat-lab from PyPI and the config packages its dataset code imports,
+/// installed without their dependencies (numpy 1.x, OpenCV, numba, ...)
+/// into [`habitat_lab_dir`]: the episode-loader test runs only the loader.
+const HABITAT_LAB: [&str; 5] = [
+    "habitat-lab==0.3.320250127",
+    "omegaconf==2.3.1",
+    "hydra-core==1.3.8",
+    "antlr4-python3-runtime==4.9.3",
+    "packaging==24.2",
+];
+
+/// Where `cargo xtask test` installs habitat-lab (`target/python-habitat-lab`).
+fn habitat_lab_dir() -> PathBuf {
+    root().join("target").join("python-habitat-lab")
+}
+
+fn habitat_lab_present() -> bool {
+    habitat_lab_dir()
+        .join("habitat/datasets/object_nav/object_nav_dataset.py")
+        .is_file()
+}
+
 /// Installs the reference Python readers (PyPI) that the format tests open
-/// our files with: `mcap`, and the rerun SDK of our rerun version.
+/// our files with: `mcap`, the rerun SDK of our rerun version, and
+/// habitat-lab's ObjectNav dataset loader.
 fn ensure_python_packages() -> Result<(), String> {
     if !python_mcap_present() {
         pip_install("mcap", "the Python `mcap` reader");
     }
     if !python_rerun_present() {
         pip_install(PYTHON_RERUN, "the Python rerun SDK (the .rrd reader)");
+    }
+    if !habitat_lab_present() {
+        let dir = habitat_lab_dir();
+        eprintln!(
+            "xtask: installing habitat-lab's dataset loader into {} (pip install --no-deps --target)",
+            dir.display()
+        );
+        let mut c = Command::new("python3");
+        c.args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "--no-deps",
+            "--target",
+        ])
+        .arg(&dir)
+        .args(HABITAT_LAB);
+        if let Err(e) = run(c) {
+            eprintln!("xtask: could not install habitat-lab: {e}");
+        }
     }
     Ok(())
 }
@@ -306,6 +351,11 @@ fn test_command(args: &[String]) -> Command {
     if python_rerun_present() {
         // Likewise for the rerun SDK that reads our .rrd files.
         c.env("L2M_REQUIRE_PYTHON_RERUN", "1");
+    }
+    if habitat_lab_present() {
+        // And for habitat-lab's episode loader.
+        c.env("L2M_HABITAT_LAB_DIR", habitat_lab_dir());
+        c.env("L2M_REQUIRE_HABITAT_LAB", "1");
     }
     c
 }

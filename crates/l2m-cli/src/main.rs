@@ -10,6 +10,7 @@ mod cmd;
 mod data;
 mod draw;
 mod imageio;
+mod noise_args;
 mod progress;
 
 /// Learning to Map for active semantic goal navigation.

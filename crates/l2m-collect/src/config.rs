@@ -124,6 +124,11 @@ pub struct CollectConfig {
     pub gt: GtCropOptions,
     /// Random-pair parameters (used by [`TrajectorySource::RandomPairs`]).
     pub random_pairs: RandomPairConfig,
+    /// Sensor and motion noise of the simulator (off by default). With
+    /// motion noise the replayed actions drift off their paths, the inputs
+    /// are registered at the odometry estimate and the ground truth is cut
+    /// at the true pose.
+    pub noise: l2m_world::noise::Noise,
 }
 
 impl Default for CollectConfig {
@@ -145,6 +150,7 @@ impl Default for CollectConfig {
             topdown: TopDownConfig::default(),
             gt: GtCropOptions::default(),
             random_pairs: RandomPairConfig::default(),
+            noise: l2m_world::noise::Noise::default(),
         }
     }
 }
@@ -221,6 +227,9 @@ impl CollectConfig {
         if self.random_pairs.attempts == 0 {
             return bad("random_pairs.attempts", "0".into(), "at least 1");
         }
+        if let Err(e) = self.noise.validate() {
+            return bad("noise", e.to_string(), "valid noise settings");
+        }
         Ok(())
     }
 
@@ -248,7 +257,7 @@ impl CollectConfig {
     /// The parameters as JSON, stored in the dataset metadata (merging
     /// shards requires them to be equal).
     pub fn to_json(&self) -> serde_json::Value {
-        serde_json::json!({
+        let mut v = serde_json::json!({
             "source": self.source.name(),
             "steps_per_sequence": self.steps_per_sequence,
             "min_actions": self.min_actions,
@@ -274,6 +283,13 @@ impl CollectConfig {
                 "min_geodesic": self.random_pairs.min_geodesic,
                 "attempts": self.random_pairs.attempts,
             },
-        })
+        });
+        // Noiseless datasets keep the metadata they always had.
+        if !self.noise.is_off()
+            && let (Some(m), Ok(n)) = (v.as_object_mut(), serde_json::to_value(self.noise))
+        {
+            m.insert("noise".into(), n);
+        }
+        v
     }
 }

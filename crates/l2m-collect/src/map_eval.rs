@@ -135,6 +135,8 @@ pub struct ScoredScene<'a> {
     pub nav: &'a NavGrid,
     /// Its ground-truth occupancy and semantic maps.
     pub topdown: &'a TopDownMaps,
+    /// Sensor and motion noise of the replay (off by default).
+    pub noise: l2m_world::noise::Noise,
 }
 
 /// What a row predicts.
@@ -366,7 +368,7 @@ pub fn walk_trajectory(
         actions: drive.actions,
     };
     let frames = Replay::frames(&traj).min(max_frames);
-    let mut env = SimEnv::new(sd.scene.clone(), camera, body);
+    let mut env = SimEnv::new(sd.scene.clone(), camera, body).with_noise(sd.noise);
     env.set_render_threads(1);
     let env_err = |source| ScoreError::Env {
         episode: episode(),

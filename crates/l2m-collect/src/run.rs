@@ -183,7 +183,8 @@ pub fn collect(
         let spec = &specs[k];
         let sd = scene_data(spec.scene);
         if env.as_ref().is_none_or(|(s, _)| *s != spec.scene) {
-            let mut e = SimEnv::new(sd.scene.clone(), cfg.render_camera(), cfg.agent);
+            let mut e =
+                SimEnv::new(sd.scene.clone(), cfg.render_camera(), cfg.agent).with_noise(cfg.noise);
             e.set_render_threads(render_threads);
             *env = Some((spec.scene, e));
         }

@@ -184,7 +184,8 @@ pub fn collect_sequence(
     seed: u64,
     render_threads: usize,
 ) -> Result<Option<CollectedSequence>> {
-    let mut env = SimEnv::new(scene.scene.clone(), cfg.render_camera(), cfg.agent);
+    let mut env =
+        SimEnv::new(scene.scene.clone(), cfg.render_camera(), cfg.agent).with_noise(cfg.noise);
     env.set_render_threads(render_threads);
     collect_sequence_in(&mut env, spec, scene, episodes, cfg, seed)
 }

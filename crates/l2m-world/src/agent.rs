@@ -277,6 +277,36 @@ impl CollisionWorld {
         (1..=n).all(|i| self.fits(a.lerp(b, i as f32 / n as f32)))
     }
 
+    /// [`CollisionWorld::step`] with actuation errors: a forward step goes
+    /// `forward_step + df` ahead and `dl` to the right, and every action but
+    /// STOP turns `dyaw` radians more than asked. A blocked forward step does
+    /// not move (its heading error still applies).
+    pub fn step_with_error(
+        &self,
+        pose: Pose2,
+        action: Action,
+        df: f32,
+        dl: f32,
+        dyaw: f32,
+    ) -> (Pose2, bool) {
+        match action {
+            Action::Stop => (pose, false),
+            Action::TurnLeft | Action::TurnRight => {
+                let (p, c) = self.step(pose, action);
+                (Pose2::new(p.x, p.y, p.yaw + dyaw), c)
+            }
+            Action::MoveForward => {
+                let a = pose.position();
+                let b = a + pose.forward() * (self.cfg.forward_step + df) + pose.right() * dl;
+                if self.segment_free(a, b) {
+                    (Pose2::new(b.x, b.y, pose.yaw + dyaw), false)
+                } else {
+                    (Pose2::new(pose.x, pose.y, pose.yaw + dyaw), true)
+                }
+            }
+        }
+    }
+
     /// Applies `action` to `pose`; returns the new pose and whether a forward
     /// move was blocked (in which case the pose is unchanged).
     pub fn step(&self, pose: Pose2, action: Action) -> (Pose2, bool) {

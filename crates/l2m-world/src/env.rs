@@ -9,10 +9,19 @@
 //! agent configuration's `camera_height` is used only by
 //! [`AgentConfig::camera`]. After `STOP` the episode is over: `step` and
 //! `observe` return [`EnvError::NotRunning`] until the next `reset`.
+//!
+//! With [`SimEnv::with_noise`] the simulator applies sensor and motion
+//! noise ([`crate::noise`]): `step` moves the true pose with actuation
+//! errors (what [`Environment::pose`] and [`StepOutcome::pose`] report, for
+//! metrics), while every [`Observation::pose`] is the odometry estimate the
+//! agent would have.
 
 use l2m_core::{Action, CameraIntrinsics, EnvError, Environment, Observation, Pose2, StepOutcome};
 
+use l2m_core::Rng;
+
 use crate::agent::{AgentConfig, CollisionWorld};
+use crate::noise::{Noise, apply_depth_noise};
 use crate::render::{RenderOptions, Renderer};
 use crate::scene::Scene;
 
@@ -37,6 +46,10 @@ pub struct SimEnv {
     state: State,
     steps: usize,
     collisions: usize,
+    noise: Noise,
+    rng: Rng,
+    /// The odometry estimate (equal to `pose` without motion noise).
+    estimate: Pose2,
 }
 
 impl SimEnv {
@@ -56,7 +69,26 @@ impl SimEnv {
             state: State::Idle,
             steps: 0,
             collisions: 0,
+            noise: Noise::default(),
+            rng: Rng::new(0),
+            estimate: Pose2::default(),
         }
+    }
+
+    /// Applies sensor and motion noise (builder style; see [`crate::noise`]).
+    pub fn with_noise(mut self, noise: Noise) -> Self {
+        self.noise = noise;
+        self
+    }
+
+    /// The noise applied.
+    pub fn noise(&self) -> &Noise {
+        &self.noise
+    }
+
+    /// The agent's pose estimate (the true pose without motion noise).
+    pub fn estimate(&self) -> Pose2 {
+        self.estimate
     }
 
     /// Turns the semantic sensor on or off (builder style).
@@ -110,9 +142,15 @@ impl SimEnv {
         self.state == State::Running
     }
 
-    fn render_now(&self) -> Observation {
-        self.renderer
-            .render(&self.pose, &self.camera, &self.options)
+    fn render_now(&mut self) -> Observation {
+        let mut obs = self
+            .renderer
+            .render(&self.pose, &self.camera, &self.options);
+        if let Some(d) = &self.noise.depth {
+            apply_depth_noise(&mut obs.depth, &self.camera, d, &mut self.rng);
+        }
+        obs.pose = self.estimate;
+        obs
     }
 }
 
@@ -151,6 +189,8 @@ impl Environment for SimEnv {
             });
         }
         self.pose = Pose2::new(start.x, start.y, start.yaw);
+        self.estimate = self.pose;
+        self.rng = self.noise.episode_rng(start.x, start.y, start.yaw);
         self.state = State::Running;
         self.steps = 0;
         self.collisions = 0;
@@ -165,7 +205,32 @@ impl Environment for SimEnv {
             }
             State::Running => {}
         }
-        let (pose, collided) = self.collision.step(self.pose, action);
+        let (pose, collided) = match self.noise.motion {
+            None => self.collision.step(self.pose, action),
+            Some(m) => {
+                let df = m.forward_sigma * self.rng.normal();
+                let dl = m.lateral_sigma * self.rng.normal();
+                let dyaw = m.turn_sigma_deg.to_radians() * self.rng.normal();
+                self.collision
+                    .step_with_error(self.pose, action, df, dl, dyaw)
+            }
+        };
+        self.estimate = match self.noise.motion {
+            None => pose,
+            Some(m) => {
+                // The true motion in the old true frame, plus odometry error,
+                // applied in the old estimate's frame.
+                let d = pose.position() - self.pose.position();
+                let (f, r) = (d.dot(self.pose.forward()), d.dot(self.pose.right()));
+                let f = f + m.odometry_sigma * self.rng.normal();
+                let r = r + m.odometry_sigma * self.rng.normal();
+                let dyaw = l2m_core::wrap_angle(pose.yaw - self.pose.yaw)
+                    + m.odometry_turn_sigma_deg.to_radians() * self.rng.normal();
+                let e = self.estimate;
+                let p = e.position() + e.forward() * f + e.right() * r;
+                Pose2::new(p.x, p.y, e.yaw + dyaw)
+            }
+        };
         self.pose = pose;
         self.steps += 1;
         if collided {
@@ -270,6 +335,91 @@ mod tests {
         // A new reset clears the counters.
         e.reset(Pose2::new(1.0, 1.0, 1.0)).unwrap();
         assert_eq!((e.steps(), e.collisions()), (0, 0));
+    }
+
+    #[test]
+    fn noise_is_seeded_and_the_estimate_drifts() {
+        use crate::noise::{DepthNoise, MotionNoise, Noise};
+        let noise = Noise {
+            depth: Some(DepthNoise::with_sigma(0.05)),
+            motion: Some(MotionNoise::scaled(1.0)),
+            seed: 7,
+        };
+        let run = |noise: Noise| {
+            let mut e = env().with_noise(noise);
+            let mut obs = vec![e.reset(Pose2::new(0.5, 1.5, 0.3)).unwrap()];
+            for a in [
+                Action::MoveForward,
+                Action::TurnLeft,
+                Action::MoveForward,
+                Action::MoveForward,
+            ] {
+                e.step(a).unwrap();
+                obs.push(e.observe().unwrap());
+            }
+            (obs, e.pose(), e.estimate())
+        };
+        let (a, pa, ea) = run(noise);
+        let (b, pb, eb) = run(noise);
+        assert_eq!(pa, pb);
+        assert_eq!(ea, eb);
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.depth.data, y.depth.data);
+            assert_eq!(x.pose, y.pose);
+        }
+        // The estimate is what the agent sees, and it is not the truth.
+        assert_eq!(a.last().unwrap().pose, ea);
+        assert!(
+            pa.position().distance(ea.position()) > 1e-4,
+            "{pa:?} {ea:?}"
+        );
+        // Another seed, other noise.
+        let (_, pc, _) = run(Noise { seed: 8, ..noise });
+        assert_ne!(pa, pc);
+        // Off: exactly the noiseless simulator.
+        let (o, po, eo) = run(Noise::default());
+        let mut e = env();
+        let first = e.reset(Pose2::new(0.5, 1.5, 0.3)).unwrap();
+        assert_eq!(first.depth.data, o[0].depth.data);
+        assert_eq!(po, eo);
+        // Noise changes the depth a little, and drops some returns.
+        let clean = &o[0].depth.data;
+        let noisy = &a[0].depth.data;
+        let both: Vec<(f32, f32)> = clean
+            .iter()
+            .zip(noisy)
+            .filter(|(c, n)| **c > 0.0 && **n > 0.0)
+            .map(|(c, n)| (*c, *n))
+            .collect();
+        let rel: f32 =
+            both.iter().map(|(c, n)| ((n - c) / c).powi(2)).sum::<f32>() / both.len() as f32;
+        assert!(
+            (0.02..0.08).contains(&rel.sqrt()),
+            "relative noise {}",
+            rel.sqrt()
+        );
+        let dropped = clean
+            .iter()
+            .zip(noisy)
+            .filter(|(c, n)| **c > 0.0 && **n == 0.0)
+            .count();
+        assert!(dropped > 0);
+    }
+
+    #[test]
+    fn bad_noise_is_named() {
+        use crate::noise::{DepthNoise, Noise};
+        let n = Noise {
+            depth: Some(DepthNoise {
+                dropout: 2.0,
+                ..DepthNoise::with_sigma(0.1)
+            }),
+            ..Noise::default()
+        };
+        let e = n.validate().unwrap_err();
+        assert_eq!(e.field, "depth.dropout");
+        assert!(Noise::default().validate().is_ok());
+        assert_eq!(Noise::default().describe(), "none");
     }
 
     #[test]

@@ -3,7 +3,10 @@
 //! Files follow habitat's ObjectNav JSON layout (reference section 9.2),
 //! gzip-compressed when the name ends in `.gz`: a list of `episodes`, the goals
 //! once per scene and category in `goals_by_category` (keyed
-//! `"<scene_id>.glb_<category>"`), and the two dataset-level category maps.
+//! `"<basename(scene_id)>_<category>"`, the key habitat-lab's
+//! `ObjectNavDatasetV1` looks up; files with the older
+//! `"<scene_id>.glb_<category>"` keys still load), and the two dataset-level
+//! category maps.
 //! Positions and rotations are in habitat's y-up axes; [`Episode::start_pose`]
 //! and [`EpisodeSet::view_points`] convert to our world frame with
 //! [`l2m_core::geometry::habitat`]. The layout, the axes and the difficulty
@@ -149,9 +152,17 @@ impl Episode {
     }
 }
 
-/// The `goals_by_category` key of a scene and category:
-/// `"<scene_id>.glb_<category>"`.
+/// The `goals_by_category` key of a scene and category, habitat-lab's
+/// rule: `"<basename(scene_id)>_<category>"` (`val_006_chair`; for an MP3D
+/// `scene_id` of `mp3d/X/X.glb`, `X.glb_chair`).
 pub fn goals_key(scene_id: &str, category: &str) -> String {
+    let base = scene_id.rsplit('/').next().unwrap_or(scene_id);
+    format!("{base}_{category}")
+}
+
+/// The key files written before habitat-lab compatibility used:
+/// `"<scene_id>.glb_<category>"`.
+fn legacy_goals_key(scene_id: &str, category: &str) -> String {
     format!("{scene_id}.glb_{category}")
 }
 
@@ -160,7 +171,7 @@ pub fn goals_key(scene_id: &str, category: &str) -> String {
 pub struct EpisodeSet {
     /// The episodes.
     pub episodes: Vec<Episode>,
-    /// Goals per `"<scene_id>.glb_<category>"`.
+    /// Goals per [`goals_key`] (`"<basename(scene_id)>_<category>"`).
     pub goals_by_category: BTreeMap<String, Vec<ObjectGoal>>,
     /// Category name to task id (its index in [`GoalCategory::ALL`]).
     pub category_to_task_category_id: BTreeMap<String, u32>,
@@ -318,6 +329,21 @@ impl EpisodeSet {
         })
     }
 
+    /// Renames goals stored under the older `"<scene_id>.glb_<category>"`
+    /// keys to [`goals_key`], for every episode whose key is missing.
+    fn upgrade_legacy_keys(&mut self) {
+        for e in &self.episodes {
+            let key = e.goals_key();
+            if self.goals_by_category.contains_key(&key) {
+                continue;
+            }
+            let old = legacy_goals_key(&e.scene_id, &e.object_category);
+            if let Some(g) = self.goals_by_category.remove(&old) {
+                self.goals_by_category.insert(key, g);
+            }
+        }
+    }
+
     /// Number of episodes of each difficulty `(easy, hard)`.
     pub fn difficulty_counts(&self) -> (usize, usize) {
         let easy = self
@@ -331,13 +357,16 @@ impl EpisodeSet {
     /// The set restricted to one scene (its episodes and goals), for
     /// habitat's one-file-per-scene layout.
     pub fn for_scene(&self, scene_id: &str) -> EpisodeSet {
-        let prefix = format!("{scene_id}.glb_");
+        let keys: std::collections::BTreeSet<String> = self
+            .episodes_for_scene(scene_id)
+            .map(Episode::goals_key)
+            .collect();
         EpisodeSet {
             episodes: self.episodes_for_scene(scene_id).cloned().collect(),
             goals_by_category: self
                 .goals_by_category
                 .iter()
-                .filter(|(k, _)| k.starts_with(&prefix))
+                .filter(|(k, _)| keys.contains(*k))
                 .map(|(k, v)| (k.clone(), v.clone()))
                 .collect(),
             category_to_task_category_id: self.category_to_task_category_id.clone(),
@@ -347,11 +376,13 @@ impl EpisodeSet {
 
     /// Parses JSON text; `path` names the source in errors.
     pub fn from_json_str(text: &str, path: &str) -> Result<Self, EpisodeError> {
-        let set: EpisodeSet = crate::textio::parse_json(text).map_err(|e| EpisodeError::Parse {
-            path: path.to_string(),
-            field: e.field,
-            message: e.message,
-        })?;
+        let mut set: EpisodeSet =
+            crate::textio::parse_json(text).map_err(|e| EpisodeError::Parse {
+                path: path.to_string(),
+                field: e.field,
+                message: e.message,
+            })?;
+        set.upgrade_legacy_keys();
         set.validate_at(path)?;
         Ok(set)
     }
@@ -559,6 +590,14 @@ impl EpisodeConfig {
         Self {
             easy_total: 770,
             hard_total: 330,
+            easy_window: DistanceWindow {
+                min: 5.0,
+                max: 10.0,
+            },
+            hard_window: DistanceWindow {
+                min: 8.0,
+                max: 14.0,
+            },
             ..Self::default()
         }
     }

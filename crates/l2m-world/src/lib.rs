@@ -18,6 +18,7 @@ pub mod env;
 pub mod episodes;
 pub mod house;
 pub mod nav;
+pub mod noise;
 pub mod render;
 pub mod scene;
 pub mod sets;

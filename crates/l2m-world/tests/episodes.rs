@@ -231,7 +231,7 @@ fn tiny_json() -> serde_json::Value {
             "start_room": null
         }],
         "goals_by_category": {
-            "val_000.glb_chair": [{
+            "val_000_chair": [{
                 "position": [-3.0, 0.45, -4.0],
                 "radius": 0.3,
                 "object_id": 12,
@@ -318,7 +318,7 @@ fn bad_input_names_the_field() {
     assert!(msg.contains("episodes[0].start_rotation"), "{msg}");
 
     let mut v = tiny_json();
-    v["goals_by_category"]["val_000.glb_chair"][0]["view_points"][0]["agent_state"]
+    v["goals_by_category"]["val_000_chair"][0]["view_points"][0]["agent_state"]
         .as_object_mut()
         .unwrap()
         .remove("position");
@@ -427,4 +427,25 @@ fn stored_shortest_paths_replay_to_success() {
         }
     }
     assert!(replayed >= 5);
+}
+
+#[test]
+fn goals_use_habitat_lab_keys_and_old_keys_still_load() {
+    // habitat-lab's ObjectNavDatasetV1: basename(scene_id) + "_" + category.
+    assert_eq!(goals_key("val_006", "chair"), "val_006_chair");
+    assert_eq!(
+        goals_key("mp3d/2azQ1b91cZZ/2azQ1b91cZZ.glb", "chair"),
+        "2azQ1b91cZZ.glb_chair"
+    );
+    // A file with the keys written before (`<scene_id>.glb_<category>`).
+    let mut v = tiny_json();
+    let g = v["goals_by_category"]
+        .as_object_mut()
+        .unwrap()
+        .remove("val_000_chair")
+        .unwrap();
+    v["goals_by_category"]["val_000.glb_chair"] = g;
+    let set = EpisodeSet::from_json_str(&v.to_string(), "legacy.json").unwrap();
+    assert!(set.goals_by_category.contains_key("val_000_chair"));
+    assert!(!set.goals_by_category.contains_key("val_000.glb_chair"));
 }

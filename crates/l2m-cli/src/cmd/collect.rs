@@ -37,6 +37,8 @@ pub enum Images {
 /// unsharded file.
 #[derive(clap::Args)]
 pub struct Args {
+    #[command(flatten)]
+    noise: crate::noise_args::NoiseArgs,
     /// Which split's houses: train (training data) or val (held-out
     /// validation data).
     #[arg(long, value_parser = data::parse_split, required_unless_present = "merge")]
@@ -155,6 +157,7 @@ impl Args {
                 Images::Downsample => ImageMode::Downsample,
                 Images::Render => ImageMode::Render,
             },
+            noise: self.noise.noise()?,
             ..CollectConfig::default()
         };
         let out = self.out.clone().unwrap_or_else(|| {

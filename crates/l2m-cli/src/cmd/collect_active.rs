@@ -33,6 +33,8 @@ use crate::data;
 /// Collect active-training sequences with the offline ensemble.
 #[derive(clap::Args)]
 pub struct Args {
+    #[command(flatten)]
+    noise: crate::noise_args::NoiseArgs,
     /// Disagreement objective: variance (the paper's), entropy or bald.
     #[arg(long, default_value = "variance")]
     objective: Objective,
@@ -99,6 +101,7 @@ impl Args {
         let episodes = data::load_episodes(self.split, self.episodes.as_deref())?;
         let cfg = CollectConfig {
             steps_per_sequence: self.steps,
+            noise: self.noise.noise()?,
             ..CollectConfig::default()
         };
         cfg.validate()?;
@@ -232,7 +235,9 @@ impl Args {
         for (id, start) in &mine {
             let sd = &data[start.scene];
             if env.as_ref().is_none_or(|(s, _)| *s != start.scene) {
-                let e = SimEnv::new(sd.scene.clone(), camera, cfg.agent).with_semantic(true);
+                let e = SimEnv::new(sd.scene.clone(), camera, cfg.agent)
+                    .with_semantic(true)
+                    .with_noise(cfg.noise);
                 env = Some((start.scene, e));
             }
             let e = &mut env.as_mut().expect("set above").1;

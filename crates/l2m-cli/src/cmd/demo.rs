@@ -198,6 +198,7 @@ impl Args {
             gt_path: false,
             threads,
             models: Some(models),
+            noise: Default::default(),
         };
         let rrd = self.rrd.clone();
         let viz = crate::cmd::viz::VizArgs {

@@ -160,6 +160,8 @@ pub fn ensemble_label(dir: &Path) -> String {
 /// `episodes.jsonl` and `summary.md`.
 #[derive(clap::Args)]
 pub struct Args {
+    #[command(flatten)]
+    noise: crate::noise_args::NoiseArgs,
     /// Goal policy: upper-bound, lower-bound, mixed, mean (L2M), random
     /// (random actions) or frontier (frontier exploration + grid planner).
     #[arg(long, value_enum, default_value = "upper-bound")]
@@ -371,6 +373,8 @@ pub struct EvalPlan {
     pub threads: usize,
     /// The learned models, when the map is learned.
     pub models: Option<Models>,
+    /// Sensor and motion noise (off by default).
+    pub noise: l2m_world::noise::Noise,
 }
 
 /// The switches of a run that change its method label (and what it runs).
@@ -477,7 +481,8 @@ pub fn run_tasks_with(
         // The semantic sensor feeds the sensor maps, and the ground-truth
         // image labels of the visualisation (learned agents ignore it).
         let mut env = SimEnv::new(sd.scene.clone(), camera, body)
-            .with_semantic(plan.models.is_none() || (hooks.ground_truth() && hooks.records(index)));
+            .with_semantic(plan.models.is_none() || (hooks.ground_truth() && hooks.records(index)))
+            .with_noise(plan.noise);
         env.set_render_threads(render_threads);
         let agent_oracle: Option<ArcOracle> = plan.gt_path.then(|| oracle.clone() as ArcOracle);
         let source: Box<dyn SemanticSource> = match &plan.models {
@@ -563,6 +568,10 @@ pub fn run_settings(plan: &EvalPlan) -> Result<String> {
         "agent: {:?}\nrun: {:?}\ngt_path: {}\n",
         plan.agent, plan.run, plan.gt_path
     );
+    // Noiseless runs keep the settings they always had (and stay resumable).
+    if !plan.noise.is_off() {
+        writeln!(s, "noise: {:?}", plan.noise)?;
+    }
     if let Some(m) = &plan.models {
         for (what, dir) in [("predictor", &m.predictor), ("segmenter", &m.segmenter)] {
             let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -765,6 +774,7 @@ impl Args {
             gt_path: self.gt_path,
             threads,
             models: models.clone(),
+            noise: self.noise.noise()?,
         };
         plan.run.validate()?;
         let label = models.as_ref().map(|m| m.label.clone());
@@ -821,6 +831,9 @@ impl Args {
         let jsonl = out.join(l2m_runner::runlog::RECORDS_FILE);
         let summary = summarize(&records);
         let mut md = summary_markdown(&method, &summary);
+        if !plan.noise.is_off() {
+            md.push_str(&format!("\nNoise: {}.\n", plan.noise.describe()));
+        }
         md.push_str(&format!(
             "\nRun: `{}`; {} episodes, {} agent steps in {:.1} s ({:.1} steps/s on {threads} threads).\n",
             std::env::args().collect::<Vec<_>>().join(" "),

@@ -52,6 +52,7 @@ pub fn merge_shards(out: &Path, inputs: &[PathBuf]) -> Result<String> {
             (
                 d["run"]["episodes"].clone(),
                 d["run"]["max_frames"].clone(),
+                d["run"]["noise"].clone(),
                 d["models"].clone(),
                 d["run"]["shard"][1].clone(),
             )
@@ -174,6 +175,9 @@ pub fn merge_shards(out: &Path, inputs: &[PathBuf]) -> Result<String> {
         "shard": [0, 1],
         "max_frames": base["run"]["max_frames"],
     });
+    if !base["run"]["noise"].is_null() {
+        doc["run"]["noise"] = base["run"]["noise"].clone();
+    }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     l2m_core::fsio::write_atomic(
         out.join(MAP_METRICS_FILE),
@@ -194,6 +198,8 @@ pub const DEFAULT_PREDICTOR: &str = "models/small/offline";
 /// predictors; write `map_metrics.json` and `summary.md`.
 #[derive(clap::Args)]
 pub struct Args {
+    #[command(flatten)]
+    noise: crate::noise_args::NoiseArgs,
     /// Output folder.
     #[arg(long, default_value = "out/map-eval")]
     out: PathBuf,
@@ -467,11 +473,13 @@ impl Args {
 
         let t_run = Instant::now();
         let bar = crate::progress::Progress::new("map-eval", tasks.len() as u64, "episodes");
+        let noise = self.noise.noise()?;
         let scene = |id: &str| {
             Some(ScoredScene {
                 scene: &scenes.get(id)?.scene,
                 nav: &scenes.get(id)?.nav,
                 topdown: tds.get(id)?,
+                noise,
             })
         };
         let scored = score_tasks(
@@ -507,11 +515,17 @@ impl Args {
             "shard": [self.shard.index(), self.shard.count()],
             "max_frames": self.max_frames,
         });
+        if !noise.is_off() {
+            doc["run"]["noise"] = serde_json::to_value(noise)?;
+        }
         doc["seconds"] = serde_json::json!(secs);
         doc["frames_per_second"] = serde_json::json!(all.frames as f64 / secs.max(1e-9));
         let json_path = self.out.join(MAP_METRICS_FILE);
         l2m_core::fsio::write_atomic(&json_path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
         let mut md = summary_markdown(&layout, all, tasks.len());
+        if !noise.is_off() {
+            md.push_str(&format!("\nNoise: {}.\n", noise.describe()));
+        }
         md.push_str(&paired_markdown(&paired, scored.houses.len(), &opts));
         if let Some(p) = &paths {
             md.push_str(&format!("Segmenter: `{}`.", p.segmenter.display()));
@@ -652,6 +666,7 @@ mod tests {
             scene: &sd.scene,
             nav: &sd.nav,
             topdown: td,
+            noise: Default::default(),
         }
     }
 
@@ -929,6 +944,7 @@ mod tests {
     #[test]
     fn a_missing_predictor_is_named_in_the_error() {
         let args = Args {
+            noise: Default::default(),
             out: PathBuf::from("unused"),
             limit: None,
             episodes: None,

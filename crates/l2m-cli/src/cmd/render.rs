@@ -19,6 +19,8 @@ use crate::{data, draw::Canvas, imageio};
 /// points, and the camera intrinsics as JSON.
 #[derive(clap::Args)]
 pub struct Args {
+    #[command(flatten)]
+    noise: crate::noise_args::NoiseArgs,
     /// Split whose default episodes to use.
     #[arg(long, value_parser = data::parse_split, default_value = "val")]
     split: Split,
@@ -132,7 +134,8 @@ impl Args {
         }
         .with_size(self.width, self.height);
         let nav = NavGrid::build(&scene, &agent, 0.05);
-        let mut env = SimEnv::new(scene.clone(), camera, agent);
+        let noise = self.noise.noise()?;
+        let mut env = SimEnv::new(scene.clone(), camera, agent).with_noise(noise);
         let obs = env.reset(task.start)?;
         write_observation(&self.out, "step000", &obs)?;
         let mut poses = vec![task.start];
@@ -170,17 +173,19 @@ impl Args {
             "convention": "xn = -1 + 2u/(W-1), yn = 1 - 2v/(H-1); X = xn*tan(hfov/2)*d, Y = yn*tan(hfov/2)*(H/W)*d, Z = -d (planar depth d)",
             "episode": task.episode_id, "scene": task.scene_id, "category": task.category.name(),
             "start": { "x": task.start.x, "y": task.start.y, "yaw": task.start.yaw },
+            "noise": noise.describe(),
         });
         let p = self.out.join("intrinsics.json");
         l2m_core::fsio::write_atomic(&p, serde_json::to_string_pretty(&intr)?.as_bytes())?;
         eprintln!(
-            "rendered episode {} ({}, {}) in {}: {} frame(s), topdown.png, intrinsics.json -> {}",
+            "rendered episode {} ({}, {}) in {}: {} frame(s), topdown.png, intrinsics.json -> {} (noise: {})",
             task.episode_id,
             task.scene_id,
             task.category.name(),
             self.split.name(),
             poses.len(),
-            self.out.display()
+            self.out.display(),
+            noise.describe()
         );
         Ok(())
     }

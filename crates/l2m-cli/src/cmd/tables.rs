@@ -147,6 +147,7 @@ impl RunSpec {
             gt_path: self.gt_path,
             threads,
             models,
+            noise: Default::default(),
         }
     }
 }
@@ -966,6 +967,7 @@ mod tests {
                 gt_path: false,
                 threads: 1,
                 models: None,
+                noise: Default::default(),
             }
         };
         let default = l2m_policy::Candidates::default();
@@ -1039,6 +1041,7 @@ mod tests {
                 gt_path: false,
                 threads: 1,
                 models: None,
+                noise: Default::default(),
             })
             .unwrap()
         );
