@@ -5,7 +5,8 @@
 //! thread count (0: all cores, 1) it renders frames from 180 poses spread
 //! over the navigable floor of three generated houses, one frame per
 //! iteration; divan prints the time per frame and the frames per second
-//! (`item/s`).
+//! (`item/s`). `render` times world-v1 houses, `render_v2` world-v2 houses
+//! (materials, per-room ambient and a directional light) in the same run.
 
 use std::cell::Cell;
 use std::f32::consts::PI;
@@ -16,6 +17,7 @@ use divan::counter::ItemsCount;
 use l2m_core::{CameraIntrinsics, Pose2, Rng};
 use l2m_world::Scene;
 use l2m_world::agent::{AgentConfig, CollisionWorld};
+use l2m_world::house::v2::generate_house_v2;
 use l2m_world::house::{HouseConfig, generate_house};
 use l2m_world::render::{RenderOptions, Renderer};
 
@@ -50,8 +52,19 @@ static HOUSES: LazyLock<Vec<(Scene, Vec<Pose2>)>> = LazyLock::new(|| {
         .collect()
 });
 
+/// Three world-v2 houses and 60 poses in each.
+static HOUSES_V2: LazyLock<Vec<(Scene, Vec<Pose2>)>> = LazyLock::new(|| {
+    (0..3u64)
+        .map(|s| {
+            let h = generate_house_v2(&format!("bench_v2_{s}"), 1000 + s, &HouseConfig::default());
+            let ps = poses(&h, 60, 7 + s);
+            (h, ps)
+        })
+        .collect()
+});
+
 fn main() {
-    for (h, ps) in HOUSES.iter() {
+    for (h, ps) in HOUSES.iter().chain(HOUSES_V2.iter()) {
         println!(
             "house {}: {} rooms, {} solids, {} poses",
             h.name,
@@ -66,15 +79,25 @@ fn main() {
 }
 
 /// One RGB + depth + semantic frame per iteration, cycling over the poses of
-/// the three houses.
+/// the three world-v1 houses.
 #[divan::bench(consts = [256, 128], args = [0, 1])]
 fn render<const SIZE: usize>(bencher: Bencher, threads: usize) {
-    let camera = CameraIntrinsics::default().with_size(SIZE, SIZE);
+    frames_of(bencher, &HOUSES, SIZE, threads);
+}
+
+/// The same over the three world-v2 houses (lighting and materials).
+#[divan::bench(consts = [256, 128], args = [0, 1])]
+fn render_v2<const SIZE: usize>(bencher: Bencher, threads: usize) {
+    frames_of(bencher, &HOUSES_V2, SIZE, threads);
+}
+
+fn frames_of(bencher: Bencher, houses: &[(Scene, Vec<Pose2>)], size: usize, threads: usize) {
+    let camera = CameraIntrinsics::default().with_size(size, size);
     let opts = RenderOptions {
         threads,
         ..RenderOptions::default()
     };
-    let renderers: Vec<(Renderer, &[Pose2])> = HOUSES
+    let renderers: Vec<(Renderer, &[Pose2])> = houses
         .iter()
         .map(|(h, ps)| (Renderer::new(h), ps.as_slice()))
         .collect();
