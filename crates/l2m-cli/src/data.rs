@@ -68,13 +68,29 @@ pub fn load_world_scenes(world: World, split: Split, dir: Option<&Path>) -> Resu
     if dir.is_none() && world != DEFAULT_WORLD {
         return Ok(world_set(world, split));
     }
+    let explicit = dir.is_some();
     let dir = dir
         .map(Path::to_path_buf)
         .unwrap_or_else(|| default_scenes_dir(split));
+    if explicit && !dir.is_dir() {
+        bail!("--scenes {}: no such folder", dir.display());
+    }
     let names = world_scene_names(world, split);
     let files: Vec<Option<PathBuf>> = names.iter().map(|n| scene_file(&dir, n)).collect();
     let found = files.iter().filter(|f| f.is_some()).count();
     if found == 0 {
+        // Only the default folder falls back to the seeded set: a folder the
+        // user named must hold the files.
+        if explicit {
+            bail!(
+                "--scenes {}: none of the {} {} scene files ({}.json.gz ... {}.json.gz) is there",
+                dir.display(),
+                names.len(),
+                split.name(),
+                names.first().map(String::as_str).unwrap_or(""),
+                names.last().map(String::as_str).unwrap_or("")
+            );
+        }
         return Ok(world_set(world, split));
     }
     if found != names.len() {

@@ -253,3 +253,22 @@ fn replay_refuses_bad_input_with_the_file_named() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("not both"));
 }
+
+#[test]
+/// Issue 23: `replay --rrd OUT` on a bad input used to leave OUT empty.
+fn replay_never_truncates_an_existing_rrd() {
+    let d = scratch("replay-keep");
+    let empty = d.join("empty.mcap");
+    std::fs::write(&empty, b"").unwrap();
+    let keep = d.join("keep.rrd");
+    std::fs::write(&keep, b"precious").unwrap();
+    let o = l2m(&["replay", s(&empty), "--rrd", s(&keep)]);
+    assert!(!o.status.success());
+    assert_eq!(std::fs::read(&keep).unwrap(), b"precious");
+    let left: Vec<_> = std::fs::read_dir(&d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .filter(|n| n.contains(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}

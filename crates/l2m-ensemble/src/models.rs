@@ -128,6 +128,13 @@ pub struct FinetuneInfo {
     pub batch_sequences: usize,
 }
 
+/// The most members a manifest may list.
+pub const MAX_MEMBERS: usize = 64;
+/// The largest width factor a manifest may give (the published model is 1).
+pub const MAX_WIDTH: f64 = 4.0;
+/// The largest segmentation squeeze width a manifest may give.
+pub const MAX_SEGM_CHANNELS: usize = 64;
+
 /// The JSON manifest of a trained segmenter or ensemble directory.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
@@ -183,6 +190,57 @@ impl Manifest {
                     m.files.len()
                 ),
             ));
+        }
+        if kind == "segmenter" && m.members != 1 {
+            return Err(EnsembleError::bad(
+                path,
+                format!("`members` is {}, expected 1 for a segmenter", m.members),
+            ));
+        }
+        if m.members > MAX_MEMBERS {
+            return Err(EnsembleError::bad(
+                path,
+                format!("`members` is {}, at most {MAX_MEMBERS}", m.members),
+            ));
+        }
+        if !(m.width.is_finite() && m.width > 0.0 && m.width <= MAX_WIDTH) {
+            return Err(EnsembleError::bad(
+                path,
+                format!(
+                    "`width` is {}, expected a width factor in (0, {MAX_WIDTH}]",
+                    m.width
+                ),
+            ));
+        }
+        if m.segm_channels == 0 || m.segm_channels > MAX_SEGM_CHANNELS {
+            return Err(EnsembleError::bad(
+                path,
+                format!(
+                    "`segm_channels` is {}, expected 1 to {MAX_SEGM_CHANNELS}",
+                    m.segm_channels
+                ),
+            ));
+        }
+        let mut seen = std::collections::HashSet::new();
+        for (i, f) in m.files.iter().enumerate() {
+            let p = Path::new(f);
+            let inside = !f.is_empty()
+                && p.components()
+                    .all(|c| matches!(c, std::path::Component::Normal(_)));
+            if !inside {
+                return Err(EnsembleError::bad(
+                    path,
+                    format!(
+                        "`files[{i}]` is {f:?}: weight files must be named relative to the manifest's folder, without `..` or a root"
+                    ),
+                ));
+            }
+            if !seen.insert(f.as_str()) {
+                return Err(EnsembleError::bad(
+                    path,
+                    format!("`files[{i}]` lists {f:?} again: each member needs its own weights"),
+                ));
+            }
         }
         Ok(m)
     }

@@ -30,6 +30,21 @@ pub enum NnError {
     /// An argument is out of its valid range.
     #[error("invalid argument: {0}")]
     Invalid(String),
+    /// A checkpoint tensor holds NaN or an infinity (a diverged or corrupted
+    /// model).
+    #[error(
+        "checkpoint {file}: tensor `{name}` holds a non-finite value ({value}) at element {index}; the weights are diverged or corrupt"
+    )]
+    NonFinite {
+        /// File being read.
+        file: String,
+        /// Parameter name.
+        name: String,
+        /// Flat index of the first bad element.
+        index: usize,
+        /// Its value.
+        value: f32,
+    },
     /// A checkpoint lacks a parameter the model needs.
     #[error("checkpoint {file}: missing tensor `{name}` (expected shape {expected:?})")]
     MissingTensor {

@@ -152,7 +152,8 @@ impl ParamStore {
     /// Loads every entry from a safetensors checkpoint written with these
     /// names (ours or PyTorch's `state_dict`, `num_batches_tracked` ignored).
     /// Every name and shape is checked; a missing, misshapen, or (with
-    /// `strict`) unknown tensor is a typed error naming it.
+    /// `strict`) unknown tensor is a typed error naming it, and so is a
+    /// tensor holding NaN or an infinity ([`NnError::NonFinite`]).
     pub fn load_safetensors(&mut self, path: &Path, strict: bool) -> Result<()> {
         let bytes = read_file(path)?;
         let file = path.display().to_string();
@@ -166,7 +167,18 @@ impl ParamStore {
         let mut found = BTreeMap::new();
         for name in self.entries.keys() {
             if let Ok(v) = st.tensor(name) {
-                found.insert(name.clone(), view_to_tensor(&file, name, &v)?);
+                let t = view_to_tensor(&file, name, &v)?;
+                if let Some((index, &value)) =
+                    t.data().iter().enumerate().find(|(_, x)| !x.is_finite())
+                {
+                    return Err(NnError::NonFinite {
+                        file,
+                        name: name.clone(),
+                        index,
+                        value,
+                    });
+                }
+                found.insert(name.clone(), t);
             }
         }
         self.assign_from(&file, |name| found.get(name).cloned(), &names, strict)

@@ -462,8 +462,18 @@ impl EpisodeSet {
                 }
             }
         }
+        let mut ids: std::collections::HashMap<&str, usize> = std::collections::HashMap::new();
         for (i, e) in self.episodes.iter().enumerate() {
             let f = format!("episodes[{i}]");
+            if let Some(j) = ids.insert(e.episode_id.as_str(), i) {
+                return Err(bad(
+                    format!("{f}.episode_id"),
+                    format!(
+                        "duplicate episode id {:?} (also episodes[{j}]); ids must be unique",
+                        e.episode_id
+                    ),
+                ));
+            }
             if e.category().is_none() {
                 return Err(bad(
                     format!("{f}.object_category"),
@@ -591,12 +601,12 @@ impl EpisodeConfig {
             easy_total: 770,
             hard_total: 330,
             easy_window: DistanceWindow {
-                min: 5.0,
-                max: 10.0,
+                min: 6.0,
+                max: 11.0,
             },
             hard_window: DistanceWindow {
-                min: 8.0,
-                max: 14.0,
+                min: 9.0,
+                max: 15.0,
             },
             ..Self::default()
         }

@@ -339,6 +339,16 @@ pub enum SceneError {
     },
 }
 
+/// The largest side of a scene's floor-plan bounding box, metres: the
+/// navigable grid and the top-down maps are rasters of it at 5 cm, so a
+/// bigger house would need gigabytes (a house of 250 m is 5 000 cells a
+/// side).
+pub const MAX_SCENE_EXTENT: f32 = 250.0;
+/// The highest ceiling, metres.
+pub const MAX_CEILING_HEIGHT: f32 = 20.0;
+/// The most solids a scene may hold.
+pub const MAX_SOLIDS: usize = 1_000_000;
+
 /// The path used in errors for scenes that did not come from a file.
 pub const MEMORY_PATH: &str = "<memory>";
 
@@ -523,10 +533,22 @@ impl Scene {
         if self.name.trim().is_empty() {
             return Err(err("name".into(), "must not be empty".into()));
         }
-        if !(self.ceiling_height.is_finite() && self.ceiling_height > 0.0) {
+        if !(self.ceiling_height.is_finite()
+            && self.ceiling_height > 0.0
+            && self.ceiling_height <= MAX_CEILING_HEIGHT)
+        {
             return Err(err(
                 "ceiling_height".into(),
-                format!("must be finite and positive, got {}", self.ceiling_height),
+                format!(
+                    "must be finite, positive and at most {MAX_CEILING_HEIGHT} m, got {}",
+                    self.ceiling_height
+                ),
+            ));
+        }
+        if self.solids.len() > MAX_SOLIDS {
+            return Err(err(
+                "solids".into(),
+                format!("at most {MAX_SOLIDS} solids, got {}", self.solids.len()),
             ));
         }
         let finite = |field: String, v: &[f32]| -> Result<(), SceneError> {
@@ -668,6 +690,34 @@ impl Scene {
                     format!("instance {} has no solids", inst.id),
                 ));
             }
+        }
+        let (lo, hi) = self.bounds();
+        let ext = hi - lo;
+        if ext.x > MAX_SCENE_EXTENT || ext.y > MAX_SCENE_EXTENT {
+            // Name the room or solid that lies farthest out.
+            let far = |p: Vec2| (p - (lo + hi) / 2.0).abs().max_element();
+            let mut worst = ("rooms".to_string(), 0.0f32);
+            for (i, r) in self.rooms.iter().enumerate() {
+                for p in [r.min(), r.max()] {
+                    if far(p) > worst.1 {
+                        worst = (format!("rooms[{i}]"), far(p));
+                    }
+                }
+            }
+            for (i, s) in self.solids.iter().enumerate() {
+                for p in s.footprint() {
+                    if far(p) > worst.1 {
+                        worst = (format!("solids[{i}]"), far(p));
+                    }
+                }
+            }
+            return Err(err(
+                worst.0,
+                format!(
+                    "the scene spans {:.1} m x {:.1} m, more than the {MAX_SCENE_EXTENT} m a side a scene may span",
+                    ext.x, ext.y
+                ),
+            ));
         }
         Ok(())
     }

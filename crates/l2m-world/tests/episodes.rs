@@ -449,3 +449,15 @@ fn goals_use_habitat_lab_keys_and_old_keys_still_load() {
     assert!(set.goals_by_category.contains_key("val_000_chair"));
     assert!(!set.goals_by_category.contains_key("val_000.glb_chair"));
 }
+
+#[test]
+fn duplicate_episode_ids_are_refused() {
+    let mut v = tiny_json();
+    let e = v["episodes"][0].clone();
+    v["episodes"].as_array_mut().unwrap().push(e);
+    let msg = parse_err(v);
+    assert!(
+        msg.contains("episodes[1].episode_id") && msg.contains("duplicate"),
+        "{msg}"
+    );
+}

@@ -1082,3 +1082,15 @@ fn world_v2_houses_are_reproducible_and_round_trip() {
     bad.rooms[0].parts.push([-50.0, -50.0, -49.0, -49.0]);
     assert!(field_of(&bad.validate().unwrap_err()).starts_with("rooms[0].parts["));
 }
+
+#[test]
+fn huge_scenes_are_refused_before_anything_is_allocated() {
+    let mut s = hand_built::box_room();
+    s.rooms[0].max[0] = 1e5;
+    let e = s.validate().unwrap_err();
+    assert!(e.to_string().contains("250 m"), "{e}");
+    assert_eq!(field_of(&e), "rooms[0]");
+    let mut s = hand_built::box_room();
+    s.ceiling_height = 1e6;
+    assert_eq!(field_of(&s.validate().unwrap_err()), "ceiling_height");
+}

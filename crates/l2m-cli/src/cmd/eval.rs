@@ -275,6 +275,9 @@ pub fn resolve_threads(n: usize) -> usize {
 /// tasks, `limit` of them evenly spaced over the file when given, and the
 /// number of episodes in the file.
 pub fn load_tasks(file: Option<&Path>, limit: Option<usize>) -> Result<(Vec<EpisodeTask>, usize)> {
+    if limit == Some(0) {
+        bail!("--limit 0 would run no episode; give at least 1 (or leave it out for all)");
+    }
     let set: EpisodeSet = data::load_episodes(Split::Val, file)?;
     if set.episodes.is_empty() {
         bail!("the episode set is empty");
@@ -305,12 +308,27 @@ pub fn resolve_scenes(
     dir: Option<&Path>,
 ) -> Result<BTreeMap<String, Scene>> {
     let mut out = BTreeMap::new();
+    if let Some(d) = dir
+        && !d.is_dir()
+    {
+        bail!("--scenes {}: no such folder", d.display());
+    }
     for t in tasks {
         if out.contains_key(&t.scene_id) {
             continue;
         }
         let id = &t.scene_id;
         let parsed = parse_scene_name(id);
+        // A folder the user named must hold every scene the episodes name.
+        if let Some(d) = dir
+            && data::scene_file(d, id).is_none()
+        {
+            bail!(
+                "episode {} names scene `{id}`, but --scenes {} has no {id}.json.gz or {id}.json",
+                t.episode_id,
+                d.display()
+            );
+        }
         let file = dir.and_then(|d| data::scene_file(d, id)).or_else(|| {
             parsed.and_then(|(s, _)| data::scene_file(&data::default_scenes_dir(s), id))
         });
@@ -326,6 +344,13 @@ pub fn resolve_scenes(
                     .unwrap_or_else(|| "the default scene folders (pass --scenes DIR)".into())
             ),
         };
+        if scene.name != *id {
+            bail!(
+                "episode {} names scene `{id}`, but the scene file found for it is named `{}`",
+                t.episode_id,
+                scene.name
+            );
+        }
         out.insert(id.clone(), scene);
     }
     Ok(out)

@@ -27,6 +27,13 @@ pub struct Args {
     /// Episode file (default: the split's default episodes).
     #[arg(long)]
     episodes: Option<PathBuf>,
+    /// Folder with the scene files the episodes name (default: the split's
+    /// default set of `--world`).
+    #[arg(long)]
+    scenes: Option<PathBuf>,
+    /// Which world's default set, when `--scenes` is not given.
+    #[arg(long, value_parser = data::parse_world, default_value_t = l2m_world::sets::DEFAULT_WORLD)]
+    world: l2m_world::sets::World,
     /// Episode id, or its index in the file.
     #[arg(long, default_value = "0")]
     episode: String,
@@ -101,8 +108,10 @@ pub fn write_topdown(
 impl Args {
     pub fn run(self) -> Result<()> {
         anyhow::ensure!(
-            self.width > 0 && self.height > 0,
-            "--width and --height must be positive"
+            self.width > 0 && self.height > 0 && self.width <= 8192 && self.height <= 8192,
+            "--width and --height must be in 1..=8192 pixels, got {} x {}",
+            self.width,
+            self.height
         );
         anyhow::ensure!(
             self.hfov > 0.0 && self.hfov < 180.0,
@@ -112,18 +121,31 @@ impl Args {
         let set = data::load_episodes(self.split, self.episodes.as_deref())?;
         let episode = find_episode(&set, &self.episode)?;
         let task = set.task(episode)?;
-        let scenes = data::load_scenes(self.split, None)?;
-        let scene = scenes
-            .into_iter()
-            .find(|s| s.name == task.scene_id)
-            .with_context(|| {
-                format!(
-                    "episode {} names scene `{}`, not in the {} set",
-                    task.episode_id,
-                    task.scene_id,
-                    self.split.name()
-                )
-            })?;
+        let scene = match &self.scenes {
+            Some(dir) => {
+                let f = data::scene_file(dir, &task.scene_id).with_context(|| {
+                    let (id, scene) = (&task.episode_id, &task.scene_id);
+                    format!(
+                        "episode {id} names scene `{scene}`: no {scene}.json.gz or {scene}.json in {}",
+                        dir.display()
+                    )
+                })?;
+                l2m_world::Scene::load(&f)
+                    .with_context(|| format!("loading scene {}", f.display()))?
+            }
+            None => data::load_world_scenes(self.world, self.split, None)?
+                .into_iter()
+                .find(|s| s.name == task.scene_id)
+                .with_context(|| {
+                    format!(
+                        "episode {} names scene `{}`, not in the {} set of world {}",
+                        task.episode_id,
+                        task.scene_id,
+                        self.split.name(),
+                        self.world
+                    )
+                })?,
+        };
         std::fs::create_dir_all(&self.out)
             .with_context(|| format!("creating {}", self.out.display()))?;
 

@@ -1,0 +1,172 @@
+//! Bad input gets a clear error naming what is wrong, and no silent
+//! fallback (issue 23): each case is one that was once accepted.
+
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn scratch(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("l2m-cli-bad-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs `l2m ARGS`; returns (success, stderr).
+fn l2m(args: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_l2m"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn fails_with(args: &[&str], needles: &[&str]) {
+    let (ok, err) = l2m(args);
+    assert!(!ok, "`l2m {}` succeeded", args.join(" "));
+    for n in needles {
+        assert!(
+            err.contains(n),
+            "`l2m {}`: {n:?} not in\n{err}",
+            args.join(" ")
+        );
+    }
+}
+
+fn datasets() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets")
+}
+
+#[test]
+fn a_scene_folder_that_does_not_exist_is_an_error() {
+    let out = scratch("noscenes");
+    let o = out.join("run");
+    fails_with(
+        &[
+            "eval",
+            "--policy",
+            "random",
+            "--limit",
+            "1",
+            "--scenes",
+            "/nonexistent/l2m",
+            "--out",
+            o.to_str().unwrap(),
+        ],
+        &["/nonexistent/l2m", "no such folder"],
+    );
+    fails_with(
+        &[
+            "world-stats",
+            "--split",
+            "val",
+            "--scenes",
+            "/nonexistent/l2m",
+        ],
+        &["/nonexistent/l2m", "no such folder"],
+    );
+}
+
+#[test]
+fn a_scene_missing_from_the_named_folder_is_an_error() {
+    let d = scratch("missing");
+    // val_000 only: the first episodes name other houses too.
+    let src = datasets().join("scenes/val/val_000.json.gz");
+    std::fs::copy(&src, d.join("val_000.json.gz")).unwrap();
+    let o = d.join("run");
+    fails_with(
+        &[
+            "eval",
+            "--policy",
+            "random",
+            "--limit",
+            "11",
+            "--scenes",
+            d.to_str().unwrap(),
+            "--out",
+            o.to_str().unwrap(),
+        ],
+        &["names scene `val_", "has no val_"],
+    );
+}
+
+#[test]
+fn a_scene_file_with_another_name_is_an_error() {
+    let d = scratch("renamed");
+    for i in 0..11 {
+        let name = format!("val_{i:03}.json.gz");
+        let from = if i == 0 {
+            "val_001.json.gz".to_string()
+        } else {
+            name.clone()
+        };
+        std::fs::copy(datasets().join("scenes/val").join(from), d.join(&name)).unwrap();
+    }
+    let o = d.join("run");
+    fails_with(
+        &[
+            "eval",
+            "--policy",
+            "random",
+            "--limit",
+            "11",
+            "--scenes",
+            d.to_str().unwrap(),
+            "--out",
+            o.to_str().unwrap(),
+        ],
+        &["names scene `val_000`", "named `val_001`"],
+    );
+}
+
+#[test]
+fn arguments_that_make_a_run_empty_or_huge_are_refused() {
+    let d = scratch("empty");
+    let o = d.join("run");
+    fails_with(
+        &[
+            "eval",
+            "--policy",
+            "random",
+            "--limit",
+            "0",
+            "--out",
+            o.to_str().unwrap(),
+        ],
+        &["--limit 0"],
+    );
+    fails_with(
+        &["map-eval", "--limit", "0", "--out", o.to_str().unwrap()],
+        &["--limit 0"],
+    );
+    fails_with(
+        &[
+            "render",
+            "--width",
+            "100000",
+            "--height",
+            "100000",
+            "--out",
+            o.to_str().unwrap(),
+        ],
+        &["--width and --height", "8192"],
+    );
+    fails_with(
+        &[
+            "eval",
+            "--policy",
+            "random",
+            "--limit",
+            "1",
+            "--depth-noise",
+            "5",
+            "--out",
+            o.to_str().unwrap(),
+        ],
+        &["depth.sigma"],
+    );
+}

@@ -1,0 +1,115 @@
+//! Manifests and weights that were once accepted now give a named error
+//! (issue 23): members listed twice, files outside the folder, impossible
+//! widths and channel counts, a segmenter with two members, NaN weights.
+
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+
+use l2m_ensemble::{Ensemble, ImageSegmenter};
+use l2m_nn::{Device, backend_for};
+
+fn models() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/models/small")
+}
+
+/// A copy of a bundled model folder.
+fn copy(name: &str, tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("l2m-manifest-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    for e in std::fs::read_dir(models().join(name)).unwrap() {
+        let p = e.unwrap().path();
+        std::fs::copy(&p, d.join(p.file_name().unwrap())).unwrap();
+    }
+    d
+}
+
+fn edit(dir: &Path, file: &str, f: impl FnOnce(&mut serde_json::Value)) {
+    let p = dir.join(file);
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    f(&mut v);
+    std::fs::write(&p, v.to_string()).unwrap();
+}
+
+fn ensemble_err(dir: &Path) -> String {
+    match Ensemble::load(dir, backend_for(Device::Cpu).unwrap()) {
+        Ok(_) => panic!("{} accepted", dir.display()),
+        Err(e) => format!("{e:#}"),
+    }
+}
+
+#[test]
+fn the_bundled_models_load() {
+    let cpu = backend_for(Device::Cpu).unwrap();
+    Ensemble::load(&models().join("offline"), cpu.clone()).unwrap();
+    ImageSegmenter::load(&models().join("segmenter"), cpu).unwrap();
+}
+
+#[test]
+fn bad_manifests_are_named() {
+    let d = copy("offline", "same");
+    edit(&d, "ensemble.json", |v| {
+        v["files"] = serde_json::json!(vec!["member_0.safetensors"; 4]);
+    });
+    let e = ensemble_err(&d);
+    assert!(e.contains("files[1]") && e.contains("again"), "{e}");
+
+    let d = copy("offline", "escape");
+    edit(&d, "ensemble.json", |v| {
+        v["files"][0] = serde_json::json!("../../../etc/passwd");
+    });
+    let e = ensemble_err(&d);
+    assert!(e.contains("files[0]") && e.contains("relative"), "{e}");
+
+    let d = copy("offline", "width");
+    edit(&d, "ensemble.json", |v| {
+        v["width"] = serde_json::json!(1e308)
+    });
+    let e = ensemble_err(&d);
+    assert!(e.contains("`width`"), "{e}");
+
+    let d = copy("offline", "segm");
+    edit(&d, "ensemble.json", |v| {
+        v["segm_channels"] = serde_json::json!(1_000_000_000u64)
+    });
+    let e = ensemble_err(&d);
+    assert!(e.contains("`segm_channels`"), "{e}");
+
+    let d = copy("segmenter", "two");
+    edit(&d, "segmenter.json", |v| {
+        v["members"] = serde_json::json!(2);
+        v["files"] = serde_json::json!(["segmenter.safetensors", "segmenter2.safetensors"]);
+    });
+    let e = match ImageSegmenter::load(&d, backend_for(Device::Cpu).unwrap()) {
+        Ok(_) => panic!("a two-member segmenter accepted"),
+        Err(e) => format!("{e:#}"),
+    };
+    assert!(e.contains("expected 1 for a segmenter"), "{e}");
+}
+
+#[test]
+fn nan_weights_are_refused_naming_the_file_and_tensor() {
+    let d = copy("offline", "nan");
+    let p = d.join("member_2.safetensors");
+    let mut b = std::fs::read(&p).unwrap();
+    // The first tensor's first element (the data start after the header).
+    let n = u64::from_le_bytes(b[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&b[8..8 + n]).unwrap();
+    let (name, off) = header
+        .as_object()
+        .unwrap()
+        .iter()
+        .filter(|(k, _)| *k != "__metadata__")
+        .map(|(k, v)| (k.clone(), v["data_offsets"][0].as_u64().unwrap() as usize))
+        .min_by_key(|(_, o)| *o)
+        .unwrap();
+    b[8 + n + off..8 + n + off + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    std::fs::write(&p, &b).unwrap();
+    let e = ensemble_err(&d);
+    assert!(
+        e.contains("member_2.safetensors") && e.contains(&name) && e.contains("non-finite"),
+        "{e}"
+    );
+}
