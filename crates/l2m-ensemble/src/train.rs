@@ -905,6 +905,75 @@ pub fn weights_from_counts_clipped(counts: &[u64], lo: f32, hi: f32) -> Vec<f32>
         .collect()
 }
 
+/// Refuses options that would train nothing or diverge at once.
+fn check_options(opts: &TrainOptions) -> Result<()> {
+    let bad = |m: String| Err(EnsembleError::Invalid(m));
+    if opts.epochs == 0 {
+        return bad("epochs is 0: a run must train at least one epoch".into());
+    }
+    if opts.batch_sequences == 0 {
+        return bad("batch_sequences is 0: a batch needs at least one sequence".into());
+    }
+    if opts.frame_stride == 0 {
+        return bad("frame stride 0: expected 1 (every frame) or more".into());
+    }
+    let lr = opts.preset.adam.lr;
+    if !(lr.is_finite() && lr > 0.0 && lr <= 1.0) {
+        return bad(format!(
+            "learning rate {lr}: expected a finite value in (0, 1]"
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses a checkpoint whose progress cannot be this run's: an epoch past
+/// the run's last, a batch past the epoch's end, or an impossible learning
+/// rate (a corrupt or hand-edited state).
+fn check_progress(ckpt: &Path, s: &CheckpointState, epochs: usize, n_batches: usize) -> Result<()> {
+    if s.epoch > epochs || (s.epoch == epochs && s.batch > 0) {
+        return Err(EnsembleError::bad(
+            ckpt,
+            format!(
+                "checkpoint state: epoch {} is past this run's {epochs} epochs",
+                s.epoch
+            ),
+        ));
+    }
+    if s.batch > n_batches {
+        return Err(EnsembleError::bad(
+            ckpt,
+            format!(
+                "checkpoint state: batch {} is past the epoch's {n_batches} batches",
+                s.batch
+            ),
+        ));
+    }
+    if !(s.lr.is_finite() && s.lr > 0.0) {
+        return Err(EnsembleError::bad(
+            ckpt,
+            format!(
+                "checkpoint state: learning rate {} is not a positive finite number",
+                s.lr
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The first non-finite weight of `model`, as an error naming the model,
+/// the tensor and the step.
+fn check_weights(model: &Model, kind: ModelKind, step: u64) -> Result<()> {
+    for (name, t, _) in model.params().iter() {
+        if let Some((i, v)) = t.data().iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(EnsembleError::Invalid(format!(
+                "[{}] weight `{name}` became {v} (element {i}) by step {step}: training diverged; nothing was written",
+                kind.name()
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Refuses to resume from a checkpoint (`saved`, read from `ckpt`) made
 /// with other settings than this run's (`fresh`, its starting state) or on
 /// other training data or starting weights.
@@ -1004,9 +1073,16 @@ pub fn train_model(
     opts: &TrainOptions,
     backend: Arc<dyn Backend>,
 ) -> Result<TrainOutcome> {
+    check_options(opts)?;
+    if out.exists() && !out.is_dir() {
+        return Err(EnsembleError::bad(
+            out,
+            "the output path exists and is not a folder".to_string(),
+        ));
+    }
     std::fs::create_dir_all(out)
         .map_err(|e| EnsembleError::io(out, "creating output directory", e))?;
-    let bs = opts.batch_sequences.max(1);
+    let bs = opts.batch_sequences;
     let width = opts.preset.width;
     let seed = kind.model_seed(opts.seed);
     let mut reader = DatasetReader::open(data)?;
@@ -1085,6 +1161,7 @@ pub fn train_model(
     let (mut opt, mut state) = if opts.resume && ckpt.is_file() {
         let (o, s) = load_checkpoint(&ckpt, &mut model, opts.preset.adam)?;
         check_resumable(&ckpt, &s, &fresh_state, data)?;
+        check_progress(&ckpt, &s, opts.epochs, n_batches)?;
         opts.progress.report(
             kind,
             &TrainEvent::Note(format!(
@@ -1336,6 +1413,7 @@ pub fn train_model(
     };
     let info_json = serde_json::to_string_pretty(&info).expect("info serialises");
     let best = best_path(out, kind);
+    check_weights(&model, kind, state.step)?;
     let save_final = |model: &Model, w: &Path| -> Result<()> {
         if info.selected_epoch.is_some() {
             let bytes = std::fs::read(&best)

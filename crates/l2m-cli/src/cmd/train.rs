@@ -330,6 +330,9 @@ impl Args {
         let c = &self.common;
         let (preset, probe) = c.options(ModelKind::Member(0))?;
         let n = self.members.unwrap_or(probe.preset.members);
+        if n == 0 {
+            bail!("--members 0: an ensemble needs at least one member");
+        }
         let members: Vec<usize> = if self.member == "all" {
             (0..n).collect()
         } else {
