@@ -170,3 +170,45 @@ fn arguments_that_make_a_run_empty_or_huge_are_refused() {
         &["depth.sigma"],
     );
 }
+
+#[test]
+fn a_failed_episode_is_an_error_record_and_the_summary_says_so() {
+    let d = scratch("failed");
+    let mut set = l2m_world::EpisodeSet::load(datasets().join("episodes/val.json.gz")).unwrap();
+    set.episodes.truncate(2);
+    // Off the floor of every house: reset refuses it.
+    set.episodes[1].start_position = [500.0, 0.0, 500.0];
+    let bad_id = set.episodes[1].episode_id.clone();
+    let file = d.join("two.json");
+    set.save(&file).unwrap();
+    let out = d.join("run");
+    let (ok, err) = l2m(&[
+        "eval",
+        "--policy",
+        "random",
+        "--max-steps",
+        "20",
+        "--episodes",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok, "{err}");
+    assert!(err.contains("1 of 2 episodes failed"), "{err}");
+    let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(
+        md.contains("Incomplete run: 1 of 2 episodes failed"),
+        "{md}"
+    );
+    assert!(md.contains(&bad_id), "{md}");
+    let errors = std::fs::read_to_string(out.join("errors.jsonl")).unwrap();
+    let lines: Vec<serde_json::Value> = errors
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 1);
+    assert_eq!(lines[0]["id"], bad_id.as_str());
+    // The good episode's record is kept for a resume.
+    let partial = std::fs::read_to_string(out.join("episodes.partial.jsonl")).unwrap();
+    assert_eq!(partial.lines().count(), 1);
+}

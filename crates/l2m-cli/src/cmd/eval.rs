@@ -624,6 +624,10 @@ struct FolderRun {
     failures: Vec<String>,
 }
 
+/// The error records of a run folder's failed episodes (JSON lines: `id`,
+/// `scene`, `category`, `error`), present only while some episode fails.
+pub const ERRORS_FILE: &str = "errors.jsonl";
+
 /// Runs this shard's episodes of `tasks` in the run folder `out`: the
 /// records a run with the same settings already wrote there are kept and
 /// their episodes skipped; each new record is appended as its episode ends;
@@ -690,11 +694,36 @@ fn run_in_folder(
     }
     let mut records = kept;
     let mut failures = Vec::new();
-    for r in results {
+    let mut error_lines = String::new();
+    for (t, r) in todo.iter().zip(results) {
         match r {
             Ok(rec) => records.push(rec),
-            Err(e) => failures.push(e.to_string()),
+            Err(e) => {
+                let msg = e.to_string();
+                error_lines.push_str(
+                    &serde_json::json!({
+                        "id": t.episode_id,
+                        "scene": t.scene_id,
+                        "category": t.category.name(),
+                        "error": msg,
+                    })
+                    .to_string(),
+                );
+                error_lines.push('\n');
+                failures.push(format!("{}: {msg}", t.episode_id));
+            }
         }
+    }
+    // Failed episodes are error records of the run, beside the scored ones
+    // (a stale file from an earlier attempt goes once none fails).
+    let errors_path = out.join(ERRORS_FILE);
+    if failures.is_empty() {
+        if errors_path.is_file() {
+            std::fs::remove_file(&errors_path)
+                .with_context(|| format!("removing {}", errors_path.display()))?;
+        }
+    } else {
+        l2m_core::fsio::write_atomic(&errors_path, error_lines.as_bytes())?;
     }
     let folder = folder.into_inner().unwrap_or_else(|e| e.into_inner());
     // In run order, for the summary.
@@ -855,7 +884,20 @@ impl Args {
         let steps: usize = records.iter().map(|r| r.steps).sum();
         let jsonl = out.join(l2m_runner::runlog::RECORDS_FILE);
         let summary = summarize(&records);
-        let mut md = summary_markdown(&method, &summary);
+        let mut md = String::new();
+        if !failures.is_empty() {
+            md.push_str(&format!(
+                "**Incomplete run: {} of {} episodes failed with an error and are not scored below** (their error records are in `{ERRORS_FILE}`; the table covers the other {}):\n\n",
+                failures.len(),
+                records.len() + failures.len(),
+                records.len()
+            ));
+            for f in &failures {
+                md.push_str(&format!("- {f}\n"));
+            }
+            md.push('\n');
+        }
+        md.push_str(&summary_markdown(&method, &summary));
         if !plan.noise.is_off() {
             md.push_str(&format!("\nNoise: {}.\n", plan.noise.describe()));
         }
