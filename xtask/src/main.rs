@@ -212,8 +212,17 @@ fn python_rerun_present() -> bool {
         .unwrap_or(false)
 }
 
-fn pip_install(what: &str, why: &str) {
-    eprintln!("xtask: installing {why} (python3 -m pip install {what})");
+/// `python3 -m pip install --quiet ARGS`, saying what and why; a failure
+/// is reported, and the tests that need the package then say so.
+fn pip_install(args: &[&std::ffi::OsStr], why: &str) {
+    let shown: Vec<String> = args
+        .iter()
+        .map(|a| a.to_string_lossy().into_owned())
+        .collect();
+    eprintln!(
+        "xtask: installing {why} (python3 -m pip install {})",
+        shown.join(" ")
+    );
     let mut c = Command::new("python3");
     c.args([
         "-m",
@@ -221,8 +230,8 @@ fn pip_install(what: &str, why: &str) {
         "install",
         "--quiet",
         "--disable-pip-version-check",
-        what,
-    ]);
+    ])
+    .args(args);
     if let Err(e) = run(c) {
         eprintln!("xtask: could not install {why}: {e}");
     }
@@ -255,32 +264,20 @@ fn habitat_lab_present() -> bool {
 /// habitat-lab's ObjectNav dataset loader.
 fn ensure_python_packages() -> Result<(), String> {
     if !python_mcap_present() {
-        pip_install("mcap", "the Python `mcap` reader");
+        pip_install(&["mcap".as_ref()], "the Python `mcap` reader");
     }
     if !python_rerun_present() {
-        pip_install(PYTHON_RERUN, "the Python rerun SDK (the .rrd reader)");
+        pip_install(
+            &[PYTHON_RERUN.as_ref()],
+            "the Python rerun SDK (the .rrd reader)",
+        );
     }
     if !habitat_lab_present() {
         let dir = habitat_lab_dir();
-        eprintln!(
-            "xtask: installing habitat-lab's dataset loader into {} (pip install --no-deps --target)",
-            dir.display()
-        );
-        let mut c = Command::new("python3");
-        c.args([
-            "-m",
-            "pip",
-            "install",
-            "--quiet",
-            "--disable-pip-version-check",
-            "--no-deps",
-            "--target",
-        ])
-        .arg(&dir)
-        .args(HABITAT_LAB);
-        if let Err(e) = run(c) {
-            eprintln!("xtask: could not install habitat-lab: {e}");
-        }
+        let mut args: Vec<&std::ffi::OsStr> =
+            vec!["--no-deps".as_ref(), "--target".as_ref(), dir.as_os_str()];
+        args.extend(HABITAT_LAB.iter().map(|s| std::ffi::OsStr::new(*s)));
+        pip_install(&args, "habitat-lab's ObjectNav dataset loader");
     }
     Ok(())
 }

@@ -2301,6 +2301,36 @@ impl<'a> Furnisher<'a> {
 // Assembly
 // ---------------------------------------------------------------------------
 
+/// The `door` frame of an opening: two jambs of `cfg.door_frame` beside the
+/// clear width up to `cfg.door_height`, and a lintel from there to the
+/// ceiling, each the wall's depth.
+fn door_frame(d: &Door, cfg: &HouseConfig) -> Vec<Solid> {
+    let (along, across) = if d.yaw == 0.0 {
+        (Vec2::X, Vec2::Y)
+    } else {
+        (Vec2::Y, Vec2::X)
+    };
+    let c = Vec2::from(d.center);
+    let f = cfg.door_frame;
+    let mk = |p: Vec2, ha: f32, z0: f32, z1: f32| {
+        let he = along * ha + across * (d.depth / 2.0);
+        Solid {
+            center: [p.x, p.y, (z0 + z1) / 2.0],
+            half_extents: [he.x.abs().max(1e-4), he.y.abs().max(1e-4), (z1 - z0) / 2.0],
+            yaw: 0.0,
+            class: C::Door,
+            instance: 0,
+            material: None,
+        }
+    };
+    let off = d.width / 2.0 + f / 2.0;
+    vec![
+        mk(c - along * off, f / 2.0, 0.0, cfg.door_height),
+        mk(c + along * off, f / 2.0, 0.0, cfg.door_height),
+        mk(c, d.width / 2.0 + f, cfg.door_height, cfg.ceiling_height),
+    ]
+}
+
 fn build_house(name: &str, seed: u64, cfg: &HouseConfig) -> Scene {
     let mut rng = Rng::derive(seed, 0);
     let n = rng.range_usize(cfg.min_rooms, cfg.max_rooms);
@@ -2367,31 +2397,13 @@ fn build_house(name: &str, seed: u64, cfg: &HouseConfig) -> Scene {
         push(C::Structure, None, vec![s], &mut instances, &mut solids);
     }
     for d in &doors {
-        let (along, across) = if d.yaw == 0.0 {
-            (Vec2::X, Vec2::Y)
-        } else {
-            (Vec2::Y, Vec2::X)
-        };
-        let c = Vec2::from(d.center);
-        let f = cfg.door_frame;
-        let mk = |p: Vec2, ha: f32, z0: f32, z1: f32| {
-            let he = along * ha + across * (d.depth / 2.0);
-            Solid {
-                center: [p.x, p.y, (z0 + z1) / 2.0],
-                half_extents: [he.x.abs().max(1e-4), he.y.abs().max(1e-4), (z1 - z0) / 2.0],
-                yaw: 0.0,
-                class: C::Door,
-                instance: 0,
-                material: None,
-            }
-        };
-        let off = d.width / 2.0 + f / 2.0;
-        let frame = vec![
-            mk(c - along * off, f / 2.0, 0.0, cfg.door_height),
-            mk(c + along * off, f / 2.0, 0.0, cfg.door_height),
-            mk(c, d.width / 2.0 + f, cfg.door_height, h),
-        ];
-        push(C::Door, None, frame, &mut instances, &mut solids);
+        push(
+            C::Door,
+            None,
+            door_frame(d, cfg),
+            &mut instances,
+            &mut solids,
+        );
     }
     for (ri, room) in rooms.iter().enumerate() {
         let mut gaps: [Vec<(f32, f32)>; 4] = Default::default();

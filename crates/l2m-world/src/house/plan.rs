@@ -146,43 +146,39 @@ impl GridPlan {
     pub fn runs(&self, a: usize, b: usize) -> Vec<(bool, usize, usize, usize)> {
         let (a, b) = (a as i32, b as i32);
         let mut out = Vec::new();
-        for line in 1..self.w {
-            let mut start = None;
-            for y in 0..=self.h {
-                let hit = y < self.h && {
-                    let (l, r) = (
-                        self.at(line as i64 - 1, y as i64),
-                        self.at(line as i64, y as i64),
-                    );
-                    (l == a && r == b) || (l == b && r == a)
-                };
-                match (hit, start) {
-                    (true, None) => start = Some(y),
-                    (false, Some(s)) => {
-                        out.push((true, line, s, y));
-                        start = None;
+        // Vertical grid lines `x = line` (cells left and right of it), then
+        // horizontal ones `y = line` (cells below and above).
+        for vertical in [true, false] {
+            let (lines, len) = if vertical {
+                (self.w, self.h)
+            } else {
+                (self.h, self.w)
+            };
+            for line in 1..lines {
+                let mut start = None;
+                for k in 0..=len {
+                    let hit = k < len && {
+                        let (l, r) = if vertical {
+                            (
+                                self.at(line as i64 - 1, k as i64),
+                                self.at(line as i64, k as i64),
+                            )
+                        } else {
+                            (
+                                self.at(k as i64, line as i64 - 1),
+                                self.at(k as i64, line as i64),
+                            )
+                        };
+                        (l == a && r == b) || (l == b && r == a)
+                    };
+                    match (hit, start) {
+                        (true, None) => start = Some(k),
+                        (false, Some(s)) => {
+                            out.push((vertical, line, s, k));
+                            start = None;
+                        }
+                        _ => {}
                     }
-                    _ => {}
-                }
-            }
-        }
-        for line in 1..self.h {
-            let mut start = None;
-            for x in 0..=self.w {
-                let hit = x < self.w && {
-                    let (l, r) = (
-                        self.at(x as i64, line as i64 - 1),
-                        self.at(x as i64, line as i64),
-                    );
-                    (l == a && r == b) || (l == b && r == a)
-                };
-                match (hit, start) {
-                    (true, None) => start = Some(x),
-                    (false, Some(s)) => {
-                        out.push((false, line, s, x));
-                        start = None;
-                    }
-                    _ => {}
                 }
             }
         }

@@ -525,30 +525,7 @@ fn assemble(
     // Door frames.
     let mut drng = Rng::derive(hs, 0x444F_4F52);
     for d in &doors {
-        let (along, across) = if d.yaw == 0.0 {
-            (Vec2::X, Vec2::Y)
-        } else {
-            (Vec2::Y, Vec2::X)
-        };
-        let cc = Vec2::from(d.center);
-        let f = cfg.door_frame;
-        let mk = |p: Vec2, ha: f32, z0: f32, z1: f32| {
-            let he = along * ha + across * (d.depth / 2.0);
-            Solid {
-                center: [p.x, p.y, (z0 + z1) / 2.0],
-                half_extents: [he.x.abs().max(1e-4), he.y.abs().max(1e-4), (z1 - z0) / 2.0],
-                yaw: 0.0,
-                class: C::Door,
-                instance: 0,
-                material: None,
-            }
-        };
-        let off = d.width / 2.0 + f / 2.0;
-        let mut frame = vec![
-            mk(cc - along * off, f / 2.0, 0.0, cfg.door_height),
-            mk(cc + along * off, f / 2.0, 0.0, cfg.door_height),
-            mk(cc, d.width / 2.0 + f, cfg.door_height, h),
-        ];
+        let mut frame = door_frame(d, cfg);
         style.dress(&mut drng, C::Door, &mut frame);
         out.push(C::Door, Some(d.rooms[0]), frame);
     }
