@@ -243,6 +243,36 @@ pub(crate) fn open_buffered(path: &Path) -> Result<BufReader<File>> {
     Ok(BufReader::new(f))
 }
 
+/// Checks the CRC of one whole chunk record (opcode, length and body, as
+/// read from the file) by decompressing it: a flipped byte in a frame is
+/// then an error naming the file, not a silently different frame. No record
+/// inside the chunk may be longer than `limit` (its uncompressed size), so a
+/// corrupt length cannot ask for terabytes.
+fn verify_chunk(record: &[u8], path: &Path, offset: u64, limit: usize) -> Result<()> {
+    use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    let mut lr = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_validate_chunk_crcs(true)
+            .with_record_length_limit(limit.max(64)),
+    );
+    let mut rest = record;
+    let what = || format!("checking the CRC of the chunk at byte {offset}");
+    while let Some(event) = lr.next_event() {
+        match event.map_err(|e| Error::mcap(path, what(), e))? {
+            LinearReadEvent::ReadRequest(need) => {
+                let n = need.min(rest.len());
+                lr.insert(n).copy_from_slice(&rest[..n]);
+                lr.notify_read(n);
+                rest = &rest[n..];
+            }
+            LinearReadEvent::Record { .. } => {}
+        }
+    }
+    Ok(())
+}
+
 /// Opens and validates an MCAP file of ours and returns it with its
 /// metadata record `metadata` (a file without one is not a `kind`).
 pub(crate) fn open_kind<R: Read + Seek>(
@@ -418,11 +448,23 @@ pub(crate) fn cursor<'a, R: Read + Seek>(
     }
     let indexed = IndexedReader::new_with_options(summary, options)
         .map_err(|e| Error::mcap(path, "indexing the chunks", e))?;
+    let chunks = summary
+        .chunk_indexes
+        .iter()
+        .filter_map(|c| {
+            let data = c.compressed_data_offset().ok()?;
+            Some((
+                data,
+                (c.chunk_start_offset, c.chunk_length, c.uncompressed_size),
+            ))
+        })
+        .collect();
     Ok(MessageCursor {
         file: reader,
         path,
         reader: indexed,
         buf: Vec::new(),
+        chunks,
     })
 }
 
@@ -432,6 +474,9 @@ pub(crate) struct MessageCursor<'a, R> {
     path: &'a Path,
     reader: IndexedReader,
     buf: Vec<u8>,
+    /// Compressed-data offset -> (chunk record start, record length,
+    /// uncompressed size), to read and check each chunk whole.
+    chunks: BTreeMap<u64, (u64, u64, u64)>,
 }
 
 impl<R: Read + Seek> MessageCursor<'_, R> {
@@ -449,11 +494,41 @@ impl<R: Read + Seek> MessageCursor<'_, R> {
                 }
                 Some(Ok(IndexedReadEvent::ReadChunkRequest { offset, length })) => (offset, length),
             };
-            self.buf.resize(length, 0);
-            if let Err(e) = read_exact_at(self.file, self.path, offset, &mut self.buf, "a chunk") {
+            // The whole chunk record, checked, then its compressed data.
+            let Some(&(start, len, unc)) = self.chunks.get(&offset) else {
+                return Some(Err(Error::Truncated {
+                    path: self.path.to_path_buf(),
+                    detail: format!("no chunk index for the chunk data at byte {offset}"),
+                }));
+            };
+            let inside = offset
+                .checked_sub(start)
+                .and_then(|o| usize::try_from(o).ok())
+                .filter(|&o| o.checked_add(length).is_some_and(|e| e as u64 <= len));
+            let (Some(skip), Ok(len)) = (inside, usize::try_from(len)) else {
+                return Some(Err(Error::Truncated {
+                    path: self.path.to_path_buf(),
+                    detail: format!(
+                        "the chunk index at byte {start} does not hold its data at byte {offset}"
+                    ),
+                }));
+            };
+            self.buf.resize(len, 0);
+            if let Err(e) = read_exact_at(self.file, self.path, start, &mut self.buf, "a chunk") {
                 return Some(Err(e));
             }
-            if let Err(e) = self.reader.insert_chunk_record_data(offset, &self.buf) {
+            if let Err(e) = verify_chunk(
+                &self.buf,
+                self.path,
+                start,
+                usize::try_from(unc).unwrap_or(usize::MAX),
+            ) {
+                return Some(Err(e));
+            }
+            if let Err(e) = self
+                .reader
+                .insert_chunk_record_data(offset, &self.buf[skip..skip + length])
+            {
                 return Some(Err(Error::mcap(self.path, "decoding a chunk", e)));
             }
         }
