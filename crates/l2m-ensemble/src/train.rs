@@ -589,8 +589,12 @@ pub fn load_checkpoint(
 ) -> Result<(Optimizer, CheckpointState)> {
     let bytes =
         std::fs::read(path).map_err(|e| EnsembleError::io(path, "reading checkpoint", e))?;
-    let st = safetensors::SafeTensors::deserialize(&bytes)
-        .map_err(|e| EnsembleError::bad(path, format!("not a safetensors checkpoint: {e}")))?;
+    let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| {
+        let why = l2m_nn::params::header_fault(&bytes)
+            .map(|w| format!(": {w}"))
+            .unwrap_or_default();
+        EnsembleError::bad(path, format!("not a safetensors checkpoint: {e}{why}"))
+    })?;
     let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes)
         .map_err(|e| EnsembleError::bad(path, format!("unreadable header: {e}")))?;
     let state_json = meta

@@ -113,3 +113,36 @@ fn nan_weights_are_refused_naming_the_file_and_tensor() {
         "{e}"
     );
 }
+
+#[test]
+fn a_bad_tensor_entry_is_named() {
+    let d = copy("offline", "entry");
+    let p = d.join("member_1.safetensors");
+    let b = std::fs::read(&p).unwrap();
+    let n = u64::from_le_bytes(b[..8].try_into().unwrap()) as usize;
+    let mut header: serde_json::Value = serde_json::from_slice(&b[8..8 + n]).unwrap();
+    let name = header
+        .as_object()
+        .unwrap()
+        .keys()
+        .find(|k| *k != "__metadata__")
+        .unwrap()
+        .clone();
+    // A shape that no longer fits the tensor's bytes (same header length).
+    let shape = header[&name]["shape"].as_array().unwrap().clone();
+    let mut s = shape.clone();
+    s[0] = serde_json::json!(s[0].as_u64().unwrap() * 2);
+    header[&name]["shape"] = serde_json::Value::Array(s);
+    let mut text = serde_json::to_vec(&header).unwrap();
+    assert!(text.len() <= n);
+    text.resize(n, b' ');
+    let mut out = b[..8].to_vec();
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&b[8 + n..]);
+    std::fs::write(&p, &out).unwrap();
+    let e = ensemble_err(&d);
+    assert!(
+        e.contains("member_1.safetensors") && e.contains(&format!("tensor `{name}`")),
+        "{e}"
+    );
+}

@@ -53,7 +53,8 @@ impl Fixture {
             .as_ref()
             .map(|m| m.iter().map(|(k, v)| (k.clone(), v.clone())).collect())
             .unwrap_or_default();
-        let st = SafeTensors::deserialize(&bytes).map_err(|e| st_err(&file, e))?;
+        let st = SafeTensors::deserialize(&bytes)
+            .map_err(|e| crate::params::st_read_err(&file, &bytes, e))?;
         let (mut tensors, mut labels) = (BTreeMap::new(), BTreeMap::new());
         for (name, view) in st.tensors() {
             if view.dtype() == Dtype::I64 {

@@ -157,7 +157,7 @@ impl ParamStore {
     pub fn load_safetensors(&mut self, path: &Path, strict: bool) -> Result<()> {
         let bytes = read_file(path)?;
         let file = path.display().to_string();
-        let st = SafeTensors::deserialize(&bytes).map_err(|e| st_err(&file, e))?;
+        let st = SafeTensors::deserialize(&bytes).map_err(|e| st_read_err(&file, &bytes, e))?;
         let names: Vec<String> = st
             .names()
             .into_iter()
@@ -183,6 +183,92 @@ impl ParamStore {
         }
         self.assign_from(&file, |name| found.get(name).cloned(), &names, strict)
     }
+}
+
+/// A safetensors reading error, with the tensor and field at fault when
+/// the header says which ([`header_fault`]): the crate's own errors
+/// (`TensorInvalidInfo`, `InvalidOffset`) do not name the tensor.
+pub(crate) fn st_read_err(path: &str, bytes: &[u8], e: impl std::fmt::Display) -> NnError {
+    match header_fault(bytes) {
+        Some(why) => st_err(path, format!("{e}: {why}")),
+        None => st_err(path, e),
+    }
+}
+
+/// The first inconsistent entry of a safetensors header: a tensor whose
+/// dtype is unknown, whose shape does not fit its byte range, or whose
+/// range leaves the data section or overlaps the one before.
+pub fn header_fault(bytes: &[u8]) -> Option<String> {
+    let n = u64::from_le_bytes(bytes.get(..8)?.try_into().ok()?);
+    let n = usize::try_from(n).ok()?;
+    let Some(header) = bytes.get(8..8usize.checked_add(n)?) else {
+        return Some(format!(
+            "the header claims {n} bytes but the file has {} after the length",
+            bytes.len().saturating_sub(8)
+        ));
+    };
+    let data_len = (bytes.len() - 8 - n) as u64;
+    let v: serde_json::Value = match serde_json::from_slice(header) {
+        Ok(v) => v,
+        Err(e) => return Some(format!("the header is not JSON: {e}")),
+    };
+    let obj = v.as_object()?;
+    let mut ranges: Vec<(u64, u64, &str)> = Vec::new();
+    for (name, t) in obj {
+        if name == "__metadata__" {
+            continue;
+        }
+        let size = match t["dtype"].as_str() {
+            Some("F64" | "I64" | "U64") => 8,
+            Some("F32" | "I32" | "U32") => 4,
+            Some("F16" | "BF16" | "I16" | "U16") => 2,
+            Some("U8" | "I8" | "BOOL" | "F8_E4M3" | "F8_E5M2") => 1,
+            other => {
+                return Some(format!(
+                    "tensor `{name}`: field `dtype` is {other:?}, not a known dtype"
+                ));
+            }
+        };
+        let shape: Option<Vec<u64>> = t["shape"]
+            .as_array()
+            .and_then(|a| a.iter().map(serde_json::Value::as_u64).collect());
+        let Some(shape) = shape else {
+            return Some(format!(
+                "tensor `{name}`: field `shape` is not a list of sizes"
+            ));
+        };
+        let offs: Option<Vec<u64>> = t["data_offsets"]
+            .as_array()
+            .and_then(|a| a.iter().map(serde_json::Value::as_u64).collect());
+        let Some([a, b]) = offs.as_deref().and_then(|o| <[u64; 2]>::try_from(o).ok()) else {
+            return Some(format!(
+                "tensor `{name}`: field `data_offsets` is not [start, end]"
+            ));
+        };
+        let want = shape
+            .iter()
+            .try_fold(size, |acc: u64, &d| acc.checked_mul(d));
+        if b < a || want != Some(b - a) {
+            return Some(format!(
+                "tensor `{name}`: shape {shape:?} of {size}-byte elements needs {} bytes, data_offsets [{a}, {b}] hold {}",
+                want.map_or("more than 2^64".into(), |w| w.to_string()),
+                b.saturating_sub(a)
+            ));
+        }
+        if b > data_len {
+            return Some(format!(
+                "tensor `{name}`: data_offsets [{a}, {b}] run past the {data_len}-byte data section"
+            ));
+        }
+        ranges.push((a, b, name));
+    }
+    ranges.sort();
+    for w in ranges.windows(2) {
+        if w[1].0 < w[0].1 {
+            return Some(format!("tensor `{}` overlaps tensor `{}`", w[1].2, w[0].2));
+        }
+    }
+    None
 }
 
 pub(crate) fn st_err(path: &str, e: impl std::fmt::Display) -> NnError {
