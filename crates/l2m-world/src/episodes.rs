@@ -496,11 +496,23 @@ impl EpisodeSet {
                     ));
                 }
             }
-            if !self.goals_by_category.contains_key(&e.goals_key()) {
-                return Err(bad(
-                    format!("{f}.object_category"),
-                    format!("no goals_by_category entry {:?}", e.goals_key()),
-                ));
+            match self.goals_by_category.get(&e.goals_key()) {
+                None => {
+                    return Err(bad(
+                        format!("{f}.object_category"),
+                        format!("no goals_by_category entry {:?}", e.goals_key()),
+                    ));
+                }
+                Some(goals) if goals.iter().all(|g| g.view_points.is_empty()) => {
+                    return Err(bad(
+                        format!("goals_by_category[{:?}]", e.goals_key()),
+                        format!(
+                            "episode {} ({f}) has no goal view point: an episode needs one to be scored",
+                            e.episode_id
+                        ),
+                    ));
+                }
+                Some(_) => {}
             }
         }
         Ok(())

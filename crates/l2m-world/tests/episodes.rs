@@ -461,3 +461,14 @@ fn duplicate_episode_ids_are_refused() {
         "{msg}"
     );
 }
+
+#[test]
+fn an_episode_without_view_points_is_refused_naming_the_file() {
+    let mut v = tiny_json();
+    v["goals_by_category"]["val_000_chair"][0]["view_points"] = serde_json::json!([]);
+    let msg = parse_err(v);
+    assert!(
+        msg.contains("bad.json") && msg.contains("no goal view point"),
+        "{msg}"
+    );
+}
