@@ -420,6 +420,41 @@ impl Scene {
         Ok(crate::textio::write_text(path, &self.to_json_string())?)
     }
 
+    /// The floor plan fits [`MAX_SCENE_EXTENT`]; the error names the room
+    /// or solid that lies farthest out.
+    fn validate_extent(&self, path: &str) -> Result<(), SceneError> {
+        let err = |field: String, msg: String| invalid(path, field, msg);
+        let (lo, hi) = self.bounds();
+        let ext = hi - lo;
+        if ext.x > MAX_SCENE_EXTENT || ext.y > MAX_SCENE_EXTENT {
+            // Name the room or solid that lies farthest out.
+            let far = |p: Vec2| (p - (lo + hi) / 2.0).abs().max_element();
+            let mut worst = ("rooms".to_string(), 0.0f32);
+            for (i, r) in self.rooms.iter().enumerate() {
+                for p in [r.min(), r.max()] {
+                    if far(p) > worst.1 {
+                        worst = (format!("rooms[{i}]"), far(p));
+                    }
+                }
+            }
+            for (i, s) in self.solids.iter().enumerate() {
+                for p in s.footprint() {
+                    if far(p) > worst.1 {
+                        worst = (format!("solids[{i}]"), far(p));
+                    }
+                }
+            }
+            return Err(err(
+                worst.0,
+                format!(
+                    "the scene spans {:.1} m x {:.1} m, more than the {MAX_SCENE_EXTENT} m a side a scene may span",
+                    ext.x, ext.y
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// The format-2 material library and lighting.
     fn validate_appearance(&self, path: &str) -> Result<(), SceneError> {
         let err = |field: String, msg: String| invalid(path, field, msg);
@@ -691,35 +726,7 @@ impl Scene {
                 ));
             }
         }
-        let (lo, hi) = self.bounds();
-        let ext = hi - lo;
-        if ext.x > MAX_SCENE_EXTENT || ext.y > MAX_SCENE_EXTENT {
-            // Name the room or solid that lies farthest out.
-            let far = |p: Vec2| (p - (lo + hi) / 2.0).abs().max_element();
-            let mut worst = ("rooms".to_string(), 0.0f32);
-            for (i, r) in self.rooms.iter().enumerate() {
-                for p in [r.min(), r.max()] {
-                    if far(p) > worst.1 {
-                        worst = (format!("rooms[{i}]"), far(p));
-                    }
-                }
-            }
-            for (i, s) in self.solids.iter().enumerate() {
-                for p in s.footprint() {
-                    if far(p) > worst.1 {
-                        worst = (format!("solids[{i}]"), far(p));
-                    }
-                }
-            }
-            return Err(err(
-                worst.0,
-                format!(
-                    "the scene spans {:.1} m x {:.1} m, more than the {MAX_SCENE_EXTENT} m a side a scene may span",
-                    ext.x, ext.y
-                ),
-            ));
-        }
-        Ok(())
+        self.validate_extent(path)
     }
 
     /// Floor-plan bounding box `(south-west, north-east)` of the rooms and
