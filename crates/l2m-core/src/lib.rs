@@ -38,6 +38,7 @@ pub mod camera;
 pub mod classes;
 pub mod frame;
 pub mod fsio;
+pub mod fuzz;
 pub mod geometry;
 pub mod grid;
 pub mod hash;

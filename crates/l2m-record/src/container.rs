@@ -213,6 +213,8 @@ pub(crate) struct McapFile<R> {
     pub path: PathBuf,
     pub reader: R,
     pub summary: Summary,
+    /// The file's length in bytes: no record may run past it.
+    pub size: u64,
 }
 
 fn read_exact_at<R: Read + Seek>(
@@ -242,6 +244,10 @@ pub(crate) fn open_buffered(path: &Path) -> Result<BufReader<File>> {
     let f = File::open(path).map_err(|e| Error::io(path, "opening", e))?;
     Ok(BufReader::new(f))
 }
+
+/// The most uncompressed bytes a chunk may claim (our writers' chunks hold
+/// a few megabytes).
+pub const MAX_CHUNK_BYTES: u64 = 1 << 30;
 
 /// Checks the CRC of one whole chunk record (opcode, length and body, as
 /// read from the file) by decompressing it: a flipped byte in a frame is
@@ -356,10 +362,42 @@ pub(crate) fn open_mcap<R: Read + Seek>(mut r: R, path: &Path) -> Result<McapFil
             detail: "its summary has no statistics record".into(),
         });
     }
+    // The chunk index is read before any chunk: a chunk must lie inside
+    // the file and decompress to a sane size, or a corrupt index would ask
+    // for exabytes.
+    for (i, c) in summary.chunk_indexes.iter().enumerate() {
+        let end = c.chunk_start_offset.checked_add(c.chunk_length);
+        let bad = if end.is_none_or(|e| e > size) {
+            Some(format!(
+                "chunk index {i}: the chunk at byte {} of {} bytes runs past the {size}-byte file",
+                c.chunk_start_offset, c.chunk_length
+            ))
+        } else if c.compressed_size > c.chunk_length {
+            Some(format!(
+                "chunk index {i}: {} compressed bytes in a {}-byte chunk record",
+                c.compressed_size, c.chunk_length
+            ))
+        } else if c.uncompressed_size > MAX_CHUNK_BYTES {
+            Some(format!(
+                "chunk index {i}: the chunk claims {} uncompressed bytes, more than the {MAX_CHUNK_BYTES} a chunk may hold",
+                c.uncompressed_size
+            ))
+        } else {
+            None
+        };
+        if let Some(detail) = bad {
+            return Err(Error::Corrupt {
+                path: path.to_path_buf(),
+                topic: "chunk index".into(),
+                detail,
+            });
+        }
+    }
     Ok(McapFile {
         path: path.to_path_buf(),
         reader: r,
         summary,
+        size,
     })
 }
 
@@ -375,11 +413,21 @@ impl<R: Read + Seek> McapFile<R> {
         else {
             return Ok(None);
         };
-        let len = usize::try_from(index.length).map_err(|_| Error::Corrupt {
-            path: self.path.clone(),
-            topic: format!("metadata {name}"),
-            detail: format!("record length {} is too large", index.length),
-        })?;
+        let fits = index
+            .offset
+            .checked_add(index.length)
+            .is_some_and(|e| e <= self.size);
+        let len = usize::try_from(index.length)
+            .ok()
+            .filter(|_| fits)
+            .ok_or_else(|| Error::Corrupt {
+                path: self.path.clone(),
+                topic: format!("metadata {name}"),
+                detail: format!(
+                    "the metadata index puts a {}-byte record at byte {}, past the {}-byte file",
+                    index.length, index.offset, self.size
+                ),
+            })?;
         let mut buf = vec![0u8; len];
         read_exact_at(
             &mut self.reader,
@@ -399,8 +447,10 @@ impl<R: Read + Seek> McapFile<R> {
             ));
         }
         let body_len = u64::from_le_bytes(buf[1..9].try_into().expect("8 bytes"));
-        let body = buf
-            .get(9..9 + body_len as usize)
+        let body = usize::try_from(body_len)
+            .ok()
+            .and_then(|n| n.checked_add(9))
+            .and_then(|end| buf.get(9..end))
             .ok_or_else(|| corrupt("the record is longer than its index entry".into()))?;
         match mcap::read::parse_record(buf[0], body) {
             Ok(Record::Metadata(m)) if m.name == name => Ok(Some(m.metadata)),
