@@ -121,7 +121,7 @@ pub fn episode_config(paper: bool) -> EpisodeConfig {
     if paper {
         EpisodeConfig::paper()
     } else {
-        EpisodeConfig::default()
+        EpisodeConfig::for_world(DEFAULT_WORLD)
     }
 }
 

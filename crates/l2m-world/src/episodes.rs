@@ -606,6 +606,15 @@ impl Default for EpisodeConfig {
 }
 
 impl EpisodeConfig {
+    /// The default set of `world`: [`EpisodeConfig::default`] for world v1,
+    /// [`EpisodeConfig::world_v2`] for world v2.
+    pub fn for_world(world: crate::sets::World) -> Self {
+        match world {
+            crate::sets::World::V1 => Self::default(),
+            crate::sets::World::V2 => Self::world_v2(),
+        }
+    }
+
     /// The validation set of world v2: 1,100 episodes (100 per category, 70
     /// easy and 30 hard).
     pub fn world_v2() -> Self {

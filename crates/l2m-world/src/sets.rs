@@ -1,9 +1,12 @@
 //! The default train and validation scene sets.
 //!
-//! Two disjoint sets of procedural houses with the Matterport3D split sizes:
-//! 56 training houses `train_000` ... `train_055` and 11 validation houses
-//! `val_000` ... `val_010`. House `i` of a split is
-//! [`generate_house`]`(name, seed, &HouseConfig::default())` with
+//! Each [`World`] has two disjoint sets of procedural houses: world v1 the
+//! Matterport3D split sizes (56 training houses `train_000` ... `train_055`
+//! and 11 validation houses `val_000` ... `val_010`), world v2 200 and 40.
+//! The default sets are those of [`DEFAULT_WORLD`]. House `i` of a split is
+//! its world's generator ([`generate_house`] or
+//! [`crate::house::v2::generate_house_v2`]) at `(name, seed,
+//! &HouseConfig::default())` with
 //! `seed = Rng::derive(master, i).next_u64()`, where `master` is
 //! [`TRAIN_MASTER_SEED`] or [`VAL_MASTER_SEED`]; so every house can be
 //! reproduced from its split and index alone, and the two splits draw from
@@ -51,12 +54,9 @@ impl Split {
         Split::ALL.into_iter().find(|s| s.name() == name)
     }
 
-    /// Number of houses in the default set.
+    /// Number of houses in the default set (of [`DEFAULT_WORLD`]).
     pub fn count(self) -> usize {
-        match self {
-            Split::Train => TRAIN_SCENES,
-            Split::Val => VAL_SCENES,
-        }
+        DEFAULT_WORLD.count(self)
     }
 
     /// The split's master seed.
@@ -111,7 +111,8 @@ impl World {
     /// Houses in the set of `split`.
     pub fn count(self, split: Split) -> usize {
         match (self, split) {
-            (World::V1, s) => s.count(),
+            (World::V1, Split::Train) => TRAIN_SCENES,
+            (World::V1, Split::Val) => VAL_SCENES,
             (World::V2, Split::Train) => 200,
             (World::V2, Split::Val) => 40,
         }
@@ -189,18 +190,12 @@ pub fn default_scene_names(split: Split) -> Vec<String> {
 /// House `index` of `split` (indices past the default set size give further
 /// houses of the same stream, not part of the default set).
 pub fn generate_scene(split: Split, index: usize) -> Scene {
-    generate_house(
-        &scene_name(split, index),
-        scene_seed(split, index),
-        &HouseConfig::default(),
-    )
+    generate_world_scene(DEFAULT_WORLD, split, index)
 }
 
 /// The whole default set of `split`, in index order.
 pub fn default_set(split: Split) -> Vec<Scene> {
-    (0..split.count())
-        .map(|i| generate_scene(split, i))
-        .collect()
+    world_set(DEFAULT_WORLD, split)
 }
 
 #[cfg(test)]

@@ -43,11 +43,12 @@ fn committed_val_episodes_equal_their_seed() {
     let generated = generate_episodes(
         &scenes,
         Split::Val,
-        &EpisodeConfig::default(),
+        &EpisodeConfig::for_world(l2m_world::sets::DEFAULT_WORLD),
         DEFAULT_EPISODE_SEED,
     )
     .unwrap();
-    assert_eq!(loaded.episodes.len(), 220);
+    let want = EpisodeConfig::for_world(l2m_world::sets::DEFAULT_WORLD);
+    assert_eq!(loaded.episodes.len(), want.easy_total + want.hard_total);
     assert!(
         loaded == generated,
         "{} differs from `cargo xtask episodes --split val`",

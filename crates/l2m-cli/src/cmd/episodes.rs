@@ -41,12 +41,12 @@ impl Args {
             scenes.len(),
             self.split.name()
         );
-        let set = if self.world == World::V2 && !self.paper_size {
-            let cfg = l2m_world::EpisodeConfig::world_v2();
-            l2m_world::generate_episodes(&scenes, self.split, &cfg, self.seed)?
+        let cfg = if self.paper_size {
+            l2m_world::EpisodeConfig::paper()
         } else {
-            data::generate_default_episodes(self.split, &scenes, self.paper_size, self.seed)?
+            l2m_world::EpisodeConfig::for_world(self.world)
         };
+        let set = l2m_world::generate_episodes(&scenes, self.split, &cfg, self.seed)?;
         let out = self
             .out
             .unwrap_or_else(|| data::default_episodes_path(self.split));
