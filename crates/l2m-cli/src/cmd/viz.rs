@@ -415,24 +415,10 @@ impl ReplayArgs {
             );
         }
         if let Some(out) = &self.rrd {
-            // Written under a temporary name beside OUT and renamed at the
-            // end, so an error never truncates an existing OUT.
-            let name = out
-                .file_name()
-                .map(|n| n.to_string_lossy().to_string())
-                .unwrap_or_else(|| "replay.rrd".into());
-            let tmp = out.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-            struct Cleanup<'a>(&'a std::path::Path, bool);
-            impl Drop for Cleanup<'_> {
-                fn drop(&mut self) {
-                    if !self.1 {
-                        let _ = std::fs::remove_file(self.0);
-                    }
-                }
-            }
-            let mut guard = Cleanup(&tmp, false);
+            // The recorder writes under a temporary name beside OUT and
+            // renames it at its flush, so an error never truncates OUT.
             let args = VizArgs {
-                rrd: Some(tmp.clone()),
+                rrd: Some(out.clone()),
                 connect: None,
                 ground_truth: self.ground_truth,
             };
@@ -452,9 +438,6 @@ impl ReplayArgs {
                 rec.flush()?;
                 r
             };
-            std::fs::rename(&tmp, out)
-                .with_context(|| format!("renaming {} to {}", tmp.display(), out.display()))?;
-            guard.1 = true;
             eprintln!(
                 "[replay] {}: episode {}, {} steps ({} with map snapshots) -> {}",
                 self.file.display(),

@@ -24,7 +24,10 @@ use super::{
 
 /// A rerun recording, or nothing ([`Recorder::disabled`], the default).
 /// Clones share the recording; it is finished (the file's footer written)
-/// when the last clone is dropped, and [`Recorder::flush`] waits for it.
+/// when the last clone is dropped, and [`Recorder::flush`] waits for what
+/// was logged. A file recording is written under a temporary name and put
+/// at its path by the first successful flush; one dropped without a flush
+/// (the run failed) is discarded, so an existing file is never lost.
 #[derive(Clone, Default)]
 pub struct Recorder {
     inner: Option<Inner>,
@@ -32,9 +35,43 @@ pub struct Recorder {
 
 #[derive(Clone)]
 struct Inner {
+    // Dropped first: the last clone's stream writes the file's footer
+    // before the guard below decides what becomes of the file.
     rec: RecordingStream,
     opts: VizOptions,
     target: String,
+    file: Option<std::sync::Arc<FileGuard>>,
+}
+
+/// A file recording is written under a temporary name beside its target
+/// and renamed by the first successful [`Recorder::flush`]; a recording
+/// dropped without one (an error, a panic) is removed, so an existing file
+/// at the target is never truncated or half-written.
+struct FileGuard {
+    tmp: std::path::PathBuf,
+    target: std::path::PathBuf,
+    committed: std::sync::atomic::AtomicBool,
+}
+
+impl FileGuard {
+    fn commit(&self) -> Result<()> {
+        use std::sync::atomic::Ordering;
+        if self.committed.swap(true, Ordering::SeqCst) {
+            return Ok(());
+        }
+        std::fs::rename(&self.tmp, &self.target).map_err(|e| VizError::Flush {
+            target: self.target.display().to_string(),
+            message: format!("renaming {} into place: {e}", self.tmp.display()),
+        })
+    }
+}
+
+impl Drop for FileGuard {
+    fn drop(&mut self) {
+        if !self.committed.load(std::sync::atomic::Ordering::SeqCst) {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
 }
 
 /// The messages a memory recorder collected, for tests.
@@ -87,13 +124,24 @@ impl Recorder {
     /// in the viewer).
     pub fn open(sink: &Sink, recording_id: &str, opts: VizOptions) -> Result<Self> {
         let builder = RecordingStreamBuilder::new(APPLICATION_ID).recording_id(recording_id);
+        let mut file = None;
         let (rec, target) = match sink {
             Sink::File(path) => {
                 let target = path.display().to_string();
-                let rec = builder.save(path).map_err(|source| VizError::Sink {
+                let name = path
+                    .file_name()
+                    .map(|n| n.to_string_lossy().to_string())
+                    .unwrap_or_else(|| "recording.rrd".into());
+                let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+                let rec = builder.save(&tmp).map_err(|source| VizError::Sink {
                     target: target.clone(),
                     source,
                 })?;
+                file = Some(std::sync::Arc::new(FileGuard {
+                    tmp,
+                    target: path.clone(),
+                    committed: std::sync::atomic::AtomicBool::new(false),
+                }));
                 (rec, target)
             }
             Sink::Connect(addr) => {
@@ -108,7 +156,11 @@ impl Recorder {
                 (rec, url)
             }
         };
-        Ok(Self::start(rec, opts, target))
+        let mut r = Self::start(rec, opts, target);
+        if let Some(i) = r.inner.as_mut() {
+            i.file = file;
+        }
+        Ok(r)
     }
 
     /// A recording into `path` (`.rrd`).
@@ -138,7 +190,12 @@ impl Recorder {
         rec.set_log_time_enabled(false);
         rec.set_log_tick_enabled(false);
         let r = Self {
-            inner: Some(Inner { rec, opts, target }),
+            inner: Some(Inner {
+                rec,
+                opts,
+                target,
+                file: None,
+            }),
         };
         r.log_static_context();
         r
@@ -199,7 +256,13 @@ impl Recorder {
             .map_err(|e| VizError::Flush {
                 target: i.target.clone(),
                 message: e.to_string(),
-            })
+            })?;
+        // A file recording goes into place at its first successful flush
+        // (what is logged after that still reaches the same file).
+        match &i.file {
+            Some(f) => f.commit(),
+            None => Ok(()),
+        }
     }
 }
 
