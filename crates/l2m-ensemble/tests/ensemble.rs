@@ -805,3 +805,57 @@ fn a_trained_model_predicts_the_same_after_saving_and_loading() {
     assert!(max_abs_diff(&p.semantic.members[0], before[1].data()) < 1e-6);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Rewrites the `state` metadata of a training checkpoint.
+fn edit_checkpoint_state(path: &Path, f: impl FnOnce(&mut serde_json::Value)) {
+    let b = std::fs::read(path).unwrap();
+    let n = u64::from_le_bytes(b[..8].try_into().unwrap()) as usize;
+    let mut header: serde_json::Value = serde_json::from_slice(&b[8..8 + n]).unwrap();
+    let mut state: serde_json::Value =
+        serde_json::from_str(header["__metadata__"]["state"].as_str().unwrap()).unwrap();
+    f(&mut state);
+    header["__metadata__"]["state"] = serde_json::Value::String(state.to_string());
+    let text = serde_json::to_vec(&header).unwrap();
+    let mut out = (text.len() as u64).to_le_bytes().to_vec();
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&b[8 + n..]);
+    std::fs::write(path, out).unwrap();
+}
+
+/// Issue 23: a checkpoint whose state says `epoch = 1e9` or `lr = -1`
+/// resumed with exit 0 into an untrained or diverged member.
+#[test]
+fn impossible_checkpoint_progress_is_refused_on_resume() {
+    let dir = tmpdir("progress");
+    let data = dir.join("train.mcap");
+    write_dataset(&data, 4, 9, false);
+    let cpu = backend_for(Device::Cpu).unwrap();
+    let kind = ModelKind::Segmenter;
+    let mut opts = tiny_opts(kind, 2);
+    opts.stop_after_steps = Some(1);
+    let out = dir.join("run");
+    train_model(kind, &data, None, &out, &opts, cpu.clone()).unwrap();
+    let ckpt = checkpoint_path(&out, kind);
+    let saved = std::fs::read(&ckpt).unwrap();
+    let mut resume = tiny_opts(kind, 2);
+    resume.resume = true;
+    for (what, edit) in [
+        ("epoch", serde_json::json!(1_000_000_000u64)),
+        ("lr", serde_json::json!(-1.0)),
+        ("batch", serde_json::json!(1_000_000u64)),
+    ] {
+        std::fs::write(&ckpt, &saved).unwrap();
+        edit_checkpoint_state(&ckpt, |s| s[what] = edit.clone());
+        let err = train_model(kind, &data, None, &out, &resume, cpu.clone())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("checkpoint state") && err.contains(&ckpt.display().to_string()),
+            "{what}: {err}"
+        );
+    }
+    // The untouched checkpoint still resumes.
+    std::fs::write(&ckpt, &saved).unwrap();
+    train_model(kind, &data, None, &out, &resume, cpu).unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+}
