@@ -317,7 +317,8 @@ fn with_projection(
     };
     let mut seg = ImageSegmenter::load(seg_dir, backend.clone())
         .with_context(|| format!("loading segmenter from {}", seg_dir.display()))?;
-    std::fs::create_dir_all(out)?;
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("creating the output folder {}", out.display()))?;
     eprintln!("projecting segmenter labels for {} ...", data.display());
     let n = project_dataset(data, &cached, &mut seg, max_sequences)?;
     eprintln!("wrote {} ({n} frames)", cached.display());
