@@ -37,6 +37,26 @@ fn fails_with(args: &[&str], needles: &[&str]) {
     }
 }
 
+/// `l2m eval --policy random --limit 11 --scenes DIR` into `DIR/run` must
+/// fail with `needles` in its error.
+fn eval_random_over(dir: &Path, needles: &[&str]) {
+    let o = dir.join("run");
+    fails_with(
+        &[
+            "eval",
+            "--policy",
+            "random",
+            "--limit",
+            "11",
+            "--scenes",
+            dir.to_str().unwrap(),
+            "--out",
+            o.to_str().unwrap(),
+        ],
+        needles,
+    );
+}
+
 fn datasets() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets")
 }
@@ -77,21 +97,7 @@ fn a_scene_missing_from_the_named_folder_is_an_error() {
     // val_000 only: the first episodes name other houses too.
     let src = datasets().join("scenes/val/val_000.json.gz");
     std::fs::copy(&src, d.join("val_000.json.gz")).unwrap();
-    let o = d.join("run");
-    fails_with(
-        &[
-            "eval",
-            "--policy",
-            "random",
-            "--limit",
-            "11",
-            "--scenes",
-            d.to_str().unwrap(),
-            "--out",
-            o.to_str().unwrap(),
-        ],
-        &["names scene `val_", "has no val_"],
-    );
+    eval_random_over(&d, &["names scene `val_", "has no val_"]);
 }
 
 #[test]
@@ -106,21 +112,7 @@ fn a_scene_file_with_another_name_is_an_error() {
         };
         std::fs::copy(datasets().join("scenes/val").join(from), d.join(&name)).unwrap();
     }
-    let o = d.join("run");
-    fails_with(
-        &[
-            "eval",
-            "--policy",
-            "random",
-            "--limit",
-            "11",
-            "--scenes",
-            d.to_str().unwrap(),
-            "--out",
-            o.to_str().unwrap(),
-        ],
-        &["names scene `val_000`", "named `val_001`"],
-    );
+    eval_random_over(&d, &["names scene `val_000`", "named `val_001`"]);
 }
 
 #[test]

@@ -9,12 +9,9 @@ mod common;
 
 use std::io::Cursor;
 
-use common::{SMALL, meta, scratch, sequence};
+use common::{SMALL, meta, record_episode, scratch, sequence};
 use l2m_core::fuzz;
-use l2m_record::tensor::Array;
-use l2m_record::{
-    DatasetReader, DatasetWriter, EpisodeMeta, EpisodeReader, EpisodeRecorder, Shard, StepRecord,
-};
+use l2m_record::{DatasetReader, DatasetWriter, EpisodeMeta, EpisodeReader, Shard};
 
 fn dataset_seed() -> Vec<u8> {
     let p = scratch("fuzz-data").join("data.mcap");
@@ -28,25 +25,12 @@ fn dataset_seed() -> Vec<u8> {
 
 fn episode_seed() -> Vec<u8> {
     let p = scratch("fuzz-episode").join("episode.mcap");
-    let mut rec = EpisodeRecorder::create(&p, EpisodeMeta::new(2, 2)).unwrap();
-    let f = sequence(0, 1, SMALL).remove(0);
-    for s in 0..3u32 {
-        let r = StepRecord {
-            step: s,
-            pose: f.pose,
-            action: l2m_core::Action::from_id((s % 4) as u8),
-            goal_cell: Some([1, 2]),
-            stop: false,
-            extra: serde_json::Value::Null,
-        };
-        rec.record_step(&r, &f.rgb, &f.depth, Some(&f.labels))
-            .unwrap();
-        if rec.snapshot_due(s) {
-            rec.record_maps(s, &[("ego_sem", &Array::filled(vec![27, 4, 4], 0.5))])
-                .unwrap();
-        }
-    }
-    rec.finish(&serde_json::json!({"success": false})).unwrap();
+    record_episode(
+        &p,
+        EpisodeMeta::new(2, 2),
+        3,
+        &serde_json::json!({"success": false}),
+    );
     std::fs::read(&p).unwrap()
 }
 

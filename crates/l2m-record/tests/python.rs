@@ -12,8 +12,8 @@ mod common;
 use std::path::Path;
 use std::process::Command;
 
-use common::{SMALL, meta, scratch, sequence};
-use l2m_record::{Array, DatasetWriter, EpisodeMeta, EpisodeRecorder, Shard, StepRecord};
+use common::{SMALL, meta, record_episode, scratch, sequence};
+use l2m_record::{DatasetWriter, EpisodeMeta, Shard};
 
 fn python_with_mcap() -> Result<(), String> {
     let out = Command::new("python3")
@@ -72,26 +72,12 @@ fn python_mcap_reader_opens_dataset_and_episode_files() {
     w.finish().unwrap();
 
     let ep = dir.join("episode.mcap");
-    let mut rec = EpisodeRecorder::create(&ep, EpisodeMeta::new(4, 2)).unwrap();
-    let f = sequence(0, 1, SMALL).remove(0);
-    for s in 0..5u32 {
-        let r = StepRecord {
-            step: s,
-            pose: f.pose,
-            action: l2m_core::Action::from_id((s % 4) as u8),
-            goal_cell: Some([1, 2]),
-            stop: false,
-            extra: serde_json::Value::Null,
-        };
-        rec.record_step(&r, &f.rgb, &f.depth, Some(&f.labels))
-            .unwrap();
-        if rec.snapshot_due(s) {
-            rec.record_maps(s, &[("ego_sem", &Array::filled(vec![27, 4, 4], 0.5))])
-                .unwrap();
-        }
-    }
-    rec.finish(&serde_json::json!({"success": false, "spl": 0.0}))
-        .unwrap();
+    record_episode(
+        &ep,
+        EpisodeMeta::new(4, 2),
+        5,
+        &serde_json::json!({"success": false, "spl": 0.0}),
+    );
 
     let reports = read_with_python(&[&data, &ep]);
     assert_eq!(reports.len(), 2);

@@ -3,11 +3,13 @@
 #![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use l2m_core::image::Image;
 use l2m_core::{Pose2, Rng};
-use l2m_record::{Array, DatasetMeta, FrameSample, Shard};
+use l2m_record::{
+    Array, DatasetMeta, EpisodeMeta, EpisodeRecorder, FrameSample, Shard, StepRecord,
+};
 
 /// A fresh, empty scratch directory for one test.
 pub fn scratch(name: &str) -> PathBuf {
@@ -88,4 +90,29 @@ pub fn meta(shard: Shard, t: u32) -> DatasetMeta {
         steps_per_sequence: t,
         params: serde_json::json!({"split": "train", "image_size": 12, "crop": 8, "houses": ["a", "b"]}),
     }
+}
+
+/// Writes an episode recording of `steps` steps (the frames of
+/// [`sequence`], actions cycling through the four, map snapshots when due)
+/// finished with `summary`.
+pub fn record_episode(path: &Path, meta: EpisodeMeta, steps: u32, summary: &serde_json::Value) {
+    let mut rec = EpisodeRecorder::create(path, meta).unwrap();
+    let f = sequence(0, 1, SMALL).remove(0);
+    for s in 0..steps {
+        let r = StepRecord {
+            step: s,
+            pose: f.pose,
+            action: l2m_core::Action::from_id((s % 4) as u8),
+            goal_cell: Some([1, 2]),
+            stop: false,
+            extra: serde_json::Value::Null,
+        };
+        rec.record_step(&r, &f.rgb, &f.depth, Some(&f.labels))
+            .unwrap();
+        if rec.snapshot_due(s) {
+            rec.record_maps(s, &[("ego_sem", &Array::filled(vec![27, 4, 4], 0.5))])
+                .unwrap();
+        }
+    }
+    rec.finish(summary).unwrap();
 }
