@@ -103,7 +103,10 @@ fn a_scene_missing_from_the_named_folder_is_an_error() {
 #[test]
 fn a_scene_file_with_another_name_is_an_error() {
     let d = scratch("renamed");
-    for i in 0..11 {
+    let houses = std::fs::read_dir(datasets().join("scenes/val"))
+        .unwrap()
+        .count();
+    for i in 0..houses {
         let name = format!("val_{i:03}.json.gz");
         let from = if i == 0 {
             "val_001.json.gz".to_string()

@@ -3,7 +3,7 @@
 //! Each [`World`] has two disjoint sets of procedural houses: world v1 the
 //! Matterport3D split sizes (56 training houses `train_000` ... `train_055`
 //! and 11 validation houses `val_000` ... `val_010`), world v2 200 and 40.
-//! The default sets are those of [`DEFAULT_WORLD`]. House `i` of a split is
+//! The default sets are those of [`DEFAULT_WORLD`], world v2. House `i` of a split is
 //! its world's generator ([`generate_house`] or
 //! [`crate::house::v2::generate_house_v2`]) at `(name, seed,
 //! &HouseConfig::default())` with
@@ -94,7 +94,7 @@ pub enum World {
 }
 
 /// The world the default sets and bundled models come from.
-pub const DEFAULT_WORLD: World = World::V1;
+pub const DEFAULT_WORLD: World = World::V2;
 
 impl World {
     /// Both worlds.
@@ -205,15 +205,20 @@ mod tests {
 
     #[test]
     fn names_and_counts() {
-        assert_eq!(default_scene_names(Split::Train).len(), 56);
-        let val = default_scene_names(Split::Val);
-        assert_eq!(val.len(), 11);
+        assert_eq!(world_scene_names(World::V1, Split::Train).len(), 56);
+        assert_eq!(world_scene_names(World::V1, Split::Val).len(), 11);
+        assert_eq!(world_scene_names(World::V2, Split::Train).len(), 200);
+        let val = world_scene_names(World::V2, Split::Val);
+        assert_eq!(val.len(), 40);
         assert_eq!(val[0], "val_000");
-        assert_eq!(val[10], "val_010");
-        assert_eq!(default_scene_names(Split::Train)[55], "train_055");
+        assert_eq!(val[39], "val_039");
+        assert_eq!(DEFAULT_WORLD, World::V2);
+        assert_eq!(default_scene_names(Split::Val), val);
+        assert_eq!(default_scene_names(Split::Train)[199], "train_199");
         assert_eq!(parse_scene_name("val_003"), Some((Split::Val, 3)));
-        assert_eq!(parse_scene_name("train_055"), Some((Split::Train, 55)));
-        assert_eq!(parse_scene_name("val_011"), None);
+        assert_eq!(parse_scene_name("train_199"), Some((Split::Train, 199)));
+        assert_eq!(parse_scene_name("val_040"), None);
+        assert_eq!(parse_scene_name("train_200"), None);
         assert_eq!(parse_scene_name("val_3"), None);
         assert_eq!(parse_scene_name("test_000"), None);
         assert_eq!("val".parse::<Split>(), Ok(Split::Val));
@@ -231,7 +236,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(seen.len(), 67);
+        assert_eq!(seen.len(), 240);
         // The derivation is the documented one.
         assert_eq!(
             scene_seed(Split::Val, 4),

@@ -16,7 +16,23 @@ use l2m_world::scene::{SceneBuilder, hand_built};
 use l2m_world::sets::{Split, World, default_scene_names, generate_scene, world_set};
 use l2m_world::{RoomKind, Scene, SceneError, Solid};
 
-fn all_scenes() -> &'static [Scene] {
+/// World v1's two sets, train then val.
+fn v1_scenes() -> &'static [Scene] {
+    static CELL: OnceLock<Vec<Scene>> = OnceLock::new();
+    CELL.get_or_init(|| {
+        let mut v = world_set(World::V1, Split::Train);
+        v.extend(world_set(World::V1, Split::Val));
+        v
+    })
+}
+
+fn v1_val_scenes() -> &'static [Scene] {
+    &v1_scenes()[World::V1.count(Split::Train)..]
+}
+
+/// The default sets (world v2), train then val, as `generate_scene` makes
+/// them.
+fn default_scenes() -> &'static [Scene] {
     static CELL: OnceLock<Vec<Scene>> = OnceLock::new();
     CELL.get_or_init(|| {
         let mut v = Vec::new();
@@ -29,25 +45,18 @@ fn all_scenes() -> &'static [Scene] {
     })
 }
 
-fn val_scenes() -> &'static [Scene] {
-    &all_scenes()[Split::Train.count()..]
+fn default_val_scenes() -> &'static [Scene] {
+    &default_scenes()[Split::Train.count()..]
 }
 
-/// The world-v2 validation set and the first 60 training houses.
-fn v2_scenes() -> &'static [Scene] {
-    static CELL: OnceLock<Vec<Scene>> = OnceLock::new();
-    CELL.get_or_init(|| {
-        let mut v = world_set(World::V2, Split::Val);
-        v.extend(
-            (0..60).map(|i| l2m_world::sets::generate_world_scene(World::V2, Split::Train, i)),
-        );
-        v
-    })
+fn default_train_scenes() -> &'static [Scene] {
+    &default_scenes()[..Split::Train.count()]
 }
 
-/// Every house the geometric checks run over: both worlds.
+/// Every house the geometric checks run over: every default house and
+/// world v1's sets.
 fn checked_scenes() -> impl Iterator<Item = &'static Scene> {
-    all_scenes().iter().chain(v2_scenes())
+    default_scenes().iter().chain(v1_scenes())
 }
 
 fn temp_dir(tag: &str) -> PathBuf {
@@ -217,12 +226,20 @@ fn same_seed_same_house_and_different_seeds_differ() {
     assert_eq!(a, b);
     let c = generate_house("h", 43, &cfg);
     assert_ne!(a.solids, c.solids);
-    assert_eq!(generate_scene(Split::Val, 3), val_scenes()[3]);
-    assert_eq!(val_scenes()[3].name, "val_003");
-    // The two splits' houses differ.
-    for v in val_scenes() {
-        for t in &all_scenes()[..Split::Train.count()] {
-            assert_ne!(v.solids, t.solids);
+    assert_eq!(generate_scene(Split::Val, 3), default_val_scenes()[3]);
+    assert_eq!(default_val_scenes()[3].name, "val_003");
+    // The two splits' houses differ, in both worlds.
+    for (val, train) in [
+        (default_val_scenes(), default_train_scenes()),
+        (
+            v1_val_scenes(),
+            &v1_scenes()[..World::V1.count(Split::Train)],
+        ),
+    ] {
+        for v in val {
+            for t in train {
+                assert_ne!(v.solids, t.solids);
+            }
         }
     }
 }
@@ -282,7 +299,7 @@ fn room_count_range_is_respected() {
 #[test]
 fn save_load_round_trip_json_and_gz() {
     let dir = temp_dir("roundtrip");
-    for (k, s) in val_scenes().iter().enumerate() {
+    for (k, s) in default_val_scenes().iter().enumerate() {
         let ext = if k % 2 == 0 { "json" } else { "json.gz" };
         let p = dir.join(format!("{}.{ext}", s.name));
         s.save(&p).unwrap();
@@ -290,7 +307,7 @@ fn save_load_round_trip_json_and_gz() {
         assert_eq!(&back, s, "{}", p.display());
     }
     // The string form round-trips too, and gz files really are gzip.
-    let s = &all_scenes()[0];
+    let s = &v1_scenes()[0];
     assert_eq!(
         &Scene::from_json_str(&s.to_json_string(), "mem").unwrap(),
         s
@@ -479,12 +496,57 @@ fn truncated_and_missing_files_fail_cleanly() {
 
 #[test]
 fn default_sets_are_valid_and_sized() {
-    assert_eq!(all_scenes().len(), 67);
-    let names: Vec<String> = all_scenes().iter().map(|s| s.name.clone()).collect();
+    assert_eq!(default_scenes().len(), 240);
+    let names: Vec<String> = default_scenes().iter().map(|s| s.name.clone()).collect();
     let mut expected = default_scene_names(Split::Train);
     expected.extend(default_scene_names(Split::Val));
     assert_eq!(names, expected);
-    for s in all_scenes() {
+    for s in default_scenes() {
+        s.validate().unwrap();
+        assert_eq!(s.format_version, 2, "{}", s.name);
+        let rooms = s
+            .rooms
+            .iter()
+            .filter(|r| r.kind != RoomKind::Hallway)
+            .count();
+        assert!((3..=14).contains(&rooms), "{} has {rooms} rooms", s.name);
+        let (lo, hi) = s.bounds();
+        assert!(
+            hi.x - lo.x <= 40.0 && hi.y - lo.y <= 40.0,
+            "{} is {:?}",
+            s.name,
+            hi - lo
+        );
+        // Every room has a door, except the rooms of an open plan (living
+        // room, kitchen, dining room), which may join through open walls;
+        // reachability is checked below.
+        every_room_has_a_door(
+            s,
+            &[
+                RoomKind::LivingRoom,
+                RoomKind::Kitchen,
+                RoomKind::DiningRoom,
+            ],
+        );
+    }
+}
+
+fn every_room_has_a_door(s: &Scene, open_plan: &[RoomKind]) {
+    for r in &s.rooms {
+        assert!(
+            open_plan.contains(&r.kind) || s.doors.iter().any(|d| d.rooms.contains(&r.id)),
+            "{} room {} ({:?}) has no door",
+            s.name,
+            r.id,
+            r.kind
+        );
+    }
+}
+
+#[test]
+fn world_v1_sets_are_valid_and_sized() {
+    assert_eq!(v1_scenes().len(), 67);
+    for s in v1_scenes() {
         s.validate().unwrap();
         assert!((3..=10).contains(&s.rooms.len()), "{}", s.name);
         let (lo, hi) = s.bounds();
@@ -508,15 +570,7 @@ fn default_sets_are_valid_and_sized() {
                 );
             }
         }
-        // Every room has a door, every door joins rooms that share its wall.
-        for r in &s.rooms {
-            assert!(
-                s.doors.iter().any(|d| d.rooms.contains(&r.id)),
-                "{} room {}",
-                s.name,
-                r.id
-            );
-        }
+        every_room_has_a_door(s, &[]);
         let kinds: BTreeSet<RoomKind> = s.rooms.iter().map(|r| r.kind).collect();
         assert!(kinds.contains(&RoomKind::LivingRoom) && kinds.contains(&RoomKind::Bathroom));
         assert!(kinds.contains(&RoomKind::Bedroom), "{}", s.name);
@@ -524,10 +578,10 @@ fn default_sets_are_valid_and_sized() {
 }
 
 #[test]
-fn every_goal_category_appears_in_validation() {
+fn every_goal_category_appears_in_world_v1_validation() {
     let mut union = BTreeSet::new();
     let mut complete = 0;
-    for s in val_scenes() {
+    for s in v1_val_scenes() {
         let c = s.categories_present();
         if c.len() == GoalCategory::ALL.len() {
             complete += 1;
@@ -544,7 +598,7 @@ fn every_goal_category_appears_in_validation() {
 #[test]
 fn at_least_twenty_classes_appear() {
     let mut classes = BTreeSet::new();
-    for s in all_scenes() {
+    for s in checked_scenes() {
         classes.extend(s.classes_present());
     }
     assert!(
@@ -689,10 +743,10 @@ fn doors_are_open_and_framed() {
 }
 
 #[test]
-fn furniture_follows_the_priors() {
+fn world_v1_furniture_follows_the_priors() {
     let mut sofa_tv = 0;
     let mut living = 0;
-    for s in all_scenes() {
+    for s in v1_scenes() {
         for r in &s.rooms {
             let classes: BTreeSet<SemanticClass> = s
                 .instances
@@ -981,7 +1035,7 @@ fn houses_from_other_seeds_stay_connected() {
 
 #[test]
 fn world_v2_objects_do_not_intersect() {
-    for s in v2_scenes() {
+    for s in default_scenes() {
         let movable: Vec<&Solid> = s
             .solids
             .iter()
@@ -1016,8 +1070,8 @@ fn world_v2_objects_do_not_intersect() {
 #[test]
 fn world_v2_meets_the_world_md_targets() {
     use l2m_world::stats::world_stats;
-    let val = world_stats(&v2_scenes()[..40]);
-    let train = world_stats(&v2_scenes()[40..]);
+    let val = world_stats(default_val_scenes());
+    let train = world_stats(default_train_scenes());
     for st in [&val, &train] {
         assert!((7.0..=9.0).contains(&st.rooms.mean), "{:?}", st.rooms);
         assert!(
@@ -1045,7 +1099,7 @@ fn world_v2_meets_the_world_md_targets() {
     assert!(close(val.objects.mean, train.objects.mean));
     // Every goal category occurs in the validation houses, and each one
     // that is not usual everywhere also occurs outside its usual kinds.
-    let cats: BTreeSet<GoalCategory> = v2_scenes()[..40]
+    let cats: BTreeSet<GoalCategory> = default_val_scenes()
         .iter()
         .flat_map(|s| s.categories_present())
         .collect();

@@ -53,7 +53,8 @@ pub struct Args {
     /// Additional sequences per scene from seeded random navigable poses.
     #[arg(long, default_value_t = 0)]
     random_starts_per_scene: usize,
-    /// At most this many sequences in all (plan order).
+    /// At most this many sequences in all, spread evenly over the plan
+    /// (episode files are ordered by category, so a prefix would not be).
     #[arg(long)]
     max_sequences: Option<usize>,
     /// Steps per sequence (T).
@@ -156,7 +157,7 @@ impl Args {
             }
         }
         if let Some(m) = self.max_sequences {
-            plan.truncate(m);
+            plan = spread(plan, m);
         }
         let mine: Vec<(u64, &Start)> = plan
             .iter()
@@ -341,4 +342,47 @@ fn active_sequence(
         obs = env.observe()?;
     }
     Ok(frames)
+}
+
+/// At most `m` items of `plan`, spread evenly: item `floor(k n / m)` for
+/// `k < m`, in order (all of them when `m >= n`).
+fn spread<T>(plan: Vec<T>, m: usize) -> Vec<T> {
+    let n = plan.len();
+    if m >= n {
+        return plan;
+    }
+    let mut keep = (0..m).map(|k| k * n / m).peekable();
+    plan.into_iter()
+        .enumerate()
+        .filter_map(|(i, x)| {
+            if keep.peek() == Some(&i) {
+                keep.next();
+                Some(x)
+            } else {
+                None
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::spread;
+
+    #[test]
+    fn spread_takes_evenly_spaced_items() {
+        let v: Vec<usize> = (0..10).collect();
+        assert_eq!(spread(v.clone(), 4), vec![0, 2, 5, 7]);
+        assert_eq!(spread(v.clone(), 10), v);
+        assert_eq!(spread(v.clone(), 99), v);
+        assert_eq!(spread(v.clone(), 1), vec![0]);
+        assert!(spread(v, 0).is_empty());
+        // 1,100 episodes ordered by category, 100 each: 330 picks cover all 11.
+        let cats: Vec<usize> = (0..1100).map(|i| i / 100).collect();
+        let picked = spread(cats, 330);
+        assert_eq!(picked.len(), 330);
+        for c in 0..11 {
+            assert_eq!(picked.iter().filter(|&&x| x == c).count(), 30);
+        }
+    }
 }

@@ -42,12 +42,21 @@ pub struct Args {
     /// Active objectives to fine-tune with (variance gives `active`).
     #[arg(long, value_delimiter = ',', default_value = "variance,entropy,bald")]
     objectives: Vec<Objective>,
-    /// Offline training sequences per training house.
-    #[arg(long, default_value_t = 12)]
+    /// Offline training sequences per training house (3 x 200 world-v2
+    /// houses: about as many sequences as 12 x 56 gave on world v1).
+    #[arg(long, default_value_t = 3)]
     train_sequences_per_scene: usize,
     /// Offline validation sequences per validation house.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 2)]
     val_sequences_per_scene: usize,
+    /// Active sequences in the training houses, spread evenly over the
+    /// plan of episode starts and random starts (`collect-active
+    /// --max-sequences`).
+    #[arg(long, default_value_t = 330)]
+    active_train_sequences: usize,
+    /// Active sequences from the validation episodes' starts.
+    #[arg(long, default_value_t = 110)]
+    active_val_sequences: usize,
     /// Random active starts per training house, besides the episode starts.
     #[arg(long, default_value_t = 0)]
     active_random_starts: usize,
@@ -187,7 +196,14 @@ impl Args {
             for &o in &self.objectives {
                 let name = ensemble_name(o);
                 let mut files = Vec::new();
-                for (split, extra) in [("train", self.active_random_starts), ("val", 0)] {
+                for (split, extra, max) in [
+                    (
+                        "train",
+                        self.active_random_starts,
+                        self.active_train_sequences,
+                    ),
+                    ("val", 0, self.active_val_sequences),
+                ] {
                     let file = self.work.join(format!("active-{}-{split}.mcap", o.name()));
                     r.stage(
                         &format!("collect-active-{}-{split}", o.name()),
@@ -204,6 +220,8 @@ impl Args {
                             s(&seg),
                             "--random-starts-per-scene".into(),
                             extra.to_string(),
+                            "--max-sequences".into(),
+                            max.to_string(),
                             "--seed".into(),
                             seed.clone(),
                             "--out".into(),

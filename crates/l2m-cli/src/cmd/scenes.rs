@@ -22,7 +22,7 @@ pub struct Args {
     /// Write plain `.json` instead of `.json.gz`.
     #[arg(long)]
     plain: bool,
-    /// Which world's generator: v1 (the default sets) or v2.
+    /// Which world's generator: v1 or v2 (the default sets).
     #[arg(long, value_parser = data::parse_world, default_value_t = DEFAULT_WORLD)]
     world: World,
 }
