@@ -81,6 +81,8 @@ pub struct CollectSummary {
     pub planned: usize,
     /// Sequences of this shard.
     pub shard_sequences: usize,
+    /// What was taken over from an interrupted run of the same settings.
+    pub resumed: l2m_record::Resumed,
     /// Random-pair sequences given up (no qualifying pair).
     pub given_up: usize,
     /// Blocked forward moves over all replayed trajectories (0 when the
@@ -153,7 +155,7 @@ pub fn collect(
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<CollectSummary> {
     let plan: Plan = plan(scenes, episodes, cfg)?;
-    let specs = plan.shard(opts.shard);
+    let all_specs = plan.shard(opts.shard);
     let meta = DatasetMeta {
         preset: opts.preset.clone(),
         seed: opts.seed,
@@ -161,7 +163,15 @@ pub fn collect(
         steps_per_sequence: cfg.steps_per_sequence as u32,
         params: dataset_params(scenes, episodes, cfg, opts),
     };
-    let mut writer = DatasetWriter::create(out, meta)?;
+    // An interrupted run of the same settings goes on after its last whole
+    // sequence (a sequence depends only on its id and the settings).
+    let (mut writer, resumed) = DatasetWriter::resume(out, meta)?;
+    let specs: Vec<_> = all_specs
+        .iter()
+        .filter(|s| resumed.last_id.is_none_or(|last| s.sequence_id > last))
+        .copied()
+        .collect();
+    let before = all_specs.len() - specs.len();
     let threads = if opts.threads == 0 {
         std::thread::available_parallelism().map_or(1, |n| n.get())
     } else {
@@ -175,7 +185,7 @@ pub fn collect(
     let start = Instant::now();
     let mut given_up = 0usize;
     let mut collisions = 0usize;
-    let mut written = 0usize;
+    let mut written = resumed.sequences as usize;
     // Each worker keeps its simulator while consecutive sequences share a
     // scene.
     let envs: Vec<Option<(usize, SimEnv)>> = (0..threads).map(|_| None).collect();
@@ -216,8 +226,8 @@ pub fn collect(
             None => given_up += 1,
         }
         progress(&Progress {
-            done: k + 1,
-            total: specs.len(),
+            done: before + k + 1,
+            total: all_specs.len(),
             written,
             elapsed: start.elapsed(),
         });
@@ -234,7 +244,8 @@ pub fn collect(
     Ok(CollectSummary {
         info,
         planned: plan.sequences.len(),
-        shard_sequences: specs.len(),
+        shard_sequences: all_specs.len(),
+        resumed,
         given_up,
         replay_collisions: collisions,
         skipped: plan.skipped,

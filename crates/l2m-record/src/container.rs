@@ -208,6 +208,56 @@ impl Drop for AtomicMcap {
     }
 }
 
+/// Reads the messages of an unfinished MCAP file (one a killed writer left:
+/// no summary, perhaps a torn last record) from the start, handing each
+/// message and its channel's topic to `each` in file order. It stops
+/// silently at the first record that is incomplete or fails its checks
+/// (each chunk's CRC is checked before any of its messages is handed out,
+/// and no record may claim more than [`MAX_CHUNK_BYTES`]); `each` returning
+/// `false` stops it too. Only opening and reading the file are errors.
+pub(crate) fn scan_unfinished(
+    path: &Path,
+    each: &mut dyn FnMut(&str, &MessageHeader, &[u8]) -> bool,
+) -> Result<()> {
+    use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    let mut file = open_buffered(path)?;
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(MAX_CHUNK_BYTES as usize),
+    );
+    let mut topics: std::collections::HashMap<u16, String> = std::collections::HashMap::new();
+    while let Some(event) = reader.next_event() {
+        let Ok(event) = event else {
+            break; // the torn tail, or a record that fails its checks
+        };
+        match event {
+            LinearReadEvent::ReadRequest(need) => {
+                let n = file
+                    .read(reader.insert(need))
+                    .map_err(|e| Error::io(path, "reading", e))?;
+                reader.notify_read(n);
+            }
+            LinearReadEvent::Record { opcode, data } => match mcap::parse_record(opcode, data) {
+                Ok(Record::Channel(c)) => {
+                    topics.insert(c.id, c.topic);
+                }
+                Ok(Record::Message { header, data }) => {
+                    if let Some(topic) = topics.get(&header.channel_id)
+                        && !each(topic, &header, &data)
+                    {
+                        break;
+                    }
+                }
+                Ok(_) => {}
+                Err(_) => break,
+            },
+        }
+    }
+    Ok(())
+}
+
 /// An opened, validated MCAP file.
 pub(crate) struct McapFile<R> {
     pub path: PathBuf,

@@ -397,6 +397,35 @@ pub struct DatasetWriter {
     shapes: Option<FrameShapes>,
     sequence_ids: Vec<u64>,
     frames: u64,
+    /// The resume marker of a [`resume`](Self::resume)d file, removed by
+    /// [`finish`](Self::finish).
+    marker: Option<PathBuf>,
+}
+
+/// What [`DatasetWriter::resume`] found of an interrupted run.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Resumed {
+    /// Whole sequences recovered from the interrupted run's temporary file
+    /// and written again.
+    pub sequences: u64,
+    /// The largest recovered sequence id: the run goes on after it.
+    pub last_id: Option<u64>,
+    /// Why a temporary file that was there was not used, if it was not.
+    pub note: Option<String>,
+}
+
+/// The marker beside a resumable temporary dataset file: the run's
+/// [`DatasetMeta`] as JSON (`<name>.tmp.json`).
+pub fn resume_marker(path: &Path) -> PathBuf {
+    let mut name = container::temp_path(path).into_os_string();
+    name.push(".json");
+    PathBuf::from(name)
+}
+
+fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
+    let mut name = path.as_os_str().to_os_string();
+    name.push(suffix);
+    PathBuf::from(name)
 }
 
 impl DatasetWriter {
@@ -479,7 +508,71 @@ impl DatasetWriter {
             shapes: None,
             sequence_ids: Vec::new(),
             frames: 0,
+            marker: None,
         })
+    }
+
+    /// Like [`create`](Self::create), but continues an interrupted run of
+    /// the same `meta`: when a killed writer left the temporary file
+    /// together with a [`resume_marker`] holding this `meta`, the whole
+    /// sequences in that file (up to where it was cut, each chunk's CRC
+    /// checked) are written again into the new file, and
+    /// [`Resumed::last_id`] says where the caller goes on. Since a sequence
+    /// depends only on its id and the run's settings, the finished file is
+    /// byte for byte the one an uninterrupted run writes. A temporary file
+    /// of another run (or without a marker) is replaced, and
+    /// [`Resumed::note`] says so.
+    pub fn resume(path: impl AsRef<Path>, meta: DatasetMeta) -> Result<(Self, Resumed)> {
+        let path = path.as_ref();
+        let tmp = container::temp_path(path);
+        let marker = resume_marker(path);
+        // The interrupted file is moved aside while it is copied; a kill
+        // during the copy leaves it there for the next attempt.
+        let old = with_suffix(&tmp, ".old");
+        let stamp = serde_json::to_string(&meta).expect("dataset meta serialises");
+        let mut found = Resumed::default();
+        let same_run = std::fs::read_to_string(&marker).is_ok_and(|m| m == stamp);
+        let source = if old.is_file() && same_run {
+            Some(old.clone())
+        } else if tmp.is_file() && same_run {
+            std::fs::rename(&tmp, &old)
+                .map_err(|e| Error::io(&tmp, format!("renaming to {}", old.display()), e))?;
+            Some(old.clone())
+        } else {
+            if tmp.is_file() || old.is_file() {
+                found.note = Some(format!(
+                    "{} is not this run's ({}); starting afresh",
+                    tmp.display(),
+                    if marker.is_file() {
+                        "its marker holds other settings"
+                    } else {
+                        "no marker"
+                    }
+                ));
+            }
+            let _ = std::fs::remove_file(&old);
+            None
+        };
+        l2m_core::fsio::write_atomic(&marker, stamp.as_bytes()).map_err(|e| {
+            Error::io(
+                e.path,
+                format!("{} (the resume marker)", e.action),
+                e.source,
+            )
+        })?;
+        let steps = meta.steps_per_sequence;
+        let mut w = Self::create(path, meta)?;
+        w.marker = Some(marker);
+        if let Some(src) = source {
+            found.sequences = recover_sequences(&src, steps, &mut |seq| {
+                let id = seq[0].sequence_id;
+                w.write_sequence(&seq)?;
+                found.last_id = Some(id);
+                Ok(())
+            })?;
+            std::fs::remove_file(&src).map_err(|e| Error::io(&src, "removing", e))?;
+        }
+        Ok((w, found))
     }
 
     /// The temporary file being written.
@@ -645,7 +738,94 @@ impl DatasetWriter {
             sequence_ids: self.sequence_ids,
         };
         self.out.finish(DATASET_METADATA, info.to_metadata())?;
+        if let Some(m) = &self.marker {
+            std::fs::remove_file(m).map_err(|e| Error::io(m, "removing the resume marker", e))?;
+        }
         Ok(info)
+    }
+}
+
+/// Hands the whole sequences of an unfinished dataset file (a killed
+/// writer's temporary file) to `each`, in file order, and returns how many.
+/// The sequence the file was cut in, and everything from the first message
+/// that fails its checks on, are left out; an error from `each` is
+/// returned.
+fn recover_sequences(
+    path: &Path,
+    steps: u32,
+    each: &mut dyn FnMut(Vec<FrameSample>) -> Result<()>,
+) -> Result<u64> {
+    let mut streams: HashMap<u16, Stream> = HashMap::new();
+    let mut current: Option<(u64, Vec<FrameParts>)> = None;
+    let mut has_segm: Option<bool> = None;
+    let mut count = 0u64;
+    let mut failed: Option<Error> = None;
+    let mut finish = |id: u64, frames: Vec<FrameParts>| -> bool {
+        let segm = frames[0].segm_proj.is_some();
+        if *has_segm.get_or_insert(segm) != segm {
+            return false;
+        }
+        let dec = Decoder {
+            path,
+            streams: &HashMap::new(),
+            steps,
+            has_segm: segm,
+        };
+        let Ok(seq) = dec.finish_sequence(id, frames) else {
+            return false;
+        };
+        match each(seq) {
+            Ok(()) => {
+                count += 1;
+                true
+            }
+            Err(e) => {
+                failed = Some(e);
+                false
+            }
+        }
+    };
+    container::scan_unfinished(path, &mut |topic, header, data| {
+        let Some(stream) = Stream::from_topic(topic) else {
+            return true; // a channel this version does not know
+        };
+        streams.insert(header.channel_id, stream);
+        let dec = Decoder {
+            path,
+            streams: &streams,
+            steps,
+            has_segm: false,
+        };
+        let Ok(Some(part)) = dec.decode(header, data) else {
+            current = None;
+            return false;
+        };
+        let same = current
+            .as_ref()
+            .is_some_and(|(id, _)| *id == part.sequence_id);
+        if !same {
+            if let Some((id, frames)) = current.take()
+                && !finish(id, frames)
+            {
+                return false;
+            }
+            let frames = (0..steps).map(|_| FrameParts::default()).collect();
+            current = Some((part.sequence_id, frames));
+        }
+        let (_, frames) = current.as_mut().expect("set above");
+        if dec.add(frames, part).is_err() {
+            current = None;
+            return false;
+        }
+        true
+    })?;
+    // The last sequence counts only if every step has every stream.
+    if let Some((id, frames)) = current {
+        finish(id, frames);
+    }
+    match failed {
+        Some(e) => Err(e),
+        None => Ok(count),
     }
 }
 

@@ -32,7 +32,8 @@ pub mod tensor;
 
 pub use container::{TENSOR_MESSAGE_ENCODING, TENSOR_SCHEMA_ENCODING, temp_path};
 pub use dataset::{
-    DatasetInfo, DatasetMeta, DatasetReader, DatasetWriter, FrameSample, Sequences, merge_shards,
+    DatasetInfo, DatasetMeta, DatasetReader, DatasetWriter, FrameSample, Resumed, Sequences,
+    merge_shards, resume_marker,
 };
 pub use episode::{
     EpisodeInfo, EpisodeMeta, EpisodeReader, EpisodeRecorder, RecordedStep, StepRecord,

@@ -476,3 +476,103 @@ fn an_empty_dataset_round_trips() {
     assert_eq!(r.info().meta.shard.to_string(), "2/4");
     assert_eq!(r.sequences().unwrap().count(), 0);
 }
+
+/// Frames big enough that a few sequences fill several MCAP chunks.
+const BIG: Sizes = Sizes {
+    image: 96,
+    crop: 48,
+    segm: true,
+};
+
+/// Writes `ids` through a resumed writer and drops it unfinished, as a
+/// killed process would; returns the temporary file's bytes.
+fn write_and_drop(path: &std::path::Path, ids: std::ops::Range<u64>, seed: u64) -> Vec<u8> {
+    let mut m = meta(Shard::FULL, 3);
+    m.seed = seed;
+    let (mut w, _) = DatasetWriter::resume(path, m).unwrap();
+    for id in ids {
+        w.write_sequence(&sequence(id, 3, BIG)).unwrap();
+    }
+    let tmp = w.temp_path().to_path_buf();
+    drop(w);
+    std::fs::read(tmp).unwrap()
+}
+
+/// Resumes, writes the ids after the last recovered one, finishes; returns
+/// what was recovered and the finished file's bytes.
+fn resume_and_finish(path: &std::path::Path, n: u64) -> (l2m_record::Resumed, Vec<u8>) {
+    let (mut w, r) = DatasetWriter::resume(path, meta(Shard::FULL, 3)).unwrap();
+    let next = r.last_id.map_or(0, |l| l + 1);
+    for id in next..n {
+        w.write_sequence(&sequence(id, 3, BIG)).unwrap();
+    }
+    w.finish().unwrap();
+    (r, std::fs::read(path).unwrap())
+}
+
+#[test]
+fn a_killed_writer_resumes_to_the_uninterrupted_file() {
+    let dir = scratch("resume");
+    let path = dir.join("data.mcap");
+    let n = 6;
+    let mut w = DatasetWriter::create(&path, meta(Shard::FULL, 3)).unwrap();
+    for id in 0..n {
+        w.write_sequence(&sequence(id, 3, BIG)).unwrap();
+    }
+    w.finish().unwrap();
+    let want = std::fs::read(&path).unwrap();
+    std::fs::remove_file(&path).unwrap();
+    let tmp = temp_path(&path);
+    let marker = l2m_record::resume_marker(&path);
+    let mut recovered = Vec::new();
+    for cut in [0.2f64, 0.55, 0.8, 1.0] {
+        let bytes = write_and_drop(&path, 0..n, 42);
+        assert!(marker.is_file() && !path.exists());
+        std::fs::write(&tmp, &bytes[..(bytes.len() as f64 * cut) as usize]).unwrap();
+        let (r, got) = resume_and_finish(&path, n);
+        assert!(got == want, "cut at {cut}: the finished file differs");
+        assert_eq!(r.last_id.map_or(0, |l| l + 1), r.sequences, "cut {cut}");
+        assert!(r.note.is_none());
+        recovered.push(r.sequences);
+        assert!(!tmp.exists() && !marker.exists(), "cut {cut}: leftovers");
+        std::fs::remove_file(&path).unwrap();
+    }
+    // Later cuts recover more, the earliest less than everything.
+    assert!(recovered.windows(2).all(|w| w[0] <= w[1]), "{recovered:?}");
+    assert!(recovered[0] < n && recovered[3] >= 1, "{recovered:?}");
+
+    // A flipped byte in the middle: the sequences before it are kept, the
+    // rest written again, and the file is still the uninterrupted one.
+    let mut bytes = write_and_drop(&path, 0..n, 42);
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x40;
+    std::fs::write(&tmp, &bytes).unwrap();
+    let (r, got) = resume_and_finish(&path, n);
+    assert!(
+        got == want,
+        "after a flipped byte the finished file differs"
+    );
+    assert!(r.sequences < recovered[3], "{r:?}");
+    std::fs::remove_file(&path).unwrap();
+
+    // Another run's temporary file (other seed) is not taken over.
+    write_and_drop(&path, 0..3, 7);
+    let (r, got) = resume_and_finish(&path, n);
+    assert_eq!(r.sequences, 0);
+    assert!(
+        r.note.as_deref().unwrap().contains("other settings"),
+        "{r:?}"
+    );
+    assert!(got == want);
+    std::fs::remove_file(&path).unwrap();
+
+    // A temporary file without a marker (a plain `create`) is not either.
+    {
+        let mut w = DatasetWriter::create(&path, meta(Shard::FULL, 3)).unwrap();
+        w.write_sequence(&sequence(0, 3, BIG)).unwrap();
+    }
+    let (r, got) = resume_and_finish(&path, n);
+    assert_eq!(r.sequences, 0);
+    assert!(r.note.as_deref().unwrap().contains("no marker"), "{r:?}");
+    assert!(got == want);
+}

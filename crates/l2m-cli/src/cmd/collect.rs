@@ -34,7 +34,9 @@ pub enum Images {
 /// in a split's houses and write them to one MCAP dataset
 /// (`docs/formats.md`, "Dataset files"). Output is identical whatever `--threads`;
 /// `--shard i/n` runs merged by `l2m-record::merge_shards` equal the
-/// unsharded file.
+/// unsharded file. A run that was killed, started again with the same
+/// arguments, goes on after the last whole sequence it had written, and
+/// its file equals an uninterrupted run's.
 #[derive(clap::Args)]
 pub struct Args {
     #[command(flatten)]
@@ -215,6 +217,16 @@ impl Args {
         .with_context(|| format!("collecting into {}", out.display()))?;
         if let Some(b) = &bar {
             b.finish();
+        }
+        if let Some(note) = &summary.resumed.note {
+            eprintln!("{note}");
+        }
+        if summary.resumed.sequences > 0 {
+            eprintln!(
+                "resumed an interrupted run: {} whole sequences taken over from {}",
+                summary.resumed.sequences,
+                l2m_record::temp_path(&out).display()
+            );
         }
         let size = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0);
         let n = summary.info.sequences;

@@ -30,7 +30,9 @@ use crate::cmd::eval::{ModelArgs, load_source};
 use crate::cmd::viz::{VizArgs, gt_semantic_in_map};
 use crate::data;
 
-/// Collect active-training sequences with the offline ensemble.
+/// Collect active-training sequences with the offline ensemble. A run
+/// that was killed, started again with the same arguments, goes on after
+/// the last whole sequence it had written.
 #[derive(clap::Args)]
 pub struct Args {
     #[command(flatten)]
@@ -159,7 +161,7 @@ impl Args {
         if let Some(m) = self.max_sequences {
             plan = spread(plan, m);
         }
-        let mine: Vec<(u64, &Start)> = plan
+        let mut mine: Vec<(u64, &Start)> = plan
             .iter()
             .enumerate()
             .map(|(k, s)| (k as u64, s))
@@ -214,7 +216,20 @@ impl Args {
         // The models first: a bad predictor or segmenter folder fails
         // before anything is written.
         let mut source = Some(load_source(&models)?);
-        let mut writer = DatasetWriter::create(&out, meta)?;
+        // A killed run of the same arguments goes on after its last whole
+        // sequence (each depends only on its id, start and the seed).
+        let (mut writer, resumed) = DatasetWriter::resume(&out, meta)?;
+        if let Some(note) = &resumed.note {
+            eprintln!("[collect-active] {note}");
+        }
+        if let Some(last) = resumed.last_id {
+            eprintln!(
+                "[collect-active] resuming: {} whole sequences taken over from {}",
+                resumed.sequences,
+                writer.temp_path().display()
+            );
+            mine.retain(|(id, _)| *id > last);
+        }
         let agent_cfg = MapAgentConfig {
             goal: GoalKind::Active(ActiveGoalConfig {
                 objective: self.objective,

@@ -21,9 +21,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use l2m_core::GoalCategory;
-use l2m_runner::{
-    EpisodeRecord, GroupSummary, RunConfig, comparison_table, read_jsonl, summarize, write_jsonl,
-};
+use l2m_runner::runlog::{RunFolder, RunManifest};
+use l2m_runner::{EpisodeRecord, GroupSummary, RunConfig, comparison_table, read_jsonl, summarize};
 use l2m_world::agent::AgentConfig;
 use l2m_world::episodes::EpisodeTask;
 
@@ -342,32 +341,51 @@ impl Args {
             );
             return Ok(recs);
         }
-        if file.is_file() {
-            let recs = read_jsonl(&file)?;
-            let same_ids = recs.iter().map(|r| r.id.as_str()).eq(ids.iter().copied());
-            let same_settings = std::fs::read_to_string(&stamp_file).is_ok_and(|s| s == stamp);
-            if same_ids && same_settings {
-                eprintln!("[tables] {}: reusing {}", r.label, file.display());
-                self.commit_run(r, &stamp, &ids, &file)?;
-                return Ok(recs);
-            }
+        // The run's folder is an eval run folder: each episode's record is
+        // appended as it ends, so a killed `tables` goes on where it
+        // stopped; a folder of other settings or episodes is started afresh.
+        let manifest = RunManifest::new(
+            &r.label,
+            &stamp,
+            ids.iter().map(|s| s.to_string()).collect(),
+            [0, 1],
+        );
+        let (folder, kept) = RunFolder::open(&dir, manifest, true)?;
+        let done: std::collections::BTreeSet<&str> = kept.iter().map(|r| r.id.as_str()).collect();
+        let todo: Vec<EpisodeTask> = tasks
+            .iter()
+            .filter(|t| !done.contains(t.episode_id.as_str()))
+            .cloned()
+            .collect();
+        if todo.is_empty() {
+            eprintln!("[tables] {}: reusing {}", r.label, file.display());
+        } else if !kept.is_empty() {
             eprintln!(
-                "[tables] {}: {} no longer matches ({}); running it again",
+                "[tables] {}: resuming with {} of {} episodes done",
                 r.label,
-                file.display(),
-                if same_ids {
-                    "the agent settings or the models changed"
-                } else {
-                    "other episodes"
-                }
+                kept.len(),
+                tasks.len()
             );
         }
-        if let Some(m) = &plan.models {
+        if !todo.is_empty()
+            && let Some(m) = &plan.models
+        {
             load_source(m)?;
         }
         let t = Instant::now();
         let label = r.label.clone();
-        let results = run_tasks(tasks, scenes, &plan, |done, total, _| {
+        let folder = std::sync::Mutex::new(folder);
+        let append_error = std::sync::Mutex::new(None);
+        let results = run_tasks(&todo, scenes, &plan, |done, total, res| {
+            if let Ok(rec) = res {
+                let mut f = folder.lock().unwrap_or_else(|e| e.into_inner());
+                if let Err(e) = f.append(rec) {
+                    append_error
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .get_or_insert(e);
+                }
+            }
             if done % 10 == 0 || done == total {
                 eprintln!(
                     "[tables] {label}: {done}/{total} episodes ({:.0} s)",
@@ -375,12 +393,24 @@ impl Args {
                 );
             }
         });
-        let mut records = Vec::with_capacity(results.len());
-        for res in results {
-            records.push(res.with_context(|| format!("run {}", r.label))?);
+        if let Some(e) = append_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
+            return Err(e).with_context(|| format!("saving the records of run {}", r.label));
         }
-        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        write_jsonl(&file, &records)?;
+        let mut fresh = Vec::with_capacity(results.len());
+        for res in results {
+            fresh.push(res.with_context(|| format!("run {}", r.label))?);
+        }
+        folder
+            .into_inner()
+            .unwrap_or_else(|e| e.into_inner())
+            .finish()?;
+        // In the run's episode order.
+        let mut by_id: BTreeMap<String, EpisodeRecord> = kept
+            .into_iter()
+            .chain(fresh)
+            .map(|r| (r.id.clone(), r))
+            .collect();
+        let records: Vec<EpisodeRecord> = ids.iter().filter_map(|id| by_id.remove(*id)).collect();
         write_atomic(&stamp_file, stamp.as_bytes())?;
         self.commit_run(r, &stamp, &ids, &file)?;
         Ok(records)
@@ -647,16 +677,29 @@ fn render(
     if !args.runs.is_empty() {
         let _ = write!(cmd, " --runs {}", args.runs.join(","));
     }
+    let houses: std::collections::BTreeSet<&str> =
+        tasks.iter().map(|t| t.scene_id.as_str()).collect();
+    let categories: std::collections::BTreeSet<GoalCategory> =
+        tasks.iter().map(|t| t.category).collect();
+    let easy = tasks
+        .iter()
+        .filter(|t| t.difficulty.name() == "easy")
+        .count();
     let _ = writeln!(
         md,
         "Generated by `{cmd}` from the \
          bundled small-preset models in `{}` and the default validation episodes \
-         (`datasets/episodes/val.json.gz`: 11 houses never seen in training). Each navigation \
-         run uses the same {} episodes, evenly spaced over the file (all 11 categories, easy \
-         and hard); the error analysis uses {} hard episodes. Values are mean ± standard error \
-         over episodes (reference section 9.1); the per-episode records are in `{}`.\n",
+         (`datasets/episodes/val.json.gz`, in houses never seen in training). Each navigation \
+         run uses the same {} episodes, evenly spaced over the file ({} houses, {} of the {} \
+         categories, {easy} easy and {} hard); the error analysis uses {} hard episodes. Values \
+         are mean ± standard error over episodes (reference section 9.1); the per-episode \
+         records are in `{}`.\n",
         models.display(),
         tasks.len(),
+        houses.len(),
+        categories.len(),
+        GoalCategory::ALL.len(),
+        tasks.len() - easy,
         hard.len(),
         args.work.display()
     );
@@ -884,6 +927,7 @@ fn bar_chart(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use l2m_runner::write_jsonl;
 
     #[test]
     fn the_bar_chart_draws_bars_whiskers_labels_and_a_legend() {
