@@ -1226,6 +1226,9 @@ pub fn train_model(
         state.seconds = seconds_before + t0.elapsed().as_secs_f64();
         state.lr = opt.lr;
         state.adam_t = opt.moments.iter().map(|(k, v)| (k.clone(), v.2)).collect();
+        // A diverged model is not checkpointed either: a resume would
+        // carry it on.
+        check_weights(model, kind, state.step)?;
         save_checkpoint(&ckpt, model, opt, state)
     };
     while state.epoch < opts.epochs {

@@ -859,3 +859,46 @@ fn impossible_checkpoint_progress_is_refused_on_resume() {
     train_model(kind, &data, None, &out, &resume, cpu).unwrap();
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Issue 23: a NaN in a dataset's `/occ_accum` once trained a member with
+/// 1,448 NaN weights and exit 0. Training now stops with an error naming
+/// the weight and the step (here the loss stays finite while a bias turns
+/// NaN), and writes no member and no checkpoint of the diverged model.
+#[test]
+fn a_nan_in_the_training_data_stops_training_and_writes_no_member() {
+    let dir = tmpdir("nan-data");
+    let clean = dir.join("clean.mcap");
+    write_dataset(&clean, 4, 3, true);
+    let data = dir.join("poisoned.mcap");
+    let mut r = l2m_record::DatasetReader::open(&clean).unwrap();
+    let meta = r.info().meta.clone();
+    let mut w = DatasetWriter::create(&data, meta).unwrap();
+    for seq in r.sequences().unwrap() {
+        let mut seq = seq.unwrap();
+        if seq[0].sequence_id == 1 {
+            seq[1].occ_accum.data_mut()[5] = f32::NAN;
+        }
+        w.write_sequence(&seq).unwrap();
+    }
+    w.finish().unwrap();
+    let out = dir.join("ens");
+    let e = train_model(
+        ModelKind::Member(0),
+        &data,
+        None,
+        &out,
+        &tiny_opts(ModelKind::Member(0), 2),
+        backend_for(Device::Cpu).unwrap(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("member_0") && e.contains("became NaN") && e.contains("by step"),
+        "{e}"
+    );
+    assert!(!out.join(member_file(0)).exists(), "a member was written");
+    assert!(
+        !checkpoint_path(&out, ModelKind::Member(0)).exists(),
+        "a diverged checkpoint was written"
+    );
+}
