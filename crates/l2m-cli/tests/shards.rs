@@ -169,3 +169,62 @@ fn map_eval_shards_sum_to_the_unsharded_tables() {
     assert_eq!(map_doc(&merged), want);
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// `tables --shard i/n` runs each shard of its runs into its own work
+/// folder, and `tables --merge` joins them into the tables an unsharded
+/// `tables` writes (the same results file, records and figure).
+#[test]
+fn tables_shards_merge_to_the_unsharded_tables() {
+    let d = scratch("tables");
+    let tables = |work: &Path, extra: &[&str]| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_l2m"));
+        c.current_dir(&d)
+            .args([
+                "tables",
+                "--runs",
+                "random",
+                "--limit",
+                "2",
+                "--hard-limit",
+                "1",
+                "--no-map",
+                "--threads",
+                "1",
+                "--committed",
+                "committed",
+                "--out",
+                "results.md",
+            ])
+            .arg("--work")
+            .arg(work)
+            .args(extra);
+        c
+    };
+    let work = d.join("work");
+    run_ok(tables(&work, &[]));
+    let read = |name: &str| std::fs::read(d.join(name)).unwrap();
+    let (md, png) = (read("results.md"), read("results-per-category.png"));
+    let records = std::fs::read(work.join("random/episodes.jsonl")).unwrap();
+    assert_eq!(String::from_utf8_lossy(&records).lines().count(), 2);
+    std::fs::rename(&work, d.join("whole")).unwrap();
+    std::fs::remove_file(d.join("results.md")).unwrap();
+    let (w0, w1) = (d.join("w0"), d.join("w1"));
+    let log = run_ok(tables(&w0, &["--shard", "0/2"]));
+    assert!(log.contains("--merge"), "{log}");
+    assert!(!d.join("results.md").exists(), "a shard wrote the results");
+    run_ok(tables(&w1, &["--shard", "1/2"]));
+    // A missing shard is refused, naming it.
+    let o = tables(&work, &["--merge"]).arg(&w0).output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing 1/2"));
+    let mut merge = tables(&work, &["--merge"]);
+    merge.arg(&w1).arg(&w0);
+    run_ok(merge);
+    assert_eq!(read("results.md"), md);
+    assert_eq!(read("results-per-category.png"), png);
+    assert_eq!(
+        std::fs::read(work.join("random/episodes.jsonl")).unwrap(),
+        records
+    );
+    std::fs::remove_dir_all(&d).unwrap();
+}

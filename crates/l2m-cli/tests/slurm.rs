@@ -3,7 +3,8 @@
 //! `slurm.conf`, `proctrack/linuxproc`, ports of its own), submits a 2-task
 //! job array of a small `eval` and its dependent merge with
 //! `deploy/slurm/submit-eval.sh`, and checks the merged records against the
-//! unsharded run.
+//! unsharded run; then the same for `tables` (`submit-tables.sh`: a 2-task
+//! array and the dependent step that makes the tables).
 //!
 //! It needs root and Debian's `slurm-wlm` and `munge` (`cargo xtask test`
 //! installs them and sets `L2M_REQUIRE_SLURM=1`; without that variable a
@@ -129,6 +130,37 @@ fn start_cluster(dir: &Path) -> Cluster {
     cluster
 }
 
+/// Waits until the jobs have made `file`, failing with the queue and the
+/// job logs in `logs` after 10 minutes or once every job is gone without it.
+fn wait_for(file: &Path, logs: &Path, cluster: &Cluster) {
+    let t0 = Instant::now();
+    while !file.is_file() {
+        let queue = sh("squeue -h", &cluster.conf);
+        let logs: Vec<String> = std::fs::read_dir(logs)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.path().extension().is_some_and(|x| x == "log"))
+            .map(|e| std::fs::read_to_string(e.path()).unwrap_or_default())
+            .collect();
+        assert!(
+            t0.elapsed() < Duration::from_secs(600),
+            "no {} after 10 min; queue: {}; logs: {logs:?}",
+            file.display(),
+            String::from_utf8_lossy(&queue.stdout)
+        );
+        if queue.stdout.is_empty() && t0.elapsed() > Duration::from_secs(5) && !file.is_file() {
+            // Every job is gone: give the last one a moment to rename its file.
+            std::thread::sleep(Duration::from_secs(1));
+            assert!(
+                file.is_file(),
+                "the jobs ended without {}; logs: {logs:?}",
+                file.display()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(500));
+    }
+}
+
 #[test]
 fn a_slurm_job_array_merges_to_the_unsharded_run() {
     let ready = [
@@ -171,30 +203,7 @@ fn a_slurm_job_array_merges_to_the_unsharded_run() {
         String::from_utf8_lossy(&o.stderr)
     );
     let merged = out.join("episodes.jsonl");
-    let t0 = Instant::now();
-    while !merged.is_file() {
-        let queue = sh("squeue -h", &cluster.conf);
-        let logs: Vec<String> = std::fs::read_dir(&out)
-            .unwrap()
-            .filter_map(|e| e.ok())
-            .filter(|e| e.path().extension().is_some_and(|x| x == "log"))
-            .map(|e| std::fs::read_to_string(e.path()).unwrap_or_default())
-            .collect();
-        assert!(
-            t0.elapsed() < Duration::from_secs(600),
-            "no merged run after 10 min; queue: {}; logs: {logs:?}",
-            String::from_utf8_lossy(&queue.stdout)
-        );
-        if queue.stdout.is_empty() && t0.elapsed() > Duration::from_secs(5) && !merged.is_file() {
-            // Every job is gone: give the merge a moment to rename its file.
-            std::thread::sleep(Duration::from_secs(1));
-            assert!(
-                merged.is_file(),
-                "the jobs ended without a merged run; logs: {logs:?}"
-            );
-        }
-        std::thread::sleep(Duration::from_millis(500));
-    }
+    wait_for(&merged, &out, &cluster);
     assert!(out.join("shard-0/episodes.jsonl").is_file());
     assert!(out.join("shard-1/episodes.jsonl").is_file());
 
@@ -211,6 +220,64 @@ fn a_slurm_job_array_merges_to_the_unsharded_run() {
     let want = std::fs::read_to_string(whole.join("episodes.jsonl")).unwrap();
     assert_eq!(want.lines().count(), 4);
     assert_eq!(std::fs::read_to_string(&merged).unwrap(), want);
+
+    // The tables as a 2-task array and its dependent merge give the
+    // unsharded tables.
+    let targs = [
+        "--runs",
+        "random",
+        "--limit",
+        "2",
+        "--hard-limit",
+        "1",
+        "--no-map",
+        "--committed",
+    ];
+    let tout = dir.join("tables");
+    let o = Command::new("bash")
+        .current_dir(repo())
+        .arg("deploy/slurm/submit-tables.sh")
+        .arg("2")
+        .arg(&tout)
+        .args(targs)
+        .arg(dir.join("committed-sharded"))
+        .arg("--out")
+        .arg(dir.join("sharded.md"))
+        .env("SLURM_CONF", &cluster.conf)
+        .env("L2M_BIN", bin)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "submit tables: {}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    wait_for(&dir.join("sharded.md"), &tout, &cluster);
+    let o = Command::new(bin)
+        .arg("tables")
+        .args(targs)
+        .arg(dir.join("committed-whole"))
+        .arg("--out")
+        .arg(dir.join("whole.md"))
+        .arg("--work")
+        .arg(dir.join("tables-whole"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = |f: &str| std::fs::read(dir.join(f)).unwrap();
+    assert_eq!(
+        std::fs::read(tout.join("work/random/episodes.jsonl")).unwrap(),
+        std::fs::read(dir.join("tables-whole/random/episodes.jsonl")).unwrap()
+    );
+    // The results files differ only in the work folder they name.
+    let text = |f: &str| {
+        String::from_utf8(rows(f))
+            .unwrap()
+            .replace(&tout.join("work").display().to_string(), "WORK")
+            .replace(&dir.join("tables-whole").display().to_string(), "WORK")
+    };
+    assert_eq!(text("sharded.md"), text("whole.md"));
     drop(cluster);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -73,6 +73,17 @@ pub struct Args {
     /// Skip the map-prediction table.
     #[arg(long)]
     no_map: bool,
+    /// Run only shard i of n of every selected run (episode k of a run when
+    /// k mod n = i) and of the map table, into `--work`, and write no
+    /// results file: each shard gets its own `--work` folder (one cluster
+    /// task each), and `--merge` joins them.
+    #[arg(long, default_value = "0/1")]
+    shard: l2m_record::Shard,
+    /// The `--work` folders of all n `tables --shard i/n` runs: their runs
+    /// are merged into `--work` (as `l2m merge` does) before the tables
+    /// are made, with the same other arguments as the shards had.
+    #[arg(long, num_args = 1.., conflicts_with = "shard")]
+    merge: Vec<PathBuf>,
     /// Only these runs (comma-separated keys: offline-ub, entropy-ub,
     /// bald-ub, active-ub, random, offline-fbe, offline-fbe-target,
     /// offline-ub-oop, active-ub-oop, active-mean, active-lb,
@@ -275,17 +286,35 @@ impl Args {
             models.display()
         );
         let selected = select_runs(&self.runs)?;
+        if !self.merge.is_empty() {
+            self.merge_shards(&selected)?;
+        }
         let mut results: BTreeMap<String, (RunSpec, Vec<EpisodeRecord>)> = BTreeMap::new();
         for r in selected {
             let set = if r.hard_only { &hard } else { &tasks };
             let records = self.run_one(&r, set, &scenes, &models, threads)?;
             results.insert(r.key.clone(), (r, records));
         }
+        let merged_map = self.work.join("map-eval").join("merged-summary.md");
         let map_md = if self.no_map {
             None
+        } else if !self.merge.is_empty() && merged_map.is_file() {
+            Some(
+                std::fs::read_to_string(&merged_map)
+                    .with_context(|| format!("reading {}", merged_map.display()))?,
+            )
         } else {
             Some(self.map_table(&models)?)
         };
+        if !self.shard.is_full() {
+            eprintln!(
+                "[tables] shard {} of the runs written into {} in {:.1} min; when every shard is done, `tables --merge DIR...` (the same other arguments) makes the tables",
+                self.shard,
+                self.work.display(),
+                t0.elapsed().as_secs_f64() / 60.0
+            );
+            return Ok(());
+        }
         let md = render(&results, map_md.as_deref(), &tasks, &hard, &self, &models);
         if let Some(dir) = self.out.parent() {
             std::fs::create_dir_all(dir).ok();
@@ -333,7 +362,9 @@ impl Args {
         };
         let plan = r.plan(models, threads);
         let stamp = run_settings(&plan)?;
-        if let Some(recs) = self.committed_run(r, &stamp, &ids)? {
+        if self.shard.is_full()
+            && let Some(recs) = self.committed_run(r, &stamp, &ids)?
+        {
             eprintln!(
                 "[tables] {}: reusing the committed records in {}",
                 r.label,
@@ -348,12 +379,14 @@ impl Args {
             &r.label,
             &stamp,
             ids.iter().map(|s| s.to_string()).collect(),
-            [0, 1],
+            [self.shard.index(), self.shard.count()],
         );
+        let positions = manifest.shard_positions();
         let (folder, kept) = RunFolder::open(&dir, manifest, true)?;
         let done: std::collections::BTreeSet<&str> = kept.iter().map(|r| r.id.as_str()).collect();
-        let todo: Vec<EpisodeTask> = tasks
+        let todo: Vec<EpisodeTask> = positions
             .iter()
+            .map(|&k| &tasks[k])
             .filter(|t| !done.contains(t.episode_id.as_str()))
             .cloned()
             .collect();
@@ -411,6 +444,9 @@ impl Args {
             .map(|r| (r.id.clone(), r))
             .collect();
         let records: Vec<EpisodeRecord> = ids.iter().filter_map(|id| by_id.remove(*id)).collect();
+        if !self.shard.is_full() {
+            return Ok(records);
+        }
         write_atomic(&stamp_file, stamp.as_bytes())?;
         self.commit_run(r, &stamp, &ids, &file)?;
         Ok(records)
@@ -491,6 +527,33 @@ impl Args {
         Ok(())
     }
 
+    /// Merges the shard work folders of `--merge` into `--work`: each
+    /// selected run's `<key>` folders (every shard must be there and
+    /// finished) and, unless `--no-map`, the map-eval shards.
+    fn merge_shards(&self, selected: &[RunSpec]) -> Result<()> {
+        for r in selected {
+            let inputs: Vec<PathBuf> = self.merge.iter().map(|d| d.join(&r.key)).collect();
+            let merged = l2m_runner::runlog::merge(&inputs)
+                .with_context(|| format!("merging the shards of run {}", r.key))?;
+            let out = self.work.join(&r.key);
+            l2m_runner::runlog::write_merged(&out, &merged)?;
+            eprintln!(
+                "[tables] {}: merged {} shards into {}",
+                r.label,
+                inputs.len(),
+                out.display()
+            );
+        }
+        if !self.no_map {
+            let inputs: Vec<PathBuf> = self.merge.iter().map(|d| d.join("map-eval")).collect();
+            let out = self.work.join("map-eval");
+            let md = crate::cmd::map_eval::merge_shards(&out, &inputs)
+                .context("merging the map-eval shards")?;
+            write_atomic(out.join("merged-summary.md"), md.as_bytes())?;
+        }
+        Ok(())
+    }
+
     fn map_table(&self, models: &Path) -> Result<String> {
         let out = self.work.join("map-eval");
         let summary = out.join("summary.md");
@@ -502,6 +565,8 @@ impl Args {
             models.join("segmenter").display().to_string(),
             "--limit".into(),
             self.map_limit.to_string(),
+            "--shard".into(),
+            self.shard.to_string(),
         ];
         for (label, name) in [
             ("L2M-Offline", "offline"),
