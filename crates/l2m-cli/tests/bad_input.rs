@@ -207,3 +207,69 @@ fn a_failed_episode_is_an_error_record_and_the_summary_says_so() {
     let partial = std::fs::read_to_string(out.join("episodes.partial.jsonl")).unwrap();
     assert_eq!(partial.lines().count(), 1);
 }
+
+/// Issue 23: an output path that is a folder was found only after every
+/// episode had run. Each command now names it before any work.
+#[test]
+fn an_output_file_that_is_a_folder_is_named_before_any_work() {
+    let d = scratch("outdir");
+    for (name, args) in [
+        (
+            "summary.md",
+            vec!["eval", "--policy", "random", "--limit", "1"],
+        ),
+        (
+            "episodes.jsonl",
+            vec!["eval", "--policy", "random", "--limit", "1"],
+        ),
+        (
+            "map_metrics.json",
+            vec!["map-eval", "--baselines-only", "--limit", "1"],
+        ),
+    ] {
+        let out = d.join(format!("{}-{name}", args[0]));
+        std::fs::create_dir_all(out.join(name)).unwrap();
+        let mut a = args.clone();
+        let o = out.to_str().unwrap().to_string();
+        a.extend(["--out", &o]);
+        let t = std::time::Instant::now();
+        fails_with(&a, &[name, "a folder is there"]);
+        assert!(
+            t.elapsed().as_secs() < 20,
+            "{name}: found only after the work"
+        );
+        assert!(!out.join("episodes.partial.jsonl").exists());
+    }
+    let data = d.join("data.mcap");
+    std::fs::create_dir_all(&data).unwrap();
+    fails_with(
+        &[
+            "collect",
+            "--split",
+            "val",
+            "--max-scenes",
+            "1",
+            "--out",
+            data.to_str().unwrap(),
+        ],
+        &["data.mcap", "a folder is there"],
+    );
+    let md = d.join("results.md");
+    std::fs::create_dir_all(&md).unwrap();
+    fails_with(
+        &[
+            "tables",
+            "--runs",
+            "random",
+            "--limit",
+            "1",
+            "--no-map",
+            "--work",
+            d.join("w").to_str().unwrap(),
+            "--out",
+            md.to_str().unwrap(),
+        ],
+        &["results.md", "a folder is there"],
+    );
+    assert!(!d.join("w/random").exists(), "tables ran before the check");
+}

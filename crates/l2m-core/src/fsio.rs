@@ -27,6 +27,29 @@ fn folder_of(path: &Path) -> &Path {
     }
 }
 
+/// Checks, before any work is done, that `path` can be written as a file:
+/// nothing is there, or a regular file (which the write will replace). A
+/// folder or anything else at that path is an error naming it, so that a
+/// long run does not find out only when it writes its results.
+pub fn check_output_file(path: impl AsRef<Path>) -> Result<(), WriteError> {
+    let path = path.as_ref();
+    let fail = |source| WriteError {
+        path: path.to_path_buf(),
+        action: "checking the output path",
+        source,
+    };
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_file() => Ok(()),
+        Ok(m) => Err(fail(io::Error::other(if m.is_dir() {
+            "a folder is there, where the run will write a file"
+        } else {
+            "something other than a file is there"
+        }))),
+        Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(fail(e)),
+    }
+}
+
 /// A file that appears at its destination only on [`AtomicFile::commit`];
 /// dropped before that, it leaves nothing behind (the temporary file is
 /// removed) and the destination untouched.
@@ -130,6 +153,20 @@ mod tests {
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).unwrap();
         d
+    }
+
+    #[test]
+    fn output_paths_that_cannot_be_files_are_named_before_any_work() {
+        let d = scratch("check");
+        assert!(check_output_file(d.join("absent.json")).is_ok());
+        std::fs::write(d.join("file.json"), b"x").unwrap();
+        assert!(check_output_file(d.join("file.json")).is_ok());
+        std::fs::create_dir_all(d.join("dir.md")).unwrap();
+        let e = check_output_file(d.join("dir.md")).unwrap_err().to_string();
+        assert!(
+            e.contains("dir.md") && e.contains("a folder is there"),
+            "{e}"
+        );
     }
 
     #[test]

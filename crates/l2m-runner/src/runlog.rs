@@ -191,6 +191,9 @@ impl RunFolder {
             move |source| RunError::Io { path, source }
         };
         std::fs::create_dir_all(dir).map_err(io(dir))?;
+        for f in [RUN_FILE, RECORDS_FILE, PARTIAL_FILE] {
+            l2m_core::fsio::check_output_file(dir.join(f))?;
+        }
         let run_file = dir.join(RUN_FILE);
         let (records_file, partial_file) = (dir.join(RECORDS_FILE), dir.join(PARTIAL_FILE));
         let mut kept = Vec::new();

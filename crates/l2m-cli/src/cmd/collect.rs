@@ -178,6 +178,7 @@ impl Args {
         if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
+        l2m_core::fsio::check_output_file(&out)?;
         let opts = RunOptions {
             seed: self.seed,
             shard: self.shard,

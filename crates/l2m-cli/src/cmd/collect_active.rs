@@ -182,6 +182,7 @@ impl Args {
         if let Some(dir) = out.parent() {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
+        l2m_core::fsio::check_output_file(&out)?;
         let meta = DatasetMeta {
             preset: self.preset.clone(),
             seed: self.seed,

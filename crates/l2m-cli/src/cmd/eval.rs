@@ -651,6 +651,10 @@ fn run_in_folder(
         [args.shard.index(), args.shard.count()],
     );
     let positions = manifest.shard_positions();
+    // Every file the run writes at its end is checked first.
+    for f in ["summary.md", ERRORS_FILE] {
+        l2m_core::fsio::check_output_file(out.join(f))?;
+    }
     let (folder, kept) = RunFolder::open(out, manifest, args.fresh)?;
     let done: std::collections::BTreeSet<String> = kept.iter().map(|r| r.id.clone()).collect();
     let todo: Vec<EpisodeTask> = positions

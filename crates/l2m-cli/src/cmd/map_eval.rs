@@ -423,6 +423,9 @@ impl Args {
     pub fn run(self) -> Result<()> {
         let t0 = Instant::now();
         let threads = resolve_threads(self.threads);
+        for f in [MAP_METRICS_FILE, "summary.md"] {
+            l2m_core::fsio::check_output_file(self.out.join(f))?;
+        }
         let paths = self.model_paths()?;
         let (all_tasks, _) = load_tasks(self.episodes.as_deref(), self.limit)?;
         let run_ids: Vec<String> = all_tasks.iter().map(|t| t.episode_id.clone()).collect();

@@ -286,6 +286,14 @@ impl Args {
             models.display()
         );
         let selected = select_runs(&self.runs)?;
+        if self.shard.is_full() {
+            for f in [
+                self.out.clone(),
+                self.out.with_file_name("results-per-category.png"),
+            ] {
+                l2m_core::fsio::check_output_file(f)?;
+            }
+        }
         if !self.merge.is_empty() {
             self.merge_shards(&selected)?;
         }
