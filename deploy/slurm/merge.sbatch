@@ -2,6 +2,7 @@
 # Joins the shard folders OUT/shard-* of one eval-array.sbatch run into OUT
 # (`l2m merge`: run.json, episodes.jsonl in the run's order, summary.md).
 # Submit it after the array: sbatch --dependency=afterok:JOBID merge.sbatch OUT
+# (further arguments, the eval's that submit-array.sh passes on, are ignored).
 #SBATCH --job-name=l2m-merge
 #SBATCH --cpus-per-task=1
 #SBATCH --output=l2m-merge-%j.log

@@ -8,19 +8,4 @@
 #
 # Extra sbatch options go in SBATCH_ARGS. The merged rows are in OUT/work.
 set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-n=${1:?usage: submit-tables.sh N OUT [tables arguments...]}
-out=${2:?usage: submit-tables.sh N OUT [tables arguments...]}
-shift 2
-case $n in
-  ''|*[!0-9]*|0) echo "submit-tables.sh: N must be a positive whole number, got '$n'" >&2; exit 2 ;;
-esac
-mkdir -p "$out"
-# shellcheck disable=SC2086
-array=$(sbatch --parsable ${SBATCH_ARGS:-} --array=0-$((n - 1)) \
-  --output="$out/tables-%A_%a.log" "$here/tables-array.sbatch" "$out" "$@")
-array=${array%%;*}
-# shellcheck disable=SC2086
-merge=$(sbatch --parsable ${SBATCH_ARGS:-} --dependency=afterok:"$array" \
-  --output="$out/tables-merge-%j.log" "$here/tables-merge.sbatch" "$out" "$@")
-echo "tables array $array ($n shards), merge $merge -> $out/work"
+exec "$(cd "$(dirname "$0")" && pwd)/submit-array.sh" tables-array.sbatch tables-merge.sbatch "$@"

@@ -449,17 +449,8 @@ pub fn method_name(policy: Policy, map: MapKind, label: Option<&str>, ab: Ablati
     s
 }
 
-/// Runs `tasks` and returns the records in task order (failed episodes as errors).
-pub fn run_tasks(
-    tasks: &[EpisodeTask],
-    scenes: &BTreeMap<String, SceneData>,
-    plan: &EvalPlan,
-    progress: impl Fn(usize, usize, &Result<EpisodeRecord, RunError>) + Sync,
-) -> Vec<Result<EpisodeRecord, RunError>> {
-    run_tasks_with(tasks, scenes, plan, &EpisodeHooks::none(), progress)
-}
-
-/// [`run_tasks`] with the episodes' steps going to `hooks` (rerun
+/// Runs `tasks` and returns the records in task order (failed episodes as
+/// errors), with the episodes' steps going to `hooks` (rerun
 /// recording, episode recordings).
 pub fn run_tasks_with(
     tasks: &[EpisodeTask],
@@ -541,6 +532,42 @@ pub fn run_tasks_with(
         hooks.finish(r);
         progress(done, total, r);
     })
+}
+
+/// Episode results, or the first failure to save a record.
+pub type AppendedResults = Result<Vec<Result<EpisodeRecord, RunError>>, RunError>;
+
+/// [`run_tasks_with`], appending each finished episode's record to
+/// `folder` as the episode ends; `progress` sees every result. Hands the
+/// folder back with the results, or with the first failure to append (the
+/// episodes all run either way).
+pub fn run_appending(
+    tasks: &[EpisodeTask],
+    scenes: &BTreeMap<String, SceneData>,
+    plan: &EvalPlan,
+    hooks: &EpisodeHooks,
+    folder: RunFolder,
+    progress: impl Fn(usize, usize, &Result<EpisodeRecord, RunError>) + Sync,
+) -> (RunFolder, AppendedResults) {
+    let folder = std::sync::Mutex::new(folder);
+    let append_error = std::sync::Mutex::new(None);
+    let results = run_tasks_with(tasks, scenes, plan, hooks, |done, total, r| {
+        if let Ok(rec) = r {
+            let mut f = folder.lock().unwrap_or_else(|e| e.into_inner());
+            if let Err(e) = f.append(rec) {
+                append_error
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .get_or_insert(e);
+            }
+        }
+        progress(done, total, r);
+    });
+    let folder = folder.into_inner().unwrap_or_else(|e| e.into_inner());
+    match append_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        Some(e) => (folder, Err(e)),
+        None => (folder, Ok(results)),
+    }
 }
 
 /// Loads the segmenter and ensemble of `m` on the CPU backend.
@@ -671,21 +698,10 @@ fn run_in_folder(
         );
     }
     let successes = AtomicUsize::new(kept.iter().filter(|r| r.success).count());
-    let folder = std::sync::Mutex::new(folder);
-    let append_error = std::sync::Mutex::new(None);
     let bar = crate::progress::Progress::new("eval", todo.len() as u64, "episodes");
-    let results = run_tasks_with(&todo, scenes, plan, hooks, |done, _total, r| {
-        if let Ok(rec) = r {
-            if rec.success {
-                successes.fetch_add(1, Ordering::Relaxed);
-            }
-            let mut f = folder.lock().unwrap_or_else(|e| e.into_inner());
-            if let Err(e) = f.append(rec) {
-                append_error
-                    .lock()
-                    .unwrap_or_else(|e| e.into_inner())
-                    .get_or_insert(e);
-            }
+    let (folder, results) = run_appending(&todo, scenes, plan, hooks, folder, |done, _, r| {
+        if r.as_ref().is_ok_and(|rec| rec.success) {
+            successes.fetch_add(1, Ordering::Relaxed);
         }
         bar.update(
             done as u64,
@@ -693,9 +709,7 @@ fn run_in_folder(
         );
     });
     bar.finish();
-    if let Some(e) = append_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
-        return Err(e).context("saving the episode records");
-    }
+    let results = results.context("saving the episode records")?;
     let mut records = kept;
     let mut failures = Vec::new();
     let mut error_lines = String::new();
@@ -729,7 +743,6 @@ fn run_in_folder(
     } else {
         l2m_core::fsio::write_atomic(&errors_path, error_lines.as_bytes())?;
     }
-    let folder = folder.into_inner().unwrap_or_else(|e| e.into_inner());
     // In run order, for the summary.
     let order: BTreeMap<&str, usize> = tasks
         .iter()

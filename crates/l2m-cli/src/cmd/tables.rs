@@ -28,7 +28,7 @@ use l2m_world::episodes::EpisodeTask;
 
 use crate::cmd::eval::{
     EvalPlan, MapKind, ModelArgs, Policy, agent_config, load_source, load_tasks, resolve_scenes,
-    resolve_threads, run_settings, run_tasks, scene_data,
+    resolve_threads, run_appending, run_settings, scene_data,
 };
 use crate::data;
 use crate::draw::{Pixels, text_width};
@@ -415,36 +415,22 @@ impl Args {
         }
         let t = Instant::now();
         let label = r.label.clone();
-        let folder = std::sync::Mutex::new(folder);
-        let append_error = std::sync::Mutex::new(None);
-        let results = run_tasks(&todo, scenes, &plan, |done, total, res| {
-            if let Ok(rec) = res {
-                let mut f = folder.lock().unwrap_or_else(|e| e.into_inner());
-                if let Err(e) = f.append(rec) {
-                    append_error
-                        .lock()
-                        .unwrap_or_else(|e| e.into_inner())
-                        .get_or_insert(e);
+        let hooks = crate::cmd::viz::EpisodeHooks::none();
+        let (folder, results) =
+            run_appending(&todo, scenes, &plan, &hooks, folder, |done, total, _| {
+                if done % 10 == 0 || done == total {
+                    eprintln!(
+                        "[tables] {label}: {done}/{total} episodes ({:.0} s)",
+                        t.elapsed().as_secs_f64()
+                    );
                 }
-            }
-            if done % 10 == 0 || done == total {
-                eprintln!(
-                    "[tables] {label}: {done}/{total} episodes ({:.0} s)",
-                    t.elapsed().as_secs_f64()
-                );
-            }
-        });
-        if let Some(e) = append_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
-            return Err(e).with_context(|| format!("saving the records of run {}", r.label));
-        }
+            });
+        let results = results.with_context(|| format!("saving the records of run {}", r.label))?;
         let mut fresh = Vec::with_capacity(results.len());
         for res in results {
             fresh.push(res.with_context(|| format!("run {}", r.label))?);
         }
-        folder
-            .into_inner()
-            .unwrap_or_else(|e| e.into_inner())
-            .finish()?;
+        folder.finish()?;
         // In the run's episode order.
         let mut by_id: BTreeMap<String, EpisodeRecord> = kept
             .into_iter()
