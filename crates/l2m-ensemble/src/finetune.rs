@@ -52,6 +52,7 @@ impl OfflineEnsemble {
                     ),
                 ));
             }
+            manifest.verify_file(dir, k)?;
         }
         Ok(Self {
             dir: dir.to_path_buf(),

@@ -156,6 +156,12 @@ pub struct Manifest {
     pub files: Vec<String>,
     /// The training record of each model.
     pub training: Vec<TrainingInfo>,
+    /// A digest of each weight file's bytes (FNV-1a 64, 16 hex digits), in
+    /// `files` order; loading checks it, so a changed or corrupt weight
+    /// file (one flipped bit) is an error naming it. Manifests written
+    /// before digests existed have none and load unchecked.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub digests: Vec<String>,
 }
 
 fn one() -> usize {
@@ -221,6 +227,27 @@ impl Manifest {
                 ),
             ));
         }
+        if !m.digests.is_empty() && m.digests.len() != m.files.len() {
+            return Err(EnsembleError::bad(
+                path,
+                format!(
+                    "{} `digests` for {} weight files (expected one per file, or none)",
+                    m.digests.len(),
+                    m.files.len()
+                ),
+            ));
+        }
+        if let Some((i, d)) = m.digests.iter().enumerate().find(|(_, d)| {
+            d.len() != 16
+                || !d
+                    .bytes()
+                    .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+        }) {
+            return Err(EnsembleError::bad(
+                path,
+                format!("`digests[{i}]` is {d:?}, expected 16 lowercase hex digits"),
+            ));
+        }
         let mut seen = std::collections::HashSet::new();
         for (i, f) in m.files.iter().enumerate() {
             let p = Path::new(f);
@@ -244,6 +271,36 @@ impl Manifest {
         }
         Ok(m)
     }
+    /// The digests of the weight files `files` in `dir`, for
+    /// [`Manifest::digests`].
+    pub fn digests_of(dir: &Path, files: &[String]) -> Result<Vec<String>> {
+        files
+            .iter()
+            .map(|f| crate::train::file_digest(&dir.join(f)))
+            .collect()
+    }
+
+    /// Checks weight file `k` (in `dir`, the manifest's folder) against its
+    /// digest, when the manifest has digests; the error names the file and
+    /// the manifest.
+    pub fn verify_file(&self, dir: &Path, k: usize) -> Result<()> {
+        let (Some(want), Some(f)) = (self.digests.get(k), self.files.get(k)) else {
+            return Ok(());
+        };
+        let path = dir.join(f);
+        let got = crate::train::file_digest(&path)?;
+        if &got != want {
+            return Err(EnsembleError::bad(
+                &path,
+                format!(
+                    "its bytes do not match the digest {want} in the {} manifest (got {got}): the file was changed or is corrupt",
+                    self.kind
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// Writes the manifest atomically (temporary file, then rename).
     pub fn write(&self, path: &Path) -> Result<()> {
         let text = serde_json::to_string_pretty(self).expect("manifest serialises");
@@ -388,6 +445,9 @@ impl ImageSegmenter {
         let mpath = dir.join(SEGMENTER_MANIFEST);
         let manifest = Manifest::read(&mpath, "segmenter")?;
         let wpath = dir.join(&manifest.files[0]);
+        if wpath.is_file() {
+            manifest.verify_file(dir, 0)?;
+        }
         let model = Model::from_checkpoint(segmenter_config(manifest.width), &wpath, backend)?;
         let mut s = Self::new(model)?;
         s.manifest = Some(manifest);
@@ -476,7 +536,7 @@ impl Ensemble {
         let mpath = dir.join(ENSEMBLE_MANIFEST);
         let manifest = Manifest::read(&mpath, "ensemble")?;
         let mut members = Vec::with_capacity(manifest.members);
-        for f in &manifest.files {
+        for (k, f) in manifest.files.iter().enumerate() {
             let wpath = dir.join(f);
             if !wpath.is_file() {
                 return Err(EnsembleError::bad(
@@ -484,6 +544,7 @@ impl Ensemble {
                     format!("member weights listed in {} are missing", mpath.display()),
                 ));
             }
+            manifest.verify_file(dir, k)?;
             members.push(Model::from_checkpoint(
                 predictor_config_with(manifest.width, manifest.segm_channels),
                 &wpath,

@@ -1443,6 +1443,7 @@ pub fn train_model(
                 members: 1,
                 files: vec![SEGMENTER_FILE.into()],
                 training: vec![info],
+                digests: vec![file_digest(&w)?],
             }
             .write(&out.join(SEGMENTER_MANIFEST))?;
             w
@@ -1500,6 +1501,7 @@ pub fn write_ensemble_manifest(
         width,
         segm_channels,
         members: n,
+        digests: Manifest::digests_of(dir, &files)?,
         files,
         training,
     };

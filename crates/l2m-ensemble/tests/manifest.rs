@@ -1,6 +1,7 @@
 //! Manifests and weights that were once accepted now give a named error
 //! (issue 23): members listed twice, files outside the folder, impossible
-//! widths and channel counts, a segmenter with two members, NaN weights.
+//! widths and channel counts, a segmenter with two members, NaN weights,
+//! one flipped bit in a member's weights.
 
 #![allow(clippy::unwrap_used)]
 
@@ -25,6 +26,21 @@ fn copy(name: &str, tag: &str) -> PathBuf {
     d
 }
 
+/// A copy whose manifest has no digests (as one written before they
+/// existed), so that the checks inside the weight files are reached.
+fn copy_without_digests(name: &str, tag: &str) -> PathBuf {
+    let d = copy(name, tag);
+    let manifest = if name == "segmenter" {
+        "segmenter.json"
+    } else {
+        "ensemble.json"
+    };
+    edit(&d, manifest, |v| {
+        v.as_object_mut().unwrap().remove("digests");
+    });
+    d
+}
+
 fn edit(dir: &Path, file: &str, f: impl FnOnce(&mut serde_json::Value)) {
     let p = dir.join(file);
     let mut v: serde_json::Value =
@@ -41,10 +57,58 @@ fn ensemble_err(dir: &Path) -> String {
 }
 
 #[test]
-fn the_bundled_models_load() {
+fn the_bundled_models_load_and_carry_digests() {
     let cpu = backend_for(Device::Cpu).unwrap();
-    Ensemble::load(&models().join("offline"), cpu.clone()).unwrap();
-    ImageSegmenter::load(&models().join("segmenter"), cpu).unwrap();
+    for name in ["offline", "active", "entropy", "bald"] {
+        let e = Ensemble::load(&models().join(name), cpu.clone()).unwrap();
+        let m = e.manifest().unwrap();
+        assert_eq!(m.digests.len(), m.files.len(), "{name}");
+    }
+    let s = ImageSegmenter::load(&models().join("segmenter"), cpu).unwrap();
+    assert_eq!(s.manifest().unwrap().digests.len(), 1);
+}
+
+#[test]
+fn a_flipped_bit_in_a_member_is_named() {
+    let d = copy("offline", "bit");
+    let p = d.join("member_3.safetensors");
+    let mut b = std::fs::read(&p).unwrap();
+    // A low mantissa bit of a weight in the middle: still a finite number,
+    // so only the digest can tell.
+    let k = b.len() / 2 / 4 * 4;
+    b[k] ^= 1;
+    std::fs::write(&p, &b).unwrap();
+    let e = ensemble_err(&d);
+    assert!(
+        e.contains("member_3.safetensors") && e.contains("do not match the digest"),
+        "{e}"
+    );
+    let d = copy("segmenter", "bit");
+    let p = d.join("segmenter.safetensors");
+    let mut b = std::fs::read(&p).unwrap();
+    let k = b.len() - 4;
+    b[k] ^= 1;
+    std::fs::write(&p, &b).unwrap();
+    let e = match ImageSegmenter::load(&d, backend_for(Device::Cpu).unwrap()) {
+        Ok(_) => panic!("a changed segmenter accepted"),
+        Err(e) => format!("{e:#}"),
+    };
+    assert!(
+        e.contains("segmenter.safetensors") && e.contains("digest"),
+        "{e}"
+    );
+    // Digests that do not fit the files are named too.
+    let d = copy("offline", "digests");
+    edit(&d, "ensemble.json", |v| {
+        v["digests"] = serde_json::json!(["0123456789abcdef"])
+    });
+    let e = ensemble_err(&d);
+    assert!(e.contains("`digests`"), "{e}");
+    edit(&d, "ensemble.json", |v| {
+        v["digests"] = serde_json::json!(vec!["x"; 4])
+    });
+    let e = ensemble_err(&d);
+    assert!(e.contains("`digests[0]`"), "{e}");
 }
 
 #[test]
@@ -91,7 +155,7 @@ fn bad_manifests_are_named() {
 
 #[test]
 fn nan_weights_are_refused_naming_the_file_and_tensor() {
-    let d = copy("offline", "nan");
+    let d = copy_without_digests("offline", "nan");
     let p = d.join("member_2.safetensors");
     let mut b = std::fs::read(&p).unwrap();
     // The first tensor's first element (the data start after the header).
@@ -116,7 +180,7 @@ fn nan_weights_are_refused_naming_the_file_and_tensor() {
 
 #[test]
 fn a_bad_tensor_entry_is_named() {
-    let d = copy("offline", "entry");
+    let d = copy_without_digests("offline", "entry");
     let p = d.join("member_1.safetensors");
     let b = std::fs::read(&p).unwrap();
     let n = u64::from_le_bytes(b[..8].try_into().unwrap()) as usize;

@@ -860,6 +860,7 @@ mod tests {
             members: files.len(),
             files,
             training: Vec::new(),
+            digests: Vec::new(),
         }
     }
 
