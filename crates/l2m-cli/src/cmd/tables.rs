@@ -714,6 +714,17 @@ fn paired_rows(
     out
 }
 
+/// The models folder as the results file names it: `datasets/models/small`
+/// for the bundled one, whatever the checkout's path; other folders as
+/// given.
+fn shown_models(models: &Path) -> String {
+    let bundled = data::models_dir();
+    match (models.canonicalize(), bundled.canonicalize()) {
+        (Ok(a), Ok(b)) if a == b => "datasets/models/small".into(),
+        _ => models.display().to_string(),
+    }
+}
+
 fn render(
     results: &BTreeMap<String, (RunSpec, Vec<EpisodeRecord>)>,
     map_md: Option<&str>,
@@ -753,7 +764,7 @@ fn render(
          categories, {easy} easy and {} hard); the error analysis uses {} hard episodes. Values \
          are mean ± standard error over episodes (reference section 9.1); the per-episode \
          records are in `{}`.\n",
-        models.display(),
+        shown_models(models),
         tasks.len(),
         houses.len(),
         categories.len(),
