@@ -860,26 +860,30 @@ fn render(
             .iter()
             .map(|(k, c)| format!(
                 "{} ({})",
-                results.get(*k).map_or(*k, |(r, _)| r.label.as_str()),
+                results
+                    .get(*k)
+                    .map_or(format!("{k} (not run)"), |(r, _)| r.label.clone()),
                 c.0
             ))
             .collect::<Vec<_>>()
             .join(", ")
     );
+    // The table has a column for each run that was made.
+    let shown: Vec<&str> = CHART_RUNS
+        .iter()
+        .map(|(k, _)| *k)
+        .filter(|k| results.contains_key(*k))
+        .collect();
     let mut head = String::from("| Category |");
     let mut sep = String::from("|---|");
-    for (k, _) in CHART_RUNS {
-        let _ = write!(
-            head,
-            " {} |",
-            results.get(*k).map_or(*k, |(r, _)| r.label.as_str())
-        );
+    for k in &shown {
+        let _ = write!(head, " {} |", results[*k].0.label);
         sep.push_str("---|");
     }
     let _ = writeln!(md, "{head}\n{sep}");
     for cat in GoalCategory::ALL {
         let mut row = format!("| {} |", cat.name());
-        for (k, _) in CHART_RUNS {
+        for k in &shown {
             let cell = results
                 .get(*k)
                 .and_then(|(_, recs)| summarize(recs).by_category.get(cat.name()).copied())
