@@ -105,7 +105,10 @@ fn fuzz_resume_of_unfinished_files() {
         };
         let info = w.finish().unwrap();
         assert_eq!(info.sequences, found.sequences);
-        assert_eq!(DatasetReader::open(&path).unwrap().len() as u64, found.sequences);
+        assert_eq!(
+            DatasetReader::open(&path).unwrap().len() as u64,
+            found.sequences
+        );
         found.sequences > 0
     });
     eprintln!("mcap-unfinished: {r:?}");
