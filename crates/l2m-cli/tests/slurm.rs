@@ -12,6 +12,7 @@
 
 #![allow(clippy::unwrap_used)]
 
+use std::ffi::{OsStr, OsString};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -130,6 +131,47 @@ fn start_cluster(dir: &Path) -> Cluster {
     cluster
 }
 
+fn strings(a: &[&str]) -> Vec<OsString> {
+    a.iter().map(OsString::from).collect()
+}
+
+/// Submits `deploy/slurm/SCRIPT 2 OUT ARGS` to `cluster`, with this build's
+/// `l2m`; panics with its output if the submission fails.
+fn submit<A: AsRef<OsStr>>(
+    cluster: &Cluster,
+    script: &str,
+    out: &Path,
+    args: impl IntoIterator<Item = A>,
+) {
+    let o = Command::new("bash")
+        .current_dir(repo())
+        .arg(Path::new("deploy/slurm").join(script))
+        .arg("2")
+        .arg(out)
+        .args(args)
+        .env("SLURM_CONF", &cluster.conf)
+        .env("L2M_BIN", env!("CARGO_BIN_EXE_l2m"))
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{script}: {}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// Runs `l2m ARGS` from the repository, unsharded; panics with its stderr
+/// if it fails.
+fn l2m_ok(args: &[OsString]) {
+    let o = Command::new(env!("CARGO_BIN_EXE_l2m"))
+        .current_dir(repo())
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
 /// Waits until the jobs have made `file`, failing with the queue and the
 /// job logs in `logs` after 10 minutes or once every job is gone without it.
 fn wait_for(file: &Path, logs: &Path, cluster: &Cluster) {
@@ -182,41 +224,21 @@ fn a_slurm_job_array_merges_to_the_unsharded_run() {
     let dir = std::env::temp_dir().join(format!("l2m-slurm-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let cluster = start_cluster(&dir.join("cluster"));
-    let bin = env!("CARGO_BIN_EXE_l2m");
     let args = ["--policy", "frontier", "--map", "sensor", "--limit", "4"];
 
     let out = dir.join("sharded");
-    let o = Command::new("bash")
-        .current_dir(repo())
-        .arg("deploy/slurm/submit-eval.sh")
-        .arg("2")
-        .arg(&out)
-        .args(args)
-        .env("SLURM_CONF", &cluster.conf)
-        .env("L2M_BIN", bin)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "submit: {}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
+    submit(&cluster, "submit-eval.sh", &out, args);
     let merged = out.join("episodes.jsonl");
     wait_for(&merged, &out, &cluster);
     assert!(out.join("shard-0/episodes.jsonl").is_file());
     assert!(out.join("shard-1/episodes.jsonl").is_file());
 
     let whole = dir.join("whole");
-    let o = Command::new(bin)
-        .current_dir(repo())
-        .arg("eval")
-        .args(args)
-        .args(["--threads", "2", "--out"])
-        .arg(&whole)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut eval: Vec<OsString> = strings(&["eval"]);
+    eval.extend(strings(&args));
+    eval.extend(strings(&["--threads", "2", "--out"]));
+    eval.push(whole.clone().into());
+    l2m_ok(&eval);
     let want = std::fs::read_to_string(whole.join("episodes.jsonl")).unwrap();
     assert_eq!(want.lines().count(), 4);
     assert_eq!(std::fs::read_to_string(&merged).unwrap(), want);
@@ -234,37 +256,24 @@ fn a_slurm_job_array_merges_to_the_unsharded_run() {
         "--committed",
     ];
     let tout = dir.join("tables");
-    let o = Command::new("bash")
-        .current_dir(repo())
-        .arg("deploy/slurm/submit-tables.sh")
-        .arg("2")
-        .arg(&tout)
-        .args(targs)
-        .arg(dir.join("committed-sharded"))
-        .arg("--out")
-        .arg(dir.join("sharded.md"))
-        .env("SLURM_CONF", &cluster.conf)
-        .env("L2M_BIN", bin)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "submit tables: {}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let mut sharded = strings(&targs);
+    sharded.push(dir.join("committed-sharded").into());
+    sharded.push("--out".into());
+    sharded.push(dir.join("sharded.md").into());
+    submit(&cluster, "submit-tables.sh", &tout, sharded);
     wait_for(&dir.join("sharded.md"), &tout, &cluster);
-    let o = Command::new(bin)
-        .arg("tables")
-        .args(targs)
-        .arg(dir.join("committed-whole"))
-        .arg("--out")
-        .arg(dir.join("whole.md"))
-        .arg("--work")
-        .arg(dir.join("tables-whole"))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut whole_tables = strings(&["tables"]);
+    whole_tables.extend(strings(&targs));
+    for a in [
+        dir.join("committed-whole"),
+        "--out".into(),
+        dir.join("whole.md"),
+        "--work".into(),
+        dir.join("tables-whole"),
+    ] {
+        whole_tables.push(a.into());
+    }
+    l2m_ok(&whole_tables);
     let rows = |f: &str| std::fs::read(dir.join(f)).unwrap();
     assert_eq!(
         std::fs::read(tout.join("work/random/episodes.jsonl")).unwrap(),

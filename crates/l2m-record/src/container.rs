@@ -23,11 +23,16 @@ pub const TENSOR_SCHEMA_ENCODING: &str = "l2m.tensor.descriptor+json";
 /// The temporary path a writer for `path` writes to before the final rename:
 /// the same directory, the file name with `.tmp` appended.
 pub fn temp_path(path: &Path) -> PathBuf {
+    with_suffix(path, ".tmp")
+}
+
+/// `path` with `suffix` appended to its file name (`a.mcap` -> `a.mcap.tmp`).
+pub(crate) fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
     let mut name = path
         .file_name()
         .map(|n| n.to_os_string())
         .unwrap_or_default();
-    name.push(".tmp");
+    name.push(suffix);
     path.with_file_name(name)
 }
 

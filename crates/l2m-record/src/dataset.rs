@@ -417,15 +417,7 @@ pub struct Resumed {
 /// The marker beside a resumable temporary dataset file: the run's
 /// [`DatasetMeta`] as JSON (`<name>.tmp.json`).
 pub fn resume_marker(path: &Path) -> PathBuf {
-    let mut name = container::temp_path(path).into_os_string();
-    name.push(".json");
-    PathBuf::from(name)
-}
-
-fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
-    let mut name = path.as_os_str().to_os_string();
-    name.push(suffix);
-    PathBuf::from(name)
+    container::with_suffix(path, ".tmp.json")
 }
 
 impl DatasetWriter {
@@ -528,7 +520,7 @@ impl DatasetWriter {
         let marker = resume_marker(path);
         // The interrupted file is moved aside while it is copied; a kill
         // during the copy leaves it there for the next attempt.
-        let old = with_suffix(&tmp, ".old");
+        let old = container::with_suffix(&tmp, ".old");
         let stamp = serde_json::to_string(&meta).expect("dataset meta serialises");
         let mut found = Resumed::default();
         let same_run = std::fs::read_to_string(&marker).is_ok_and(|m| m == stamp);

@@ -294,25 +294,22 @@ impl Args {
                 l2m_core::fsio::check_output_file(f)?;
             }
         }
-        if !self.merge.is_empty() {
-            self.merge_shards(&selected)?;
-        }
+        // With --merge, the map table is the merged map-eval shards'.
+        let merged_map = if self.merge.is_empty() {
+            None
+        } else {
+            self.merge_shards(&selected)?
+        };
         let mut results: BTreeMap<String, (RunSpec, Vec<EpisodeRecord>)> = BTreeMap::new();
         for r in selected {
             let set = if r.hard_only { &hard } else { &tasks };
             let records = self.run_one(&r, set, &scenes, &models, threads)?;
             results.insert(r.key.clone(), (r, records));
         }
-        let merged_map = self.work.join("map-eval").join("merged-summary.md");
-        let map_md = if self.no_map {
-            None
-        } else if !self.merge.is_empty() && merged_map.is_file() {
-            Some(
-                std::fs::read_to_string(&merged_map)
-                    .with_context(|| format!("reading {}", merged_map.display()))?,
-            )
-        } else {
-            Some(self.map_table(&models)?)
+        let map_md = match merged_map {
+            _ if self.no_map => None,
+            Some(md) => Some(md),
+            None => Some(self.map_table(&models)?),
         };
         if !self.shard.is_full() {
             eprintln!(
@@ -523,8 +520,9 @@ impl Args {
 
     /// Merges the shard work folders of `--merge` into `--work`: each
     /// selected run's `<key>` folders (every shard must be there and
-    /// finished) and, unless `--no-map`, the map-eval shards.
-    fn merge_shards(&self, selected: &[RunSpec]) -> Result<()> {
+    /// finished) and, unless `--no-map`, the map-eval shards, whose merged
+    /// summary it returns.
+    fn merge_shards(&self, selected: &[RunSpec]) -> Result<Option<String>> {
         for r in selected {
             let inputs: Vec<PathBuf> = self.merge.iter().map(|d| d.join(&r.key)).collect();
             let merged = l2m_runner::runlog::merge(&inputs)
@@ -538,14 +536,13 @@ impl Args {
                 out.display()
             );
         }
-        if !self.no_map {
-            let inputs: Vec<PathBuf> = self.merge.iter().map(|d| d.join("map-eval")).collect();
-            let out = self.work.join("map-eval");
-            let md = crate::cmd::map_eval::merge_shards(&out, &inputs)
-                .context("merging the map-eval shards")?;
-            write_atomic(out.join("merged-summary.md"), md.as_bytes())?;
+        if self.no_map {
+            return Ok(None);
         }
-        Ok(())
+        let inputs: Vec<PathBuf> = self.merge.iter().map(|d| d.join("map-eval")).collect();
+        crate::cmd::map_eval::merge_shards(&self.work.join("map-eval"), &inputs)
+            .context("merging the map-eval shards")
+            .map(Some)
     }
 
     fn map_table(&self, models: &Path) -> Result<String> {
