@@ -11,7 +11,10 @@
 //! * `learned_step`: L2M, UpperBound goals on the learned map of the bundled
 //!   small models (`datasets/models/small/segmenter` and `active`): the
 //!   segmenter, the 4 members and the registration of their mean and
-//!   variance at every step (100 steps, CPU backend, its default threads).
+//!   variance at every step (100 steps, CPU backend, its default threads);
+//! * `learned_step_one_core`: the same with the networks on the calling
+//!   thread only (`LearnedSource::with_sequential`), as each worker of a
+//!   multi-threaded `eval` runs them.
 
 #![allow(clippy::unwrap_used)]
 
@@ -104,10 +107,9 @@ fn frontier_step(bencher: Bencher) {
     episode(bencher, "frontier_step", agent, true);
 }
 
-/// L2M with the bundled small ensemble, exploring without a stop rule so
-/// that every step runs the whole learned pipeline.
-#[divan::bench(sample_count = 100, sample_size = 1)]
-fn learned_step(bencher: Bencher) {
+/// The bundled small models, run on the pool (`sequential = false`) or on
+/// the calling thread only.
+fn learned_agent(sequential: bool) -> SensorMapAgent<'static> {
     let models =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/models/small");
     let backend = l2m_nn::backend_for(l2m_nn::Device::Cpu).unwrap();
@@ -117,12 +119,27 @@ fn learned_step(bencher: Bencher) {
         backend,
         "l2m-active",
     )
-    .unwrap();
+    .unwrap()
+    .with_sequential(sequential);
     let cfg = MapAgentConfig {
         stop: None,
         ..MapAgentConfig::default()
     };
     let camera = AgentConfig::default().camera();
-    let agent = SensorMapAgent::with_source(cfg, camera, None, Box::new(source)).unwrap();
-    episode(bencher, "learned_step", agent, false);
+    SensorMapAgent::with_source(cfg, camera, None, Box::new(source)).unwrap()
+}
+
+/// L2M with the bundled small ensemble, exploring without a stop rule so
+/// that every step runs the whole learned pipeline; the networks' ops split
+/// across the rayon pool (what `eval --threads 1` does).
+#[divan::bench(sample_count = 100, sample_size = 1)]
+fn learned_step(bencher: Bencher) {
+    episode(bencher, "learned_step", learned_agent(false), false);
+}
+
+/// As `learned_step`, with the networks on the calling thread only (what
+/// each worker of `eval --threads N` does, N > 1, one episode per core).
+#[divan::bench(sample_count = 100, sample_size = 1)]
+fn learned_step_one_core(bencher: Bencher) {
+    episode(bencher, "learned_step_one_core", learned_agent(true), false);
 }

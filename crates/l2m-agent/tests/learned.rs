@@ -226,3 +226,46 @@ fn train_and_eval_make_the_same_projected_segmentation() {
     assert_eq!(live, stored.data(), "train- and test-time s_t differ");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The networks on the calling thread only (`with_sequential`, what each
+/// worker of a multi-threaded `eval` does) give the same maps, bit for bit,
+/// as their ops split across the pool.
+#[test]
+fn sequential_networks_give_the_pool_maps() {
+    let run = |sequential: bool| {
+        let mut env = common::env(common::two_rooms());
+        let camera = env.camera();
+        let cfg = MapAgentConfig {
+            goal: GoalKind::Uncertainty(UncertaintyGoalConfig::for_strategy(Strategy::UpperBound)),
+            stop: None,
+            ..MapAgentConfig::default()
+        };
+        let src = source(2).with_sequential(sequential);
+        let mut agent = SensorMapAgent::with_source(cfg, camera, None, Box::new(src)).unwrap();
+        let mut obs = env.reset(common::start()).unwrap();
+        agent.reset(&obs, GoalCategory::Bed, 1);
+        let mut actions = Vec::new();
+        for _ in 0..4 {
+            let a = agent.act(&obs);
+            actions.push(a);
+            let out = env.step(a).unwrap();
+            agent.notify(&out);
+            obs = env.observe().unwrap();
+        }
+        let snap = agent.step_frame().unwrap();
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        (
+            actions,
+            bits(snap.map.semantic),
+            bits(snap.map.uncertainty.unwrap()),
+        )
+    };
+    // On a pool of two threads, so that the default really splits.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let split = pool.install(|| run(false));
+    let here = pool.install(|| run(true));
+    assert_eq!(split, here);
+}

@@ -39,6 +39,25 @@ impl Default for CameraIntrinsics {
     }
 }
 
+/// The per-column and per-row ray components of a camera
+/// ([`CameraIntrinsics::ray_table`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RayTable {
+    /// `X` of the ray through each pixel column (`Z = -1`).
+    pub x: Vec<f32>,
+    /// `Y` of the ray through each pixel row (`Z = -1`).
+    pub y: Vec<f32>,
+}
+
+impl RayTable {
+    /// The camera-frame point of pixel `(u, v)` at planar depth `d`
+    /// ([`CameraIntrinsics::unproject`]).
+    #[inline]
+    pub fn unproject(&self, u: usize, v: usize, d: f32) -> Vec3 {
+        Vec3::new(self.x[u], self.y[v], -1.0) * d
+    }
+}
+
 impl CameraIntrinsics {
     /// Same camera at another resolution.
     pub fn with_size(self, width: usize, height: usize) -> Self {
@@ -86,6 +105,22 @@ impl CameraIntrinsics {
         self.ray(u, v) * d
     }
 
+    /// The rays of every pixel column and row, computed once: the ray of
+    /// pixel `(u, v)` is `(x[u], y[v], -1)`, equal to [`Self::ray`] bit for
+    /// bit, so `Vec3::new(x[u], y[v], -1.0) * d` is [`Self::unproject`]
+    /// without its two tangents per pixel.
+    pub fn ray_table(&self) -> RayTable {
+        let (tx, ty) = (self.tan_x(), self.tan_y());
+        RayTable {
+            x: (0..self.width)
+                .map(|u| self.normalised(u as f32, 0.0).0 * tx)
+                .collect(),
+            y: (0..self.height)
+                .map(|v| self.normalised(0.0, v as f32).1 * ty)
+                .collect(),
+        }
+    }
+
     /// Projects a camera-frame point to continuous pixel coordinates
     /// `(u, v)`, or `None` if it is behind the camera.
     pub fn project(&self, p: Vec3) -> Option<(f32, f32)> {
@@ -118,6 +153,27 @@ impl CameraIntrinsics {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_ray_table_unprojects_as_the_camera_does() {
+        for c in [
+            CameraIntrinsics::default(),
+            CameraIntrinsics::default().with_size(33, 17),
+            CameraIntrinsics::default().with_size(1, 1),
+        ] {
+            let t = c.ray_table();
+            for v in 0..c.height {
+                for u in 0..c.width {
+                    let d = 0.37 + (u * 7 + v * 3) as f32 * 0.011;
+                    let (a, b) = (t.unproject(u, v, d), c.unproject(u as f32, v as f32, d));
+                    assert_eq!(
+                        a.to_array().map(f32::to_bits),
+                        b.to_array().map(f32::to_bits)
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn reference_corners_and_centre() {

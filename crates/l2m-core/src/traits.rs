@@ -152,12 +152,32 @@ pub fn member_mean_variance(members: &[Vec<f32>], len: usize) -> (Vec<f32>, Vec<
     if n == 0 {
         return (mean, variance);
     }
-    for j in 0..len {
-        let mu = members.iter().map(|m| m[j] as f64).sum::<f64>() / n as f64;
-        mean[j] = mu as f32;
-        if n > 1 {
-            let ss: f64 = members.iter().map(|m| (m[j] as f64 - mu).powi(2)).sum();
-            variance[j] = (ss / (n - 1) as f64) as f32;
+    // Member by member over whole planes, so that the loops vectorise;
+    // each cell's sums run in member order, from the first member's value
+    // (the mean) and from +0 (the squares, never -0), so the results are
+    // those of summing each cell's members with `Iterator::sum`.
+    let mut mu: Vec<f64> = members[0][..len].iter().map(|&p| f64::from(p)).collect();
+    for m in &members[1..] {
+        for (s, &p) in mu.iter_mut().zip(&m[..len]) {
+            *s += f64::from(p);
+        }
+    }
+    let nf = n as f64;
+    for (s, out) in mu.iter_mut().zip(mean.iter_mut()) {
+        *s /= nf;
+        *out = *s as f32;
+    }
+    if n > 1 {
+        let mut ss = vec![0.0f64; len];
+        for m in members {
+            for ((acc, &p), &u) in ss.iter_mut().zip(&m[..len]).zip(&mu) {
+                let d = f64::from(p) - u;
+                *acc += d * d;
+            }
+        }
+        let dof = (n - 1) as f64;
+        for (v, s) in variance.iter_mut().zip(&ss) {
+            *v = (s / dof) as f32;
         }
     }
     (mean, variance)
@@ -325,6 +345,38 @@ pub trait SemanticSource {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn member_moments_equal_the_per_cell_sums() {
+        // The definition, cell by cell: mean and unbiased variance in f64.
+        let mut rng = crate::Rng::new(7);
+        for n in 1..=5 {
+            let len = 97;
+            let members: Vec<Vec<f32>> = (0..n)
+                .map(|_| (0..len + 3).map(|_| rng.f32()).collect())
+                .collect();
+            let (mean, var) = member_mean_variance(&members, len);
+            for j in 0..len {
+                let mu = members.iter().map(|m| m[j] as f64).sum::<f64>() / n as f64;
+                assert_eq!(
+                    mean[j].to_bits(),
+                    (mu as f32).to_bits(),
+                    "mean, n {n}, cell {j}"
+                );
+                let want = if n > 1 {
+                    let ss: f64 = members.iter().map(|m| (m[j] as f64 - mu).powi(2)).sum();
+                    (ss / (n - 1) as f64) as f32
+                } else {
+                    0.0
+                };
+                assert_eq!(
+                    var[j].to_bits(),
+                    want.to_bits(),
+                    "variance, n {n}, cell {j}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn frame_shape_errors_name_the_field() {

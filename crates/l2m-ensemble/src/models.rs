@@ -339,36 +339,61 @@ pub fn argmax_labels(probs: &[f32], classes: usize, width: usize, height: usize)
 }
 
 /// Softmax over the classes of one channel-major `classes x cells` logit
-/// map, max-subtracted, walking each class plane contiguously, with
-/// [`exp_nonpositive`] instead of libm's `expf` (which is slow enough on
-/// some machines to dominate an agent step).
+/// map, max-subtracted, with [`exp_nonpositive`] instead of libm's `expf`
+/// (which is slow enough on some machines to dominate an agent step).
+/// Cells are taken [`SOFTMAX_LANES`] at a time, each class plane read
+/// contiguously, so the loops vectorise; every cell's sum runs over the
+/// classes in order, so the result is that of the cell-by-cell formula.
 pub fn softmax_planes(logits: &[f32], classes: usize, cells: usize) -> Vec<f32> {
     debug_assert_eq!(logits.len(), classes * cells);
     let mut out = vec![0.0f32; classes * cells];
-    let mut mx = vec![f32::NEG_INFINITY; cells];
-    for plane in logits.chunks_exact(cells) {
-        for (m, &x) in mx.iter_mut().zip(plane) {
-            *m = m.max(x);
-        }
+    if classes == 0 {
+        return out;
     }
-    let mut sum = vec![0.0f32; cells];
-    for (o, plane) in out.chunks_exact_mut(cells).zip(logits.chunks_exact(cells)) {
-        for (((o, &x), &m), acc) in o.iter_mut().zip(plane).zip(&mx).zip(sum.iter_mut()) {
-            let e = exp_nonpositive(x - m);
-            *o = e;
-            *acc += e;
+    let block = |c0: usize, n: usize, out: &mut [f32]| {
+        let mut mx = [f32::NEG_INFINITY; SOFTMAX_LANES];
+        for k in 0..classes {
+            let x = &logits[k * cells + c0..][..n];
+            for (m, &x) in mx.iter_mut().zip(x) {
+                *m = m.max(x);
+            }
         }
-    }
-    for s in &mut sum {
-        *s = 1.0 / *s;
-    }
-    for o in out.chunks_exact_mut(cells) {
-        for (o, &inv) in o.iter_mut().zip(&sum) {
-            *o *= inv;
+        let mut sum = [0.0f32; SOFTMAX_LANES];
+        for k in 0..classes {
+            let x = &logits[k * cells + c0..][..n];
+            let o = &mut out[k * cells + c0..][..n];
+            let mut e = [0.0f32; SOFTMAX_LANES];
+            for ((e, &x), &m) in e.iter_mut().zip(x).zip(&mx) {
+                *e = exp_nonpositive(x - m);
+            }
+            for ((o, &e), acc) in o.iter_mut().zip(&e).zip(sum.iter_mut()) {
+                *o = e;
+                *acc += e;
+            }
         }
+        let mut inv = [0.0f32; SOFTMAX_LANES];
+        for (i, &s) in inv.iter_mut().zip(&sum) {
+            *i = 1.0 / s;
+        }
+        for k in 0..classes {
+            let o = &mut out[k * cells + c0..][..n];
+            for (o, &i) in o.iter_mut().zip(&inv) {
+                *o *= i;
+            }
+        }
+    };
+    let whole = cells - cells % SOFTMAX_LANES;
+    for c0 in (0..whole).step_by(SOFTMAX_LANES) {
+        block(c0, SOFTMAX_LANES, &mut out);
+    }
+    if whole < cells {
+        block(whole, cells - whole, &mut out);
     }
     out
 }
+
+/// Cells [`softmax_planes`] takes at a time.
+pub const SOFTMAX_LANES: usize = 16;
 
 pub use l2m_nn::math::exp_nonpositive;
 
@@ -617,6 +642,30 @@ impl Ensemble {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn softmax_planes_equals_the_cell_by_cell_formula_bit_for_bit() {
+        let (classes, cells) = (27, 4 * 64 + 5);
+        let mut rng = l2m_core::Rng::new(3);
+        let mut logits: Vec<f32> = (0..classes * cells)
+            .map(|_| rng.range_f32(-30.0, 30.0))
+            .collect();
+        logits[7] = f32::NEG_INFINITY;
+        let p = softmax_planes(&logits, classes, cells);
+        for i in 0..cells {
+            let z: Vec<f32> = (0..classes).map(|k| logits[k * cells + i]).collect();
+            let m = z.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b));
+            let e: Vec<f32> = z.iter().map(|&x| exp_nonpositive(x - m)).collect();
+            let inv = 1.0 / e.iter().fold(0.0f32, |a, &b| a + b);
+            for k in 0..classes {
+                assert_eq!(
+                    p[k * cells + i].to_bits(),
+                    (e[k] * inv).to_bits(),
+                    "{k}, {i}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn softmax_planes_matches_the_definition() {

@@ -30,6 +30,10 @@ pub struct LearnedSource {
     ensemble: Ensemble,
     /// How `s_t` is made.
     pub projection: SegmProjection,
+    /// Whether the networks run on the calling thread only
+    /// ([`l2m_nn::sequential`]), for callers that keep every core busy
+    /// with other episodes.
+    sequential: bool,
     name: String,
 }
 
@@ -50,8 +54,19 @@ impl LearnedSource {
             segmenter,
             ensemble,
             projection: SegmProjection::default(),
+            sequential: false,
             name: name.into(),
         }
+    }
+
+    /// Runs the segmenter and the members on the calling thread only
+    /// (`true`), or lets their ops split across the rayon pool (`false`,
+    /// the default). The outputs are the same either way; with one episode
+    /// per core (`eval --threads N`) the first keeps each core on its own
+    /// episode instead of handing small ops back and forth.
+    pub fn with_sequential(mut self, on: bool) -> Self {
+        self.sequential = on;
+        self
     }
 
     /// Loads the segmenter from `segmenter_dir` (`segmenter.json`) and the
@@ -98,6 +113,19 @@ impl SemanticSource for LearnedSource {
     }
 
     fn frame(
+        &mut self,
+        input: &SemanticInput<'_>,
+    ) -> std::result::Result<SemanticFrame, SourceError> {
+        if self.sequential {
+            l2m_nn::sequential(|| self.frame_here(input))
+        } else {
+            self.frame_here(input)
+        }
+    }
+}
+
+impl LearnedSource {
+    fn frame_here(
         &mut self,
         input: &SemanticInput<'_>,
     ) -> std::result::Result<SemanticFrame, SourceError> {

@@ -441,24 +441,32 @@ impl GlobalMap {
         let plan = ego_to_global_plan(&self.frame, pose, crop_grid);
         let n = self.plane();
         let cplane = crop_grid.size * crop_grid.size;
-        for tap in &plan.taps {
-            let i = tap.target;
+        // Each covered cell counts one observation; then class plane by
+        // class plane (each cell's classes are independent).
+        let inv: Vec<f32> = plan
+            .taps
+            .iter()
+            .map(|tap| {
+                self.counts[tap.target] += 1;
+                1.0 / self.counts[tap.target] as f32
+            })
+            .collect();
+        for k in 0..c {
+            let src = &crop[k * cplane..(k + 1) * cplane];
+            let dst = &mut self.uncertainty[k * n..(k + 1) * n];
             match self.config.uncertainty {
                 UncertaintyMode::RunningMean => {
-                    self.counts[i] += 1;
-                    let inv = 1.0 / self.counts[i] as f32;
-                    for k in 0..c {
-                        let v = tap.sample(&crop[k * cplane..(k + 1) * cplane]);
-                        let old = self.uncertainty[k * n + i];
-                        self.uncertainty[k * n + i] = old + (v - old) * inv;
+                    for (tap, &inv) in plan.taps.iter().zip(&inv) {
+                        let v = tap.sample(src);
+                        let old = dst[tap.target];
+                        dst[tap.target] = old + (v - old) * inv;
                     }
                 }
                 UncertaintyMode::Halving { threshold } => {
-                    self.counts[i] += 1;
-                    for k in 0..c {
-                        let v = tap.sample(&crop[k * cplane..(k + 1) * cplane]);
+                    for tap in &plan.taps {
+                        let v = tap.sample(src);
                         if v > threshold {
-                            let e = &mut self.uncertainty[k * n + i];
+                            let e = &mut dst[tap.target];
                             *e = 0.5 * (*e + v);
                         }
                     }
@@ -549,6 +557,11 @@ fn informative_rect(crop: &[f32], c: usize, g: usize) -> Option<CropRect> {
 }
 
 /// `P <- P O / sum(P O)` over the covered cells of `plan`.
+///
+/// Class plane by class plane (each pass reads one plane of the crop and
+/// of the map in the plan's order, where cell by cell each step touched
+/// all 27 planes); every cell's sums still run over the classes in order,
+/// so the result is the cell-by-cell formula's, bit for bit.
 fn bayes_update(
     layer: &mut [f32],
     c: usize,
@@ -559,52 +572,188 @@ fn bayes_update(
     mode: BayesMode,
 ) {
     let cplane = crop_grid.size * crop_grid.size;
-    let mut obs = vec![0f32; c];
-    let mut post = vec![0f32; c];
-    for tap in &plan.taps {
-        let i = tap.target;
-        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-        for k in 0..c {
-            let o = tap.sample(&crop[k * cplane..(k + 1) * cplane]);
-            obs[k] = o;
-            lo = lo.min(o);
-            hi = hi.max(o);
+    let taps = &plan.taps;
+    let t = taps.len();
+    // The observation of each class at each tap, then (in place) the
+    // unnormalised posterior.
+    let mut post = vec![0f32; c * t];
+    let mut lo = vec![f32::INFINITY; t];
+    let mut hi = vec![f32::NEG_INFINITY; t];
+    for (k, o) in post.chunks_exact_mut(t.max(1)).enumerate().take(c) {
+        let src = &crop[k * cplane..(k + 1) * cplane];
+        for (((o, tap), lo), hi) in o.iter_mut().zip(taps).zip(&mut lo).zip(&mut hi) {
+            let v = tap.sample(src);
+            *o = v;
+            *lo = lo.min(v);
+            *hi = hi.max(v);
         }
-        // A uniform observation carries no evidence: leave the prior exactly.
-        if lo == hi {
-            continue;
+    }
+    let mut sum = vec![0f32; t];
+    let prior = |k: usize| &layer[k * plane..(k + 1) * plane];
+    match mode {
+        BayesMode::Exact => {
+            for k in 0..c {
+                let (p, o) = (prior(k), &mut post[k * t..(k + 1) * t]);
+                for ((o, tap), s) in o.iter_mut().zip(taps).zip(&mut sum) {
+                    *o = p[tap.target] * (*o + OBSERVATION_EPS);
+                    *s += *o;
+                }
+            }
         }
-        let mut sum = 0f32;
+        BayesMode::Floor { floor } => {
+            for k in 0..c {
+                let (p, o) = (prior(k), &mut post[k * t..(k + 1) * t]);
+                for ((o, tap), s) in o.iter_mut().zip(taps).zip(&mut sum) {
+                    *o = p[tap.target].max(floor) * o.max(floor);
+                    *s += *o;
+                }
+            }
+            // Renormalise, floor again, and the sum of the floored values.
+            let mut sum2 = vec![0f32; t];
+            for k in 0..c {
+                let o = &mut post[k * t..(k + 1) * t];
+                for ((o, &s), s2) in o.iter_mut().zip(&sum).zip(&mut sum2) {
+                    *o = (*o / s).max(floor);
+                    *s2 += *o;
+                }
+            }
+            for k in 0..c {
+                let o = &mut post[k * t..(k + 1) * t];
+                for (o, &s2) in o.iter_mut().zip(&sum2) {
+                    *o /= s2;
+                }
+            }
+        }
+    }
+    // A uniform observation carries no evidence (the prior stays exactly),
+    // nor does one whose posterior cannot be normalised.
+    let keep: Vec<bool> = lo
+        .iter()
+        .zip(&hi)
+        .zip(&sum)
+        .map(|((lo, hi), &s)| lo != hi && s > 0.0 && s.is_finite())
+        .collect();
+    for k in 0..c {
+        let dst = &mut layer[k * plane..(k + 1) * plane];
+        let o = &post[k * t..(k + 1) * t];
         match mode {
             BayesMode::Exact => {
-                for k in 0..c {
-                    post[k] = layer[k * plane + i] * (obs[k] + OBSERVATION_EPS);
-                    sum += post[k];
-                }
-                if !(sum > 0.0 && sum.is_finite()) {
-                    continue;
-                }
-                for k in 0..c {
-                    layer[k * plane + i] = post[k] / sum;
+                for (((&o, tap), &s), &keep) in o.iter().zip(taps).zip(&sum).zip(&keep) {
+                    if keep {
+                        dst[tap.target] = o / s;
+                    }
                 }
             }
-            BayesMode::Floor { floor } => {
-                for k in 0..c {
-                    post[k] = layer[k * plane + i].max(floor) * obs[k].max(floor);
-                    sum += post[k];
-                }
-                if !(sum > 0.0 && sum.is_finite()) {
-                    continue;
-                }
-                let mut sum2 = 0f32;
-                for p in post.iter_mut() {
-                    *p = (*p / sum).max(floor);
-                    sum2 += *p;
-                }
-                for k in 0..c {
-                    layer[k * plane + i] = post[k] / sum2;
+            BayesMode::Floor { .. } => {
+                for ((&o, tap), &keep) in o.iter().zip(taps).zip(&keep) {
+                    if keep {
+                        dst[tap.target] = o;
+                    }
                 }
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::warp::ego_to_global_plan;
+
+    /// The update cell by cell, as it was written first: the reference.
+    fn bayes_update_cellwise(
+        layer: &mut [f32],
+        c: usize,
+        plane: usize,
+        plan: &Plan,
+        crop: &[f32],
+        crop_grid: &EgoGrid,
+        mode: BayesMode,
+    ) {
+        let cplane = crop_grid.size * crop_grid.size;
+        let mut obs = vec![0f32; c];
+        let mut post = vec![0f32; c];
+        for tap in &plan.taps {
+            let i = tap.target;
+            let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+            for k in 0..c {
+                let o = tap.sample(&crop[k * cplane..(k + 1) * cplane]);
+                obs[k] = o;
+                lo = lo.min(o);
+                hi = hi.max(o);
+            }
+            if lo == hi {
+                continue;
+            }
+            let mut sum = 0f32;
+            match mode {
+                BayesMode::Exact => {
+                    for k in 0..c {
+                        post[k] = layer[k * plane + i] * (obs[k] + OBSERVATION_EPS);
+                        sum += post[k];
+                    }
+                    if !(sum > 0.0 && sum.is_finite()) {
+                        continue;
+                    }
+                    for k in 0..c {
+                        layer[k * plane + i] = post[k] / sum;
+                    }
+                }
+                BayesMode::Floor { floor } => {
+                    for k in 0..c {
+                        post[k] = layer[k * plane + i].max(floor) * obs[k].max(floor);
+                        sum += post[k];
+                    }
+                    if !(sum > 0.0 && sum.is_finite()) {
+                        continue;
+                    }
+                    let mut sum2 = 0f32;
+                    for p in post.iter_mut() {
+                        *p = (*p / sum).max(floor);
+                        sum2 += *p;
+                    }
+                    for k in 0..c {
+                        layer[k * plane + i] = post[k] / sum2;
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn plane_by_plane_bayes_equals_the_cell_by_cell_update() {
+        let mut rng = l2m_core::Rng::new(11);
+        let (g, c, n) = (16usize, 5usize, 40usize);
+        let grid = EgoGrid::new(g, 0.1);
+        let frame = MapFrame::new(Pose2::new(0.0, 0.0, 0.0), EgoGrid::new(n, 0.1));
+        for (step, mode) in [
+            BayesMode::Exact,
+            BayesMode::Floor { floor: 1e-3 },
+            BayesMode::Exact,
+            BayesMode::Floor { floor: 0.05 },
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let pose = Pose2::new(0.13 * step as f32, -0.21, 0.4 + step as f32);
+            let plan = ego_to_global_plan(&frame, &pose, &grid);
+            assert!(!plan.taps.is_empty());
+            let mut crop: Vec<f32> = (0..c * g * g).map(|_| rng.f32()).collect();
+            // Uniform cells (no evidence), zeros, and one NaN.
+            for i in (0..g * g).step_by(7) {
+                for k in 0..c {
+                    crop[k * g * g + i] = 0.2;
+                }
+            }
+            crop[3] = 0.0;
+            crop[g * g + 9] = f32::NAN;
+            let mut layer: Vec<f32> = (0..c * n * n).map(|_| rng.f32()).collect();
+            layer[5] = 0.0;
+            let mut want = layer.clone();
+            bayes_update(&mut layer, c, n * n, &plan, &crop, &grid, mode);
+            bayes_update_cellwise(&mut want, c, n * n, &plan, &crop, &grid, mode);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&layer), bits(&want), "{mode:?}");
         }
     }
 }

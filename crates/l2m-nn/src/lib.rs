@@ -58,13 +58,28 @@ pub use tensor::{Labels, Tensor};
 
 /// Threads of the rayon pool the CPU backend's ops run on from the calling
 /// thread (the global pool, or the pool of an enclosing `install`, such as
-/// a training lane's).
+/// a training lane's); 1 inside [`sequential`].
 pub fn pool_threads() -> usize {
-    rayon::current_num_threads()
+    if cpu::gemm::is_sequential() {
+        1
+    } else {
+        rayon::current_num_threads()
+    }
+}
+
+/// Runs `f` with every op of the CPU backend on the calling thread: no
+/// rayon pool, no threaded GEMM. For callers that already keep every core
+/// busy with independent work, such as evaluation running one episode per
+/// core: the small models' ops are too short to gain from splitting, and
+/// the hand-offs cost more than they save. Results are the same as on the
+/// pool (no op's result depends on how it is split).
+pub fn sequential<R>(f: impl FnOnce() -> R) -> R {
+    cpu::gemm::sequential(f)
 }
 
 /// Runs `a` and `b`, in parallel when a worker of that pool is free (`b`
-/// may wait until one is), and returns both results.
+/// may wait until one is; one after the other inside [`sequential`]), and
+/// returns both results.
 pub fn join<A, B, RA, RB>(a: A, b: B) -> (RA, RB)
 where
     A: FnOnce() -> RA + Send,
@@ -72,5 +87,9 @@ where
     RA: Send,
     RB: Send,
 {
-    rayon::join(a, b)
+    if cpu::gemm::is_sequential() {
+        (a(), b())
+    } else {
+        rayon::join(a, b)
+    }
 }

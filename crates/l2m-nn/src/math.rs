@@ -16,14 +16,20 @@ pub fn exp_nonpositive(x: f32) -> f32 {
     // with two additions, where `f32::round` is a libm call on the x86-64
     // baseline and keeps the loop from vectorising.
     const ROUND: f32 = 12_582_912.0;
-    let fi = (t + ROUND) - ROUND;
+    let shifted = t + ROUND;
+    let fi = shifted - ROUND;
     let f = t - fi;
     let p = 1.0
         + f * (std::f32::consts::LN_2
             + f * (0.240_226_5
                 + f * (0.055_504_11
                     + f * (0.009_618_129 + f * (0.001_333_355_8 + f * 0.000_154_035_3)))));
-    let scale = f32::from_bits(((fi as i32 + 127).max(0) as u32) << 23);
+    // The integer `fi` (in -126..=0) read from the bits of `shifted`, whose
+    // unit in the last place is 1 there: the same value as `fi as i32`,
+    // without the saturating float-to-int conversion that kept the loops
+    // of callers from vectorising.
+    let i = shifted.to_bits() as i32 - ROUND.to_bits() as i32;
+    let scale = f32::from_bits(((i + 127).max(0) as u32) << 23);
     let v = if xc <= -87.0 { 0.0 } else { scale * p };
     if x.is_nan() { f32::NAN } else { v }
 }
@@ -31,6 +37,44 @@ pub fn exp_nonpositive(x: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The formula before the integer was read from the bits (`fi as i32`).
+    fn exp_nonpositive_by_conversion(x: f32) -> f32 {
+        let xc = x.clamp(-87.0, 0.0);
+        let t = xc * std::f32::consts::LOG2_E;
+        const ROUND: f32 = 12_582_912.0;
+        let fi = (t + ROUND) - ROUND;
+        let f = t - fi;
+        let p = 1.0
+            + f * (std::f32::consts::LN_2
+                + f * (0.240_226_5
+                    + f * (0.055_504_11
+                        + f * (0.009_618_129 + f * (0.001_333_355_8 + f * 0.000_154_035_3)))));
+        let scale = f32::from_bits(((fi as i32 + 127).max(0) as u32) << 23);
+        let v = if xc <= -87.0 { 0.0 } else { scale * p };
+        if x.is_nan() { f32::NAN } else { v }
+    }
+
+    #[test]
+    fn the_bit_read_integer_gives_the_same_exp() {
+        // Every f32 from 0 down to -88 in steps of its bit pattern
+        // (every 64th), plus the extremes.
+        let (lo, hi) = ((-88.0f32).to_bits(), (-0.0f32).to_bits());
+        let mut checked = 0u32;
+        for b in (hi..=lo).step_by(64).chain([lo, hi, 0]) {
+            let x = f32::from_bits(b);
+            let (a, want) = (exp_nonpositive(x), exp_nonpositive_by_conversion(x));
+            assert_eq!(a.to_bits(), want.to_bits(), "x = {x}");
+            checked += 1;
+        }
+        assert!(checked > 1_000_000);
+        for x in [f32::NEG_INFINITY, -1e30, f32::MIN, 0.5, 1e30] {
+            assert_eq!(
+                exp_nonpositive(x).to_bits(),
+                exp_nonpositive_by_conversion(x).to_bits()
+            );
+        }
+    }
 
     #[test]
     fn fast_exp_matches_libm() {

@@ -310,6 +310,11 @@ impl Model {
 /// from outside and putting the calling thread to sleep for every op (a
 /// futex round trip per op, measured as 5-16 % of a step's CPU samples).
 /// The work split is unchanged, so results are too.
+/// Inside [`crate::sequential`], `f` runs on the calling thread.
 fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
-    rayon::scope(|_| f())
+    if crate::cpu::gemm::is_sequential() {
+        f()
+    } else {
+        rayon::scope(|_| f())
+    }
 }

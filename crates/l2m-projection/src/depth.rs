@@ -198,16 +198,16 @@ pub fn camera_points(
     camera: &CameraIntrinsics,
 ) -> Result<Vec<CameraPoint>, ProjectionError> {
     check_depth(depth, camera)?;
+    let rays = camera.ray_table();
     let mut out = Vec::with_capacity(depth.width * depth.height);
-    for v in 0..depth.height {
-        for u in 0..depth.width {
-            let d = depth.data[v * depth.width + u];
+    for (v, row) in depth.data.chunks_exact(depth.width).enumerate() {
+        for (u, &d) in row.iter().enumerate() {
             if is_return(d) {
                 out.push(CameraPoint {
                     u,
                     v,
                     depth: d,
-                    point: camera.unproject(u as f32, v as f32, d),
+                    point: rays.unproject(u, v, d),
                 });
             }
         }

@@ -503,7 +503,11 @@ pub fn run_tasks_with(
         let agent_oracle: Option<ArcOracle> = plan.gt_path.then(|| oracle.clone() as ArcOracle);
         let source: Box<dyn SemanticSource> = match &plan.models {
             Some(m) => Box::new(
-                load_source(m).map_err(|e| setup(format!("loading the learned models: {e:#}")))?,
+                load_source(m)
+                    .map_err(|e| setup(format!("loading the learned models: {e:#}")))?
+                    // One episode per worker keeps the cores busy, so
+                    // each runs its networks on its own thread.
+                    .with_sequential(plan.threads > 1),
             ),
             None => Box::new(SensorProjection::default()),
         };

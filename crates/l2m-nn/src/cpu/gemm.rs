@@ -12,16 +12,26 @@ thread_local! {
 }
 
 /// Runs `f` with every GEMM on this thread forced sequential (used when the
-/// caller already parallelises over samples).
+/// caller already parallelises over samples), and with every other op of
+/// the CPU backend on this thread too ([`crate::sequential`]).
 pub fn sequential<R>(f: impl FnOnce() -> R) -> R {
-    let prev = SEQUENTIAL.with(|s| s.replace(true));
-    let r = f();
-    SEQUENTIAL.with(|s| s.set(prev));
-    r
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            SEQUENTIAL.with(|s| s.set(self.0));
+        }
+    }
+    let _restore = Restore(SEQUENTIAL.with(|s| s.replace(true)));
+    f()
+}
+
+/// Whether this thread is inside [`sequential`].
+pub fn is_sequential() -> bool {
+    SEQUENTIAL.with(|s| s.get())
 }
 
 fn choose_par(macs: usize) -> Par {
-    if macs >= PAR_THRESHOLD && !SEQUENTIAL.with(|s| s.get()) {
+    if macs >= PAR_THRESHOLD && !is_sequential() {
         Par::rayon(0)
     } else {
         Par::Seq

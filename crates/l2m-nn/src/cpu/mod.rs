@@ -155,7 +155,7 @@ impl CpuBackend {
     /// Splits `n` samples into contiguous ranges, one per worker thread.
     fn sample_chunks(&self, g: &ConvGeom) -> usize {
         let n = g.n.max(1);
-        let t = rayon::current_num_threads().max(1);
+        let t = crate::pool_threads().max(1);
         let macs = g.co * g.ho * g.wo * g.kk();
         // Large convolutions split the batch only when every worker gets the
         // same number of samples (or many), else they run threaded GEMMs.
@@ -384,7 +384,7 @@ pub const PAR_MIN_LEN: usize = 1 << 14;
 
 /// Whether an op over `len` elements is worth splitting across the pool.
 fn par_worth(len: usize) -> bool {
-    len >= 2 * PAR_MIN_LEN && rayon::current_num_threads() > 1
+    len >= 2 * PAR_MIN_LEN && crate::pool_threads() > 1
 }
 
 /// Runs `f(i, plane_i)` for each `plane`-long piece of `out`, in parallel when
