@@ -192,7 +192,7 @@ fn ensure_system_packages() -> Result<(), String> {
 /// True if `python3 -c "import mcap"` succeeds.
 fn python_mcap_present() -> bool {
     Command::new("python3")
-        .args(["-c", "import mcap"])
+        .args(["-c", "import mcap, mcap_protobuf.decoder"])
         .output()
         .map(|o| o.status.success())
         .unwrap_or(false)
@@ -260,11 +260,15 @@ fn habitat_lab_present() -> bool {
 }
 
 /// Installs the reference Python readers (PyPI) that the format tests open
-/// our files with: `mcap`, the rerun SDK of our rerun version, and
-/// habitat-lab's ObjectNav dataset loader.
+/// our files with: `mcap` with its protobuf decoder (the Foxglove channels),
+/// the rerun SDK of our rerun version (the `.rrd` reader and `rerun mcap
+/// convert`), and habitat-lab's ObjectNav dataset loader.
 fn ensure_python_packages() -> Result<(), String> {
     if !python_mcap_present() {
-        pip_install(&["mcap".as_ref()], "the Python `mcap` reader");
+        pip_install(
+            &["mcap".as_ref(), "mcap-protobuf-support".as_ref()],
+            "the Python `mcap` reader and its protobuf decoder",
+        );
     }
     if !python_rerun_present() {
         pip_install(

@@ -181,15 +181,69 @@ fn eval_records_and_replays_an_episode() {
         let record: serde_json::Value =
             serde_json::from_str(meta["record"].as_str().unwrap()).unwrap();
         assert_eq!(record["id"], first["id"]);
-        for topic in ["/step", "/rgb", "/depth", "/map/global/semantic"] {
-            assert!(v["message_counts"][topic].as_u64().unwrap() >= 1, "{topic}");
+        let steps = v["message_counts"]["/step"].as_u64().unwrap();
+        assert!(steps >= 1);
+        for topic in [
+            "/camera/color/image_raw",
+            "/camera/depth/image_raw",
+            "/camera/color/camera_info",
+            "/tf",
+        ] {
+            assert_eq!(v["message_counts"][topic].as_u64(), Some(steps), "{topic}");
+            let m = &v["first_messages"][topic];
+            let stamped = if topic == "/tf" {
+                &m["transforms"][0]
+            } else {
+                m
+            };
+            assert_eq!(
+                stamped["timestamp"], "1970-01-01T00:00:00Z",
+                "{topic}: step 0"
+            );
         }
+        assert!(
+            v["message_counts"]["/map/global/semantic"]
+                .as_u64()
+                .unwrap()
+                >= 1
+        );
+        let depth = &v["first_messages"]["/camera/depth/image_raw"];
+        assert_eq!(
+            (depth["encoding"].as_str(), depth["width"].as_u64()),
+            (Some("32FC1"), Some(256))
+        );
         assert_eq!(
             v["first_messages"]["/step"]["keys"],
             serde_json::json!(["action", "extra", "goal_cell", "pose", "step", "stop"])
         );
     }
     if python_check("rerun", Some("0.36.3"), "L2M_REQUIRE_PYTHON_RERUN") {
+        // rerun's own MCAP importer reads the recording as it is.
+        let converted = dir.join("converted.rrd");
+        let o = Command::new("python3")
+            .args(["-m", "rerun", "mcap", "convert"])
+            .arg(&mcap)
+            .arg("-o")
+            .arg(&converted)
+            .output()
+            .unwrap();
+        ok(&o, "rerun mcap convert");
+        let script =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../l2m-record/tests/rrd_components.py");
+        let c = python_json(&script, &converted);
+        for (entity, column) in [
+            ("/camera/color/image_raw", "Image:buffer"),
+            ("/camera/depth/image_raw", "Image:buffer"),
+            ("/camera/color/camera_info", "Pinhole:image_from_camera"),
+            ("/tf", "Transform3D:translation"),
+            ("/tf", "Transform3D:quaternion"),
+        ] {
+            assert!(c[entity][column].is_array(), "{entity} {column}: {c}");
+        }
+        assert_eq!(
+            c["/camera/depth/image_raw"]["Image:format"]["channel_datatype"],
+            34
+        );
         let live = rrd_entities(&rrd);
         let replayed = rrd_entities(&replay_rrd);
         let id = first["id"].as_str().unwrap();

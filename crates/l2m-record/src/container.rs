@@ -123,6 +123,46 @@ impl AtomicMcap {
             .map_err(|e| Error::mcap(&tmp, format!("adding channel {topic}"), e))
     }
 
+    /// A channel of a Foxglove schema (`foxglove.RawImage`, ...): the
+    /// schema's protobuf descriptor from the Foxglove SDK, message encoding
+    /// `protobuf`, so viewers and readers that know the Foxglove schemas
+    /// (Foxglove, `rerun mcap convert`, the Python protobuf decoder) read it.
+    pub fn add_foxglove_channel<M: foxglove::Encode>(&mut self, topic: &str) -> Result<u16> {
+        let schema = M::get_schema().expect("the Foxglove message types have schemas");
+        let tmp = self.tmp.clone();
+        let w = self.writer();
+        let schema_id = w
+            .add_schema(&schema.name, &schema.encoding, &schema.data)
+            .map_err(|e| Error::mcap(&tmp, format!("adding the schema of {topic}"), e))?;
+        w.add_channel(
+            schema_id,
+            topic,
+            &M::get_message_encoding(),
+            &BTreeMap::new(),
+        )
+        .map_err(|e| Error::mcap(&tmp, format!("adding channel {topic}"), e))
+    }
+
+    /// Writes one Foxglove message (see [`Self::add_foxglove_channel`]).
+    pub fn write_foxglove<M: foxglove::Encode>(
+        &mut self,
+        (field, channel_id): (&str, u16),
+        sequence: u32,
+        log_time: u64,
+        message: &M,
+    ) -> Result<()> {
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        let encoded = message.encode(&mut buf).map_err(|e| Error::Shape {
+            field: field.to_string(),
+            expected: "a message the protobuf encoder accepts".into(),
+            found: e.to_string(),
+        });
+        let written = encoded.and_then(|()| self.write_raw(channel_id, sequence, log_time, &buf));
+        self.buf = buf;
+        written
+    }
+
     pub fn write_raw(
         &mut self,
         channel_id: u16,

@@ -5,22 +5,37 @@
 //! JSON) goes into the file metadata when the recorder finishes.
 //!
 //! Every message of step `s` has `log_time = publish_time = sequence = s`.
+//!
+//! The observation and the poses are in the Foxglove schemas (protobuf
+//! `foxglove.RawImage`, `foxglove.CameraCalibration`,
+//! `foxglove.FrameTransforms`) on the topics a ROS 2 camera driver uses, so
+//! Foxglove shows the images and `rerun mcap convert` turns them into
+//! Image, DepthImage, Pinhole and Transform3D entities; the step records
+//! are JSON with a JSON Schema, and the map snapshots `l2m.tensor` arrays.
+//! Frames: `map` (the world: x east, y north, z up, metres), `base_link`
+//! (the agent on the floor: x forward, y left, z up) and `camera` (the
+//! optical frame at the camera height: x right, y down, z forward).
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::{BufReader, Read, Seek};
 use std::path::Path;
 
+use foxglove::messages::{
+    CameraCalibration, FrameTransform, FrameTransforms, Quaternion, RawImage, Timestamp, Vector3,
+};
 use l2m_core::image::{DepthImage, Image, LabelImage, RgbImage};
-use l2m_core::{Action, Pose2};
+use l2m_core::{Action, CameraIntrinsics, Pose2};
 use serde::{Deserialize, Serialize};
 
 use crate::container::{self, AtomicMcap, McapFile, MessageCursor};
 use crate::error::{Error, Result};
 use crate::tensor::{self, Array, Dtype, shape_str};
 
-/// Version of the episode layout written by this build; readers reject others.
-pub const EPISODE_FORMAT_VERSION: u32 = 1;
+/// Version of the episode layout written by this build; readers reject
+/// others (version 1 stored the images as `l2m.tensor` arrays on `/rgb`,
+/// `/depth` and `/semantic`).
+pub const EPISODE_FORMAT_VERSION: u32 = 2;
 /// Name of the file-level metadata record.
 pub const EPISODE_METADATA: &str = "l2m.episode";
 /// The MCAP header profile of episode files.
@@ -30,12 +45,20 @@ pub const EPISODE_PROFILE: &str = "l2m.episode";
 pub mod topics {
     /// The step record (JSON, [`StepRecord`](super::StepRecord)).
     pub const STEP: &str = "/step";
-    /// RGB, u8, `[H, W, 3]`.
-    pub const RGB: &str = "/rgb";
-    /// Planar depth in metres, f32, `[H, W]`.
-    pub const DEPTH: &str = "/depth";
-    /// Ground-truth image labels, u8, `[H, W]` (only if recorded).
-    pub const SEMANTIC: &str = "/semantic";
+    /// RGB, `foxglove.RawImage`, encoding `rgb8`, row 0 at the top.
+    pub const RGB: &str = "/camera/color/image_raw";
+    /// Planar depth in metres, `foxglove.RawImage`, encoding `32FC1`
+    /// (little-endian), 0 where nothing is within range.
+    pub const DEPTH: &str = "/camera/depth/image_raw";
+    /// Ground-truth image labels (27-class indices), `foxglove.RawImage`,
+    /// encoding `mono8` (only if recorded).
+    pub const SEMANTIC: &str = "/camera/semantic/image_raw";
+    /// The camera's intrinsics, `foxglove.CameraCalibration`, every step
+    /// (only if the recorder was given the camera).
+    pub const CAMERA_INFO: &str = "/camera/color/camera_info";
+    /// `map` → `base_link` (the pose) and `base_link` → `camera`,
+    /// `foxglove.FrameTransforms`, every step.
+    pub const TF: &str = "/tf";
     /// Prefix of the map snapshot channels: `/map/<name>`, f32, `[C, H, W]`.
     pub const MAP_PREFIX: &str = "/map/";
 }
@@ -51,6 +74,12 @@ pub struct EpisodeMeta {
     pub snapshot_interval: u32,
     /// Free-form parameters (scene, goal category, method, ...).
     pub params: serde_json::Value,
+    /// The camera the observations come from: its intrinsics go to
+    /// [`topics::CAMERA_INFO`] and its height to the `base_link` →
+    /// `camera` transform (without it, no calibration is written and the
+    /// camera sits at the floor).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraIntrinsics>,
 }
 
 impl EpisodeMeta {
@@ -60,8 +89,25 @@ impl EpisodeMeta {
             episode_index,
             snapshot_interval,
             params: serde_json::Value::Null,
+            camera: None,
         }
     }
+
+    /// The same meta with the observations' camera.
+    pub fn with_camera(mut self, camera: CameraIntrinsics) -> Self {
+        self.camera = Some(camera);
+        self
+    }
+}
+
+/// The frame names of an episode file (see the module documentation).
+pub mod frames {
+    /// The world.
+    pub const MAP: &str = "map";
+    /// The agent on the floor.
+    pub const BASE: &str = "base_link";
+    /// The camera's optical frame.
+    pub const CAMERA: &str = "camera";
 }
 
 /// The per-step record, stored as JSON on [`topics::STEP`].
@@ -134,6 +180,7 @@ impl EpisodeInfo {
             ("depth_unit".to_string(), "m".to_string()),
             ("map_names".to_string(), json(&self.map_names)),
             ("params".to_string(), json(&self.meta.params)),
+            ("camera".to_string(), json(&self.meta.camera)),
             ("record".to_string(), json(&self.record)),
         ])
     }
@@ -155,6 +202,7 @@ impl EpisodeInfo {
                 episode_index: container::parse_field(m, path, R, "episode_index")?,
                 snapshot_interval: container::parse_field(m, path, R, "snapshot_interval")?,
                 params: container::json_field(m, path, R, "params")?,
+                camera: container::json_field(m, path, R, "camera")?,
             },
             steps: container::parse_field(m, path, R, "steps")?,
             snapshots: container::parse_field(m, path, R, "snapshots")?,
@@ -196,6 +244,70 @@ fn step_schema() -> serde_json::Value {
     })
 }
 
+/// The Foxglove timestamp of log time `t` (nanoseconds: step `s` is at
+/// `s` ns, as its log time).
+fn timestamp(t: u64) -> Timestamp {
+    Timestamp::new((t / 1_000_000_000) as u32, (t % 1_000_000_000) as u32)
+}
+
+/// The pinhole of `camera` as a calibration of the `camera` frame: no
+/// distortion, `K` from [`CameraIntrinsics::pinhole`], `R` the identity and
+/// `P = [K | 0]`.
+fn calibration(camera: &CameraIntrinsics, stamp: Option<Timestamp>) -> CameraCalibration {
+    let (fx, fy, cx, cy) = camera.pinhole();
+    let (fx, fy, cx, cy) = (f64::from(fx), f64::from(fy), f64::from(cx), f64::from(cy));
+    CameraCalibration {
+        timestamp: stamp,
+        frame_id: frames::CAMERA.into(),
+        width: camera.width as u32,
+        height: camera.height as u32,
+        distortion_model: "plumb_bob".into(),
+        d: vec![0.0; 5],
+        k: vec![fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+        r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p: vec![fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+    }
+}
+
+/// `map` → `base_link` (the agent's pose: its position on the floor, its
+/// yaw about z) and `base_link` → `camera` (up by the camera height; the
+/// optical frame's z along the agent's x, its x along -y, its y along -z).
+fn transforms(pose: &Pose2, camera_height: f32, stamp: Option<Timestamp>) -> FrameTransforms {
+    let half = 0.5 * f64::from(pose.yaw);
+    let tf = |parent: &str, child: &str, t: [f64; 3], q: [f64; 4]| FrameTransform {
+        timestamp: stamp,
+        parent_frame_id: parent.into(),
+        child_frame_id: child.into(),
+        translation: Some(Vector3 {
+            x: t[0],
+            y: t[1],
+            z: t[2],
+        }),
+        rotation: Some(Quaternion {
+            x: q[0],
+            y: q[1],
+            z: q[2],
+            w: q[3],
+        }),
+    };
+    FrameTransforms {
+        transforms: vec![
+            tf(
+                frames::MAP,
+                frames::BASE,
+                [f64::from(pose.x), f64::from(pose.y), 0.0],
+                [0.0, 0.0, half.sin(), half.cos()],
+            ),
+            tf(
+                frames::BASE,
+                frames::CAMERA,
+                [0.0, 0.0, f64::from(camera_height)],
+                [-0.5, 0.5, -0.5, 0.5],
+            ),
+        ],
+    }
+}
+
 /// Checks a snapshot map name: non-empty ASCII letters, digits, `_`, `-`,
 /// `.` and `/` (not at either end).
 fn check_map_name(name: &str) -> Result<()> {
@@ -224,6 +336,8 @@ pub struct EpisodeRecorder {
     rgb_ch: u16,
     depth_ch: u16,
     semantic_ch: Option<u16>,
+    camera_ch: Option<u16>,
+    tf_ch: u16,
     maps: BTreeMap<String, u16>,
     last_step: Option<u32>,
     snapshot_step: Option<u32>,
@@ -236,18 +350,13 @@ impl EpisodeRecorder {
     pub fn create(path: impl AsRef<Path>, meta: EpisodeMeta) -> Result<Self> {
         let mut out = AtomicMcap::create(path.as_ref(), EPISODE_PROFILE)?;
         let step_ch = out.add_json_channel(topics::STEP, "l2m.EpisodeStep", &step_schema())?;
-        let rgb_ch = out.add_tensor_channel(
-            topics::RGB,
-            Dtype::U8,
-            &["height", "width", "channel"],
-            "RGB observation, 0..255, row 0 at the top",
-        )?;
-        let depth_ch = out.add_tensor_channel(
-            topics::DEPTH,
-            Dtype::F32,
-            &["height", "width"],
-            "planar depth observation in metres, 0 where nothing is within range",
-        )?;
+        let rgb_ch = out.add_foxglove_channel::<RawImage>(topics::RGB)?;
+        let depth_ch = out.add_foxglove_channel::<RawImage>(topics::DEPTH)?;
+        let camera_ch = match meta.camera {
+            Some(_) => Some(out.add_foxglove_channel::<CameraCalibration>(topics::CAMERA_INFO)?),
+            None => None,
+        };
+        let tf_ch = out.add_foxglove_channel::<FrameTransforms>(topics::TF)?;
         Ok(Self {
             out,
             meta,
@@ -255,6 +364,8 @@ impl EpisodeRecorder {
             rgb_ch,
             depth_ch,
             semantic_ch: None,
+            camera_ch,
+            tf_ch,
             maps: BTreeMap::new(),
             last_step: None,
             snapshot_step: None,
@@ -335,27 +446,54 @@ impl EpisodeRecorder {
         let json = serde_json::to_vec(record)
             .map_err(|e| Error::invalid("episode step", format!("step {s}: {e}")))?;
         let semantic_ch = match (semantic, self.semantic_ch) {
-            (Some(_), None) => Some(self.out.add_tensor_channel(
-                topics::SEMANTIC,
-                Dtype::U8,
-                &["height", "width"],
-                "ground-truth image labels, 27-class indices",
-            )?),
+            (Some(_), None) => Some(
+                self.out
+                    .add_foxglove_channel::<RawImage>(topics::SEMANTIC)?,
+            ),
             (_, ch) => ch,
         };
         self.semantic_ch = semantic_ch;
-        let id = self.meta.episode_index;
         let t = u64::from(s);
+        let stamp = Some(timestamp(t));
         self.out.write_raw(self.step_ch, s, t, &json)?;
         let (h, w) = (rgb.height, rgb.width);
-        self.out
-            .write_tensor(("rgb", self.rgb_ch), s, t, id, s, &[h, w, 3], &rgb.data)?;
-        self.out
-            .write_tensor(("depth", self.depth_ch), s, t, id, s, &[h, w], &depth.data)?;
+        let image = |encoding: &str, bytes_per_pixel: usize, data: Vec<u8>| RawImage {
+            timestamp: stamp,
+            frame_id: frames::CAMERA.into(),
+            width: w as u32,
+            height: h as u32,
+            encoding: encoding.into(),
+            step: (w * bytes_per_pixel) as u32,
+            data: data.into(),
+        };
+        let depth_bytes: Vec<u8> = depth.data.iter().flat_map(|d| d.to_le_bytes()).collect();
+        self.out.write_foxglove(
+            ("rgb", self.rgb_ch),
+            s,
+            t,
+            &image("rgb8", 3, rgb.data.clone()),
+        )?;
+        self.out.write_foxglove(
+            ("depth", self.depth_ch),
+            s,
+            t,
+            &image("32FC1", 4, depth_bytes),
+        )?;
         if let (Some(l), Some(ch)) = (semantic, semantic_ch) {
             self.out
-                .write_tensor(("semantic", ch), s, t, id, s, &[h, w], &l.data)?;
+                .write_foxglove(("semantic", ch), s, t, &image("mono8", 1, l.data.clone()))?;
         }
+        if let (Some(cam), Some(ch)) = (self.meta.camera, self.camera_ch) {
+            self.out
+                .write_foxglove(("camera", ch), s, t, &calibration(&cam, stamp))?;
+        }
+        let height = self.meta.camera.map_or(0.0, |c| c.camera_height);
+        self.out.write_foxglove(
+            ("tf", self.tf_ch),
+            s,
+            t,
+            &transforms(&record.pose, height, stamp),
+        )?;
         self.last_step = Some(s);
         self.steps += 1;
         Ok(())
@@ -496,6 +634,44 @@ struct StepParts {
     maps: BTreeMap<String, Array<f32>>,
 }
 
+/// The pixels of a recorded image message as an `[H, W]` or `[H, W, 3]`
+/// array, with the encoding, row stride and size checked.
+fn raw_image_part(stream: &Stream, m: &RawImage) -> std::result::Result<PartData, String> {
+    let (want, bpp) = match stream {
+        Stream::Rgb => ("rgb8", 3),
+        Stream::Depth => ("32FC1", 4),
+        _ => ("mono8", 1),
+    };
+    if m.encoding != want {
+        return Err(format!("encoding `{}`, expected `{want}`", m.encoding));
+    }
+    let (w, h) = (m.width as usize, m.height as usize);
+    let row = w.checked_mul(bpp);
+    let len = row.and_then(|r| r.checked_mul(h));
+    if row != Some(m.step as usize) || len != Some(m.data.len()) {
+        return Err(format!(
+            "{w} x {h} {want} image with row stride {} and {} bytes (expected {} bytes per row, {} in all)",
+            m.step,
+            m.data.len(),
+            w.saturating_mul(bpp),
+            w.saturating_mul(bpp).saturating_mul(h)
+        ));
+    }
+    let sized = "the checked sizes make an array";
+    Ok(match stream {
+        Stream::Rgb => PartData::U8(Array::new(vec![h, w, 3], m.data.to_vec()).expect(sized)),
+        Stream::Depth => {
+            let d = m
+                .data
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect();
+            PartData::F32(Array::new(vec![h, w], d).expect(sized))
+        }
+        _ => PartData::U8(Array::new(vec![h, w], m.data.to_vec()).expect(sized)),
+    })
+}
+
 struct Decoder<'a> {
     path: &'a Path,
     streams: &'a HashMap<u16, Stream>,
@@ -524,15 +700,24 @@ impl Decoder<'_> {
                 })?;
                 (r.step, PartData::Step(r))
             }
-            _ => {
+            Stream::Rgb | Stream::Depth | Stream::Semantic => {
+                let at = |d: String| {
+                    self.corrupt(stream, format!("at log time {}: {d}", header.log_time))
+                };
+                let image = <RawImage as foxglove::Decode>::decode(data)
+                    .map_err(|e| at(format!("not a foxglove.RawImage: {e}")))?;
+                let step = u32::try_from(header.log_time)
+                    .map_err(|_| at("the log time is not a step index".into()))?;
+                (step, raw_image_part(stream, &image).map_err(at)?)
+            }
+            Stream::Map(_) => {
                 let v = tensor::decode(data).map_err(|d| {
                     self.corrupt(stream, format!("at log time {}: {d}", header.log_time))
                 })?;
-                let arr = match stream {
-                    Stream::Rgb | Stream::Semantic => v.to_array::<u8>().map(PartData::U8),
-                    _ => v.to_array::<f32>().map(PartData::F32),
-                }
-                .map_err(|d| self.corrupt(stream, d))?;
+                let arr = v
+                    .to_array::<f32>()
+                    .map(PartData::F32)
+                    .map_err(|d| self.corrupt(stream, d))?;
                 (v.step, arr)
             }
         };
@@ -752,6 +937,42 @@ impl<R: Read + Seek> Iterator for Steps<'_, R> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn recorded_images_are_checked_before_use() {
+        let img = |encoding: &str, w: u32, h: u32, step: u32, bytes: usize| RawImage {
+            timestamp: None,
+            frame_id: frames::CAMERA.into(),
+            width: w,
+            height: h,
+            encoding: encoding.into(),
+            step,
+            data: vec![7u8; bytes].into(),
+        };
+        let depth = raw_image_part(&Stream::Depth, &img("32FC1", 3, 2, 12, 24)).unwrap();
+        assert!(matches!(depth, PartData::F32(a) if a.shape() == [2, 3]));
+        let rgb = raw_image_part(&Stream::Rgb, &img("rgb8", 3, 2, 9, 18)).unwrap();
+        assert!(matches!(rgb, PartData::U8(a) if a.shape() == [2, 3, 3]));
+        for (stream, m, says) in [
+            (
+                Stream::Rgb,
+                img("bgr8", 3, 2, 9, 18),
+                "encoding `bgr8`, expected `rgb8`",
+            ),
+            (Stream::Depth, img("32FC1", 3, 2, 16, 32), "row stride 16"),
+            (Stream::Depth, img("32FC1", 3, 2, 12, 20), "20 bytes"),
+            (
+                Stream::Semantic,
+                img("mono8", u32::MAX, u32::MAX, 0, 4),
+                "bytes",
+            ),
+        ] {
+            match raw_image_part(&stream, &m) {
+                Err(e) => assert!(e.contains(says), "{e}"),
+                Ok(_) => panic!("{m:?} was accepted"),
+            }
+        }
+    }
 
     #[test]
     fn map_names_are_checked() {

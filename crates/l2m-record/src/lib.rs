@@ -14,14 +14,17 @@
 //!
 //! Both use one MCAP channel per stream with documented schemas (the
 //! `l2m.tensor` binary array encoding of [`tensor`], JSON for poses and step
-//! records) so other tools, e.g. the Python `mcap` reader, can open them; the
+//! records, and in episode files the Foxglove protobuf schemas for the
+//! images, the camera and the transforms) so other tools, e.g. the Python
+//! `mcap` reader, Foxglove and `rerun mcap convert`, can open them; the
 //! layout is specified in `docs/formats.md (MCAP section)`. Files appear at their final
 //! path only once complete; truncated or unfinished files are rejected with
 //! [`Error::Truncated`] naming the file.
 //!
 //! Dependency rule: this crate depends on `l2m-core` (images, poses,
-//! actions, class counts), `mcap`, `serde`, `serde_json` and `thiserror`
-//! only; no model, world or runner crate.
+//! actions, class counts), `mcap`, `foxglove` (its message types only, no
+//! default features), `serde`, `serde_json` and `thiserror` only; no
+//! model, world or runner crate.
 
 mod container;
 pub mod dataset;

@@ -17,14 +17,14 @@ use l2m_record::{DatasetWriter, EpisodeMeta, Shard};
 
 fn python_with_mcap() -> Result<(), String> {
     let out = Command::new("python3")
-        .args(["-c", "import mcap.reader"])
+        .args(["-c", "import mcap.reader, mcap_protobuf.decoder"])
         .output()
         .map_err(|e| format!("cannot run python3: {e}"))?;
     if out.status.success() {
         Ok(())
     } else {
         Err(format!(
-            "python3 cannot import mcap ({}); install it with `python3 -m pip install mcap`",
+            "python3 cannot import mcap and its protobuf decoder ({}); install them with `python3 -m pip install mcap mcap-protobuf-support`",
             String::from_utf8_lossy(&out.stderr)
                 .lines()
                 .last()
@@ -72,9 +72,11 @@ fn python_mcap_reader_opens_dataset_and_episode_files() {
     w.finish().unwrap();
 
     let ep = dir.join("episode.mcap");
+    let size = common::sequence(0, 1, SMALL).remove(0).rgb;
+    let camera = l2m_core::CameraIntrinsics::default().with_size(size.width, size.height);
     record_episode(
         &ep,
-        EpisodeMeta::new(4, 2),
+        EpisodeMeta::new(4, 2).with_camera(camera),
         5,
         &serde_json::json!({"success": false, "spl": 0.0}),
     );
@@ -136,9 +138,11 @@ fn python_mcap_reader_opens_dataset_and_episode_files() {
     assert_eq!(e["profile"], "l2m.episode");
     for (topic, n) in [
         ("/step", 5),
-        ("/rgb", 5),
-        ("/depth", 5),
-        ("/semantic", 5),
+        ("/camera/color/image_raw", 5),
+        ("/camera/depth/image_raw", 5),
+        ("/camera/semantic/image_raw", 5),
+        ("/camera/color/camera_info", 5),
+        ("/tf", 5),
         ("/map/ego_sem", 3),
     ] {
         assert_eq!(e["message_counts"][topic], n, "{topic}: {e}");
@@ -147,9 +151,199 @@ fn python_mcap_reader_opens_dataset_and_episode_files() {
     let record: serde_json::Value = serde_json::from_str(em["record"].as_str().unwrap()).unwrap();
     assert_eq!(record, serde_json::json!({"success": false, "spl": 0.0}));
     assert_eq!(em["snapshot_interval"], "2");
+    assert_eq!(em["format_version"], "2");
     assert_eq!(
         e["first_messages"]["/map/ego_sem"]["shape"],
         serde_json::json!([27, 4, 4])
     );
     assert_eq!(e["first_messages"]["/map/ego_sem"]["id"], 4);
+
+    // The Foxglove channels, decoded by the protobuf runtime from the
+    // descriptors in the file.
+    let channel = |topic: &str| {
+        e["channels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["topic"] == topic)
+            .cloned()
+            .unwrap()
+    };
+    for (topic, schema) in [
+        ("/camera/color/image_raw", "foxglove.RawImage"),
+        ("/camera/depth/image_raw", "foxglove.RawImage"),
+        ("/camera/semantic/image_raw", "foxglove.RawImage"),
+        ("/camera/color/camera_info", "foxglove.CameraCalibration"),
+        ("/tf", "foxglove.FrameTransforms"),
+    ] {
+        let c = channel(topic);
+        assert_eq!(c["schema_name"], schema, "{c}");
+        assert_eq!(c["schema_encoding"], "protobuf", "{c}");
+        assert_eq!(c["message_encoding"], "protobuf", "{c}");
+        assert_eq!(e["first_messages"][topic]["_type"], schema);
+    }
+    let f = common::sequence(0, 1, SMALL).remove(0);
+    let (w, h) = (f.rgb.width as u64, f.rgb.height as u64);
+    let first = &e["first_messages"];
+    let rgb = &first["/camera/color/image_raw"];
+    assert_eq!(rgb["encoding"], "rgb8");
+    assert_eq!(
+        (rgb["width"].as_u64(), rgb["height"].as_u64()),
+        (Some(w), Some(h))
+    );
+    assert_eq!(rgb["step"].as_u64(), Some(3 * w));
+    assert_eq!(rgb["data"]["bytes"].as_u64(), Some(3 * w * h));
+    assert_eq!(
+        rgb["data"]["first"].as_u64(),
+        Some(u64::from(f.rgb.data[0]))
+    );
+    assert_eq!(rgb["frame_id"], "camera");
+    let depth = &first["/camera/depth/image_raw"];
+    assert_eq!(depth["encoding"], "32FC1");
+    assert_eq!(depth["step"].as_u64(), Some(4 * w));
+    assert_eq!(depth["data"]["bytes"].as_u64(), Some(4 * w * h));
+    assert_eq!(
+        depth["data"]["first"].as_f64(),
+        Some(f64::from(f.depth.data[0]))
+    );
+    assert_eq!(first["/camera/semantic/image_raw"]["encoding"], "mono8");
+    // K of the camera the recording was given.
+    let cam = l2m_core::CameraIntrinsics::default().with_size(w as usize, h as usize);
+    let (fx, fy, cx, cy) = cam.pinhole();
+    let k: Vec<f64> = first["/camera/color/camera_info"]["K"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let want = [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0].map(f64::from);
+    assert_eq!(k.len(), 9);
+    for (a, b) in k.iter().zip(want) {
+        assert!((a - b).abs() < 1e-9, "K {k:?} against {want:?}");
+    }
+    // map -> base_link is the pose; base_link -> camera the optical frame
+    // at the camera height.
+    let tfs = first["/tf"]["transforms"].as_array().unwrap();
+    assert_eq!(tfs.len(), 2);
+    assert_eq!(
+        (&tfs[0]["parent_frame_id"], &tfs[0]["child_frame_id"]),
+        (&serde_json::json!("map"), &serde_json::json!("base_link"))
+    );
+    let x = tfs[0]["translation"]["x"].as_f64().unwrap_or(0.0);
+    assert!((x - f64::from(f.pose.x)).abs() < 1e-6, "{tfs:?}");
+    let qz = tfs[0]["rotation"]["z"].as_f64().unwrap_or(0.0);
+    assert!((qz - (0.5 * f64::from(f.pose.yaw)).sin()).abs() < 1e-6);
+    assert_eq!(tfs[1]["child_frame_id"], "camera");
+    let z = tfs[1]["translation"]["z"].as_f64().unwrap();
+    assert!((z - f64::from(cam.camera_height)).abs() < 1e-6);
+}
+
+/// `rerun mcap convert` (the rerun SDK's CLI, rerun-sdk 0.36.3) turns an
+/// episode file's Foxglove channels into rerun entities: the images into
+/// Image (RGB as 8-bit RGB, depth as one 32-bit float channel: rerun 0.36's
+/// Foxglove importer gives DepthImage only for ROS 2 `sensor_msgs/Image`),
+/// the calibration into a Pinhole with our K, the transforms into
+/// Transform3D between the named frames. Skipped when the SDK is missing,
+/// unless `L2M_REQUIRE_PYTHON_RERUN=1` (as `cargo xtask test` sets when it
+/// installed it).
+#[test]
+fn rerun_mcap_convert_finds_image_pinhole_and_transforms() {
+    let have = Command::new("python3")
+        .args(["-c", "import rerun; assert rerun.__version__ == '0.36.3'"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !have {
+        if std::env::var("L2M_REQUIRE_PYTHON_RERUN").is_ok_and(|v| v == "1") {
+            panic!("L2M_REQUIRE_PYTHON_RERUN=1 but python3 cannot import rerun 0.36.3");
+        }
+        eprintln!("SKIPPED rerun_mcap_convert: python3 -m pip install rerun-sdk==0.36.3");
+        return;
+    }
+    let dir = scratch("rerun-convert");
+    let ep = dir.join("episode.mcap");
+    let f = sequence(0, 1, SMALL).remove(0);
+    let camera = l2m_core::CameraIntrinsics::default().with_size(f.rgb.width, f.rgb.height);
+    let steps = 4;
+    record_episode(
+        &ep,
+        EpisodeMeta::new(1, 2).with_camera(camera),
+        steps,
+        &serde_json::json!({"success": true}),
+    );
+    let rrd = dir.join("episode.rrd");
+    let out = Command::new("python3")
+        .args(["-m", "rerun", "mcap", "convert"])
+        .arg(&ep)
+        .arg("-o")
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "rerun mcap convert failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/rrd_components.py");
+    let out = Command::new("python3")
+        .arg(script)
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "reading the .rrd failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let first = |entity: &str, column: &str| v[entity][column].clone();
+    let rows = |entity: &str, column: &str| v[entity][format!("{column}#rows")].as_u64();
+    let fmt = first("/camera/color/image_raw", "Image:format");
+    assert_eq!(
+        (fmt["width"].as_u64(), fmt["height"].as_u64()),
+        (Some(f.rgb.width as u64), Some(f.rgb.height as u64)),
+        "{v}"
+    );
+    assert_eq!(fmt["color_model"], 2, "RGB: {v}");
+    assert_eq!(
+        rows("/camera/color/image_raw", "Image:buffer"),
+        Some(u64::from(steps))
+    );
+    let depth = first("/camera/depth/image_raw", "Image:format");
+    assert_eq!(depth["channel_datatype"], 34, "one f32 channel: {v}");
+    assert_eq!(
+        rows("/camera/depth/image_raw", "Image:buffer"),
+        Some(u64::from(steps))
+    );
+    let (fx, fy, cx, cy) = camera.pinhole();
+    // Column-major 3 x 3.
+    let k = first("/camera/color/camera_info", "Pinhole:image_from_camera");
+    let want = [fx, 0.0, 0.0, 0.0, fy, 0.0, cx, cy, 1.0];
+    let got: Vec<f64> = k
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    for (a, b) in got.iter().zip(want) {
+        assert!((a - f64::from(b)).abs() < 1e-5, "{got:?} against {want:?}");
+    }
+    assert_eq!(
+        first("/camera/color/camera_info", "Pinhole:parent_frame"),
+        "camera"
+    );
+    // Two transforms a step: map -> base_link and base_link -> camera.
+    assert_eq!(
+        rows("/tf", "Transform3D:translation"),
+        Some(2 * u64::from(steps)),
+        "{v}"
+    );
+    let parents = v["/tf"]["Transform3D:parent_frame#values"].clone();
+    assert!(
+        parents.as_array().unwrap().iter().any(|p| p == "map"),
+        "{v}"
+    );
+    assert!(
+        parents.as_array().unwrap().iter().any(|p| p == "base_link"),
+        "{v}"
+    );
 }

@@ -8,11 +8,16 @@ channels and their schemas, the message count per topic (counted by iterating
 every message, which also decompresses every chunk and checks its CRC), the
 summary statistics' counts, the metadata records, and for each channel the
 decoded header of its first message (`l2m.tensor`: dtype, shape, payload
-length checked against the shape; `json`: the keys of the object).
+length checked against the shape; `json`: the keys of the object;
+`protobuf`, the Foxglove schemas: the message decoded by the protobuf
+runtime from the schema's own descriptor, `mcap_protobuf`'s decoder, with
+the image bytes replaced by their length and the first pixel).
 
 Exits 1 with a message on stderr if a file cannot be read or a message does
-not match its documented encoding. Requires only the `mcap` package (which
-pulls in `zstandard` and `lz4`): `python3 -m pip install mcap`.
+not match its documented encoding. Requires the `mcap` package (which pulls
+in `zstandard` and `lz4`) and, for files with protobuf channels,
+`mcap-protobuf-support` (which pulls in `protobuf`):
+`python3 -m pip install mcap mcap-protobuf-support`.
 """
 
 import json
@@ -20,6 +25,12 @@ import struct
 import sys
 
 from mcap.reader import make_reader
+
+try:
+    from google.protobuf.json_format import MessageToDict
+    from mcap_protobuf.decoder import DecoderFactory
+except ImportError:  # only files with protobuf channels need them
+    DecoderFactory = None
 
 TENSOR_HEADER = struct.Struct("<4sBBBBQII")  # 24 bytes, see docs/formats.md (MCAP section)
 DTYPES = {1: ("u8", 1), 2: ("f32", 4)}
@@ -42,9 +53,34 @@ def decode_tensor(data):
     return {"dtype": name, "shape": dims, "id": seq_id, "step": step}
 
 
+def describe_protobuf(message):
+    """The decoded message as JSON, images summarised."""
+    d = MessageToDict(message, preserving_proto_field_name=True)
+    if "data" in d:
+        raw = message.data
+        d["data"] = {"bytes": len(raw)}
+        enc = getattr(message, "encoding", "")
+        if enc == "32FC1" and len(raw) >= 4:
+            d["data"]["first"] = struct.unpack_from("<f", raw, 0)[0]
+        elif len(raw) >= 1:
+            d["data"]["first"] = raw[0]
+    d["_type"] = message.DESCRIPTOR.full_name
+    return d
+
+
 def describe(path):
     with open(path, "rb") as f:
+        has_protobuf = False
+        probe = make_reader(f)
+        summary = probe.get_summary()
+        if summary is not None:
+            has_protobuf = any(s.encoding == "protobuf" for s in summary.schemas.values())
+        if has_protobuf and DecoderFactory is None:
+            raise ValueError("protobuf channels, but mcap_protobuf is not installed")
+        f.seek(0)
         reader = make_reader(f)
+        factory = DecoderFactory() if has_protobuf else None
+        decoders = {}
         header = reader.get_header()
         summary = reader.get_summary()
         if summary is None:
@@ -53,7 +89,7 @@ def describe(path):
         for cid, ch in sorted(summary.channels.items()):
             schema = summary.schemas.get(ch.schema_id)
             schema_doc = None
-            if schema is not None and schema.data:
+            if schema is not None and schema.data and schema.encoding != "protobuf":
                 schema_doc = json.loads(schema.data.decode("utf-8"))
             channels.append(
                 {
@@ -68,7 +104,7 @@ def describe(path):
         counts = {}
         first = {}
         last_log_time = -1
-        for _schema, channel, message in reader.iter_messages(log_time_order=True):
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if message.log_time < last_log_time:
                 raise ValueError("messages are not in log-time order")
@@ -78,6 +114,13 @@ def describe(path):
                     first[channel.topic] = decode_tensor(message.data)
                 elif channel.message_encoding == "json":
                     first[channel.topic] = {"keys": sorted(json.loads(message.data).keys())}
+                elif channel.message_encoding == "protobuf":
+                    if channel.id not in decoders:
+                        decoders[channel.id] = factory.decoder_for("protobuf", schema)
+                    decode = decoders[channel.id]
+                    if decode is None:
+                        raise ValueError(f"{channel.topic}: no protobuf decoder for {schema.name}")
+                    first[channel.topic] = describe_protobuf(decode(message.data))
         stats = {}
         if summary.statistics is not None:
             for cid, n in summary.statistics.channel_message_counts.items():

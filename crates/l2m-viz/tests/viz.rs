@@ -345,6 +345,7 @@ fn bad_recordings_are_refused_with_the_file_named() {
             episode_index: 0,
             snapshot_interval: 0,
             params: header(4).to_json(),
+            camera: None,
         },
     );
     let e = write_strip(&bare, &dir, StripOptions::default())

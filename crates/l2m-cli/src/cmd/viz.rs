@@ -338,6 +338,7 @@ impl Agent for ObservedAgent {
                     episode_index: self.index as u64,
                     snapshot_interval: self.snapshot_interval,
                     params: header.to_json(),
+                    camera: Some(self.camera),
                 };
                 match EpisodeRecorder::create(path, meta) {
                     Ok(r) => Some(r),

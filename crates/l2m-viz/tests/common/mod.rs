@@ -98,6 +98,7 @@ pub fn observed_episode(
                 episode_index: 3,
                 snapshot_interval: interval,
                 params: header.to_json(),
+                camera: Some(header.camera),
             },
         )
         .unwrap()
