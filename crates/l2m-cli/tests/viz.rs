@@ -207,6 +207,23 @@ fn eval_records_and_replays_an_episode() {
                 .unwrap()
                 >= 1
         );
+        // Map layers are Foxglove grids in the map frame (ego crops in
+        // base_link), one float32 field per channel.
+        let grid = &v["first_messages"]["/map/global/semantic"];
+        assert_eq!(grid["_type"], "foxglove.Grid", "{grid}");
+        assert_eq!(
+            (grid["frame_id"].as_str(), grid["column_count"].as_u64()),
+            (Some("map"), Some(384))
+        );
+        assert_eq!(grid["data"]["bytes"].as_u64(), Some(4 * 384 * 384));
+        let ego = &v["first_messages"]["/map/ego/semantic"];
+        assert_eq!(
+            (
+                ego["frame_id"].as_str(),
+                ego["fields"].as_array().map(Vec::len)
+            ),
+            (Some("base_link"), Some(27))
+        );
         let depth = &v["first_messages"]["/camera/depth/image_raw"];
         assert_eq!(
             (depth["encoding"].as_str(), depth["width"].as_u64()),

@@ -128,19 +128,23 @@ impl AtomicMcap {
     /// `protobuf`, so viewers and readers that know the Foxglove schemas
     /// (Foxglove, `rerun mcap convert`, the Python protobuf decoder) read it.
     pub fn add_foxglove_channel<M: foxglove::Encode>(&mut self, topic: &str) -> Result<u16> {
+        self.add_foxglove_channel_with::<M>(topic, BTreeMap::new())
+    }
+
+    /// [`Self::add_foxglove_channel`] with channel metadata.
+    pub fn add_foxglove_channel_with<M: foxglove::Encode>(
+        &mut self,
+        topic: &str,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<u16> {
         let schema = M::get_schema().expect("the Foxglove message types have schemas");
         let tmp = self.tmp.clone();
         let w = self.writer();
         let schema_id = w
             .add_schema(&schema.name, &schema.encoding, &schema.data)
             .map_err(|e| Error::mcap(&tmp, format!("adding the schema of {topic}"), e))?;
-        w.add_channel(
-            schema_id,
-            topic,
-            &M::get_message_encoding(),
-            &BTreeMap::new(),
-        )
-        .map_err(|e| Error::mcap(&tmp, format!("adding channel {topic}"), e))
+        w.add_channel(schema_id, topic, &M::get_message_encoding(), &metadata)
+            .map_err(|e| Error::mcap(&tmp, format!("adding channel {topic}"), e))
     }
 
     /// Writes one Foxglove message (see [`Self::add_foxglove_channel`]).

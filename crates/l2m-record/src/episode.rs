@@ -21,8 +21,10 @@ use std::fs::File;
 use std::io::{BufReader, Read, Seek};
 use std::path::Path;
 
+use foxglove::messages::packed_element_field::NumericType;
 use foxglove::messages::{
-    CameraCalibration, FrameTransform, FrameTransforms, Quaternion, RawImage, Timestamp, Vector3,
+    CameraCalibration, FrameTransform, FrameTransforms, Grid, PackedElementField, Pose, Quaternion,
+    RawImage, Timestamp, Vector2, Vector3,
 };
 use l2m_core::image::{DepthImage, Image, LabelImage, RgbImage};
 use l2m_core::{Action, CameraIntrinsics, Pose2};
@@ -109,6 +111,61 @@ pub mod frames {
     /// The camera's optical frame.
     pub const CAMERA: &str = "camera";
 }
+
+/// Where a map snapshot lies in space: given to
+/// [`EpisodeRecorder::record_placed_maps`], the snapshot is stored as a
+/// `foxglove.Grid` (one float32 field per channel, `c0`, `c1`, ...) that
+/// Foxglove's 3D panel draws in `frame_id`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GridPlacement {
+    /// The frame the map is drawn in ([`frames::MAP`], [`frames::BASE`]).
+    pub frame_id: String,
+    /// The centre of array cell (row 0, column 0), metres in that frame.
+    pub origin: [f64; 2],
+    /// The offset from one column to the next, metres.
+    pub col_step: [f64; 2],
+    /// The offset from one row to the next, metres (perpendicular to
+    /// `col_step` and as long, within 1e-4 of its length).
+    pub row_step: [f64; 2],
+}
+
+impl GridPlacement {
+    fn check(&self, name: &str) -> Result<f64> {
+        let [a, b] = self.col_step;
+        let [c, d] = self.row_step;
+        let (lc, lr) = (a.hypot(b), c.hypot(d));
+        let ok = [a, b, c, d, self.origin[0], self.origin[1]]
+            .iter()
+            .all(|v| v.is_finite())
+            && lc > 0.0
+            && (lc - lr).abs() <= 1e-4 * lc
+            && (a * c + b * d).abs() <= 1e-4 * lc * lr;
+        if ok {
+            Ok(lc)
+        } else {
+            Err(Error::invalid(
+                "map placement",
+                format!(
+                    "map `{name}`: column step {:?} and row step {:?} must be finite, perpendicular and of one length",
+                    self.col_step, self.row_step
+                ),
+            ))
+        }
+    }
+
+    /// Whether rows run clockwise from columns (as in l2m's maps, where
+    /// rows go backwards and columns to the right): a Grid's rows must run
+    /// counter-clockwise, so such a map is stored with its rows reversed.
+    fn reversed(&self) -> bool {
+        let [a, b] = self.col_step;
+        let [c, d] = self.row_step;
+        a * d - b * c < 0.0
+    }
+}
+
+/// The channel metadata key that says a Grid channel holds its map's rows
+/// in reverse order (`"true"` or `"false"`).
+pub const ROWS_REVERSED: &str = "l2m.rows_reversed";
 
 /// The per-step record, stored as JSON on [`topics::STEP`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -308,6 +365,108 @@ fn transforms(pose: &Pose2, camera_height: f32, stamp: Option<Timestamp>) -> Fra
     }
 }
 
+/// The `foxglove.Grid` of a `C x H x W` map placed by `p`: cells
+/// interleaved (`c0 .. c{C-1}` float32 per cell), rows reversed when `p`
+/// says so, the pose at the corner of the grid's first cell with its x
+/// axis along the columns.
+fn grid_message(a: &Array<f32>, p: &GridPlacement, stamp: Option<Timestamp>) -> Grid {
+    let (c, h, w) = (a.shape()[0], a.shape()[1], a.shape()[2]);
+    let reversed = p.reversed();
+    let mut data = Vec::with_capacity(4 * c * h * w);
+    let v = a.data();
+    for g in 0..h {
+        let r = if reversed { h - 1 - g } else { g };
+        for col in 0..w {
+            for k in 0..c {
+                data.extend_from_slice(&v[(k * h + r) * w + col].to_le_bytes());
+            }
+        }
+    }
+    let cell = p.col_step[0].hypot(p.col_step[1]);
+    let first_row = if reversed { (h.max(1) - 1) as f64 } else { 0.0 };
+    let y_step = if reversed {
+        [-p.row_step[0], -p.row_step[1]]
+    } else {
+        p.row_step
+    };
+    let centre = [
+        p.origin[0] + first_row * p.row_step[0],
+        p.origin[1] + first_row * p.row_step[1],
+    ];
+    let corner = [
+        centre[0] - 0.5 * (p.col_step[0] + y_step[0]),
+        centre[1] - 0.5 * (p.col_step[1] + y_step[1]),
+    ];
+    let half = 0.5 * p.col_step[1].atan2(p.col_step[0]);
+    Grid {
+        timestamp: stamp,
+        frame_id: p.frame_id.clone(),
+        pose: Some(Pose {
+            position: Some(Vector3 {
+                x: corner[0],
+                y: corner[1],
+                z: 0.0,
+            }),
+            orientation: Some(Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: half.sin(),
+                w: half.cos(),
+            }),
+        }),
+        column_count: w as u32,
+        cell_size: Some(Vector2 { x: cell, y: cell }),
+        row_stride: (4 * c * w) as u32,
+        cell_stride: (4 * c) as u32,
+        fields: (0..c)
+            .map(|k| PackedElementField {
+                name: format!("c{k}"),
+                offset: (4 * k) as u32,
+                r#type: NumericType::Float32 as i32,
+            })
+            .collect(),
+        data: data.into(),
+    }
+}
+
+/// The `C x H x W` array of a recorded Grid (the layout of [`grid_message`]).
+fn grid_part(m: &Grid, reversed: bool) -> std::result::Result<Array<f32>, String> {
+    let c = m.fields.len();
+    for (k, f) in m.fields.iter().enumerate() {
+        if f.r#type != NumericType::Float32 as i32 || f.offset as usize != 4 * k {
+            return Err(format!(
+                "field `{}` is not float32 at offset {} (fields must be c0.. in order)",
+                f.name,
+                4 * k
+            ));
+        }
+    }
+    let w = m.column_count as usize;
+    let row = c.checked_mul(4).and_then(|b| b.checked_mul(w));
+    if c == 0
+        || w == 0
+        || m.cell_stride as usize != 4 * c
+        || row != Some(m.row_stride as usize)
+        || m.data.len() % (m.row_stride.max(1) as usize) != 0
+    {
+        return Err(format!(
+            "{c} fields, {w} columns, cell stride {}, row stride {}, {} bytes: not a whole grid of float32 cells",
+            m.cell_stride,
+            m.row_stride,
+            m.data.len()
+        ));
+    }
+    let h = m.data.len() / m.row_stride as usize;
+    let mut out = vec![0f32; c * h * w];
+    for (i, b) in m.data.chunks_exact(4).enumerate() {
+        let (k, cell) = (i % c, i / c);
+        let (g, col) = (cell / w, cell % w);
+        let r = if reversed { h - 1 - g } else { g };
+        out[(k * h + r) * w + col] = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+    }
+    Ok(Array::new(vec![c, h, w], out).expect("the sizes were checked"))
+}
+
 /// Checks a snapshot map name: non-empty ASCII letters, digits, `_`, `-`,
 /// `.` and `/` (not at either end).
 fn check_map_name(name: &str) -> Result<()> {
@@ -339,6 +498,8 @@ pub struct EpisodeRecorder {
     camera_ch: Option<u16>,
     tf_ch: u16,
     maps: BTreeMap<String, u16>,
+    /// Per map channel: `Some(rows reversed)` for a Grid, `None` for tensors.
+    grids: HashMap<u16, Option<bool>>,
     last_step: Option<u32>,
     snapshot_step: Option<u32>,
     steps: u64,
@@ -367,6 +528,7 @@ impl EpisodeRecorder {
             camera_ch,
             tf_ch,
             maps: BTreeMap::new(),
+            grids: HashMap::new(),
             last_step: None,
             snapshot_step: None,
             steps: 0,
@@ -499,11 +661,26 @@ impl EpisodeRecorder {
         Ok(())
     }
 
+    /// Records map snapshots as [`record_placed_maps`](Self::record_placed_maps),
+    /// none of them placed (all `l2m.tensor` arrays).
+    pub fn record_maps(&mut self, step: u32, maps: &[(&str, &Array<f32>)]) -> Result<()> {
+        let placed: Vec<(&str, &Array<f32>, Option<&GridPlacement>)> =
+            maps.iter().map(|&(n, a)| (n, a, None)).collect();
+        self.record_placed_maps(step, &placed)
+    }
+
     /// Records map snapshots (`C x H x W` arrays, any names) for `step`,
     /// which must be the step recorded last; call it once per step. Whether
     /// a snapshot is due is up to the caller ([`snapshot_due`](Self::snapshot_due)),
     /// e.g. to add one at the final step.
-    pub fn record_maps(&mut self, step: u32, maps: &[(&str, &Array<f32>)]) -> Result<()> {
+    /// A snapshot with a [`GridPlacement`] is stored as a `foxglove.Grid`,
+    /// one without as an `l2m.tensor` array; a name keeps the kind of its
+    /// first snapshot.
+    pub fn record_placed_maps(
+        &mut self,
+        step: u32,
+        maps: &[(&str, &Array<f32>, Option<&GridPlacement>)],
+    ) -> Result<()> {
         if self.last_step != Some(step) {
             return Err(Error::invalid(
                 "map snapshot",
@@ -519,9 +696,12 @@ impl EpisodeRecorder {
                 format!("step {step} already has its snapshots"),
             ));
         }
-        for (k, (name, a)) in maps.iter().enumerate() {
+        for (k, (name, a, place)) in maps.iter().enumerate() {
             check_map_name(name)?;
-            if maps[..k].iter().any(|(n, _)| n == name) {
+            if let Some(p) = place {
+                p.check(name)?;
+            }
+            if maps[..k].iter().any(|(n, _, _)| n == name) {
                 return Err(Error::invalid(
                     "map snapshot",
                     format!("map `{name}` given twice at step {step}"),
@@ -535,31 +715,53 @@ impl EpisodeRecorder {
                 });
             }
         }
-        for (name, a) in maps {
-            let ch = match self.maps.get(*name) {
+        for &(name, a, place) in maps {
+            let ch = match self.maps.get(name) {
                 Some(&ch) => ch,
                 None => {
                     let topic = format!("{}{name}", topics::MAP_PREFIX);
-                    let ch = self.out.add_tensor_channel(
-                        &topic,
-                        Dtype::F32,
-                        &["channel", "row", "col"],
-                        &format!("map snapshot `{name}`"),
-                    )?;
+                    let ch = match place {
+                        Some(p) => self.out.add_foxglove_channel_with::<Grid>(
+                            &topic,
+                            BTreeMap::from([(ROWS_REVERSED.to_string(), p.reversed().to_string())]),
+                        )?,
+                        None => self.out.add_tensor_channel(
+                            &topic,
+                            Dtype::F32,
+                            &["channel", "row", "col"],
+                            &format!("map snapshot `{name}`"),
+                        )?,
+                    };
                     self.maps.insert(name.to_string(), ch);
+                    self.grids.insert(ch, place.map(GridPlacement::reversed));
                     ch
                 }
             };
             let field = format!("map `{name}`");
-            self.out.write_tensor(
-                (&field, ch),
-                step,
-                u64::from(step),
-                self.meta.episode_index,
-                step,
-                a.shape(),
-                a.data(),
-            )?;
+            match (place, self.grids.get(&ch).copied().flatten()) {
+                (Some(p), Some(reversed)) if reversed == p.reversed() => {
+                    let grid = grid_message(a, p, Some(timestamp(u64::from(step))));
+                    self.out
+                        .write_foxglove((&field, ch), step, u64::from(step), &grid)?;
+                }
+                (None, None) => self.out.write_tensor(
+                    (&field, ch),
+                    step,
+                    u64::from(step),
+                    self.meta.episode_index,
+                    step,
+                    a.shape(),
+                    a.data(),
+                )?,
+                _ => {
+                    return Err(Error::invalid(
+                        "map snapshot",
+                        format!(
+                            "map `{name}` at step {step}: placed and unplaced snapshots (or rows in both orders) cannot share a channel"
+                        ),
+                    ));
+                }
+            }
             self.snapshots += 1;
         }
         self.snapshot_step = Some(step);
@@ -675,6 +877,8 @@ fn raw_image_part(stream: &Stream, m: &RawImage) -> std::result::Result<PartData
 struct Decoder<'a> {
     path: &'a Path,
     streams: &'a HashMap<u16, Stream>,
+    /// The map channels stored as `foxglove.Grid`, with their row order.
+    grids: &'a HashMap<u16, bool>,
 }
 
 impl Decoder<'_> {
@@ -709,6 +913,17 @@ impl Decoder<'_> {
                 let step = u32::try_from(header.log_time)
                     .map_err(|_| at("the log time is not a step index".into()))?;
                 (step, raw_image_part(stream, &image).map_err(at)?)
+            }
+            Stream::Map(_) if self.grids.contains_key(&header.channel_id) => {
+                let at = |d: String| {
+                    self.corrupt(stream, format!("at log time {}: {d}", header.log_time))
+                };
+                let grid = <Grid as foxglove::Decode>::decode(data)
+                    .map_err(|e| at(format!("not a foxglove.Grid: {e}")))?;
+                let step = u32::try_from(header.log_time)
+                    .map_err(|_| at("the log time is not a step index".into()))?;
+                let reversed = self.grids[&header.channel_id];
+                (step, PartData::F32(grid_part(&grid, reversed).map_err(at)?))
             }
             Stream::Map(_) => {
                 let v = tensor::decode(data).map_err(|d| {
@@ -800,6 +1015,7 @@ pub struct EpisodeReader<R = BufReader<File>> {
     file: McapFile<R>,
     info: EpisodeInfo,
     streams: HashMap<u16, Stream>,
+    grids: HashMap<u16, bool>,
 }
 
 impl EpisodeReader<BufReader<File>> {
@@ -836,10 +1052,21 @@ impl<R: Read + Seek> EpisodeReader<R> {
             .iter()
             .filter_map(|(&id, c)| Stream::from_topic(&c.topic).map(|s| (id, s)))
             .collect();
+        let grids = file
+            .summary
+            .channels
+            .iter()
+            .filter(|(_, c)| c.schema.as_ref().is_some_and(|s| s.name == "foxglove.Grid"))
+            .map(|(&id, c)| {
+                let reversed = c.metadata.get(ROWS_REVERSED).map(String::as_str) == Some("true");
+                (id, reversed)
+            })
+            .collect();
         Ok(Self {
             file,
             info,
             streams,
+            grids,
         })
     }
 
@@ -865,6 +1092,7 @@ impl<R: Read + Seek> EpisodeReader<R> {
             dec: Decoder {
                 path: &self.file.path,
                 streams: &self.streams,
+                grids: &self.grids,
             },
             cursor,
             pending: None,
@@ -937,6 +1165,64 @@ impl<R: Read + Seek> Iterator for Steps<'_, R> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn grids_put_every_cell_where_the_placement_says() {
+        let (c, h, w) = (2usize, 3usize, 4usize);
+        let a = Array::new(vec![c, h, w], (0..c * h * w).map(|v| v as f32).collect()).unwrap();
+        let cell = 0.1f64;
+        for (yaw, flip) in [(0.3f64, false), (0.3, true), (-2.0, true), (1.2, false)] {
+            let col = [cell * yaw.cos(), cell * yaw.sin()];
+            // Rows 90 degrees clockwise from columns (l2m's maps) or counter-clockwise.
+            let row = if flip {
+                [col[1], -col[0]]
+            } else {
+                [-col[1], col[0]]
+            };
+            let p = GridPlacement {
+                frame_id: frames::MAP.into(),
+                origin: [1.5, -0.25],
+                col_step: col,
+                row_step: row,
+            };
+            assert_eq!(p.reversed(), flip);
+            let g = grid_message(&a, &p, None);
+            let pose = g.pose.clone().unwrap();
+            let (pos, q) = (pose.position.unwrap(), pose.orientation.unwrap());
+            let theta = 2.0 * q.z.atan2(q.w);
+            let back = grid_part(&g, flip).unwrap();
+            assert_eq!(back, a);
+            for r in 0..h {
+                for k in 0..w {
+                    let want = [
+                        p.origin[0] + k as f64 * col[0] + r as f64 * row[0],
+                        p.origin[1] + k as f64 * col[1] + r as f64 * row[1],
+                    ];
+                    let gr = if flip { h - 1 - r } else { r };
+                    let (lx, ly) = ((k as f64 + 0.5) * cell, (gr as f64 + 0.5) * cell);
+                    let got = [
+                        pos.x + lx * theta.cos() - ly * theta.sin(),
+                        pos.y + lx * theta.sin() + ly * theta.cos(),
+                    ];
+                    assert!((got[0] - want[0]).abs() < 1e-9 && (got[1] - want[1]).abs() < 1e-9);
+                    // The cell's values sit at its offset.
+                    let at = gr * g.row_stride as usize + k * g.cell_stride as usize;
+                    for ch in 0..c {
+                        let b = &g.data[at + 4 * ch..at + 4 * ch + 4];
+                        let v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                        assert_eq!(v, a.data()[(ch * h + r) * w + k]);
+                    }
+                }
+            }
+        }
+        let skew = GridPlacement {
+            frame_id: frames::MAP.into(),
+            origin: [0.0, 0.0],
+            col_step: [0.1, 0.0],
+            row_step: [0.05, 0.1],
+        };
+        assert!(skew.check("m").is_err());
+    }
 
     #[test]
     fn recorded_images_are_checked_before_use() {

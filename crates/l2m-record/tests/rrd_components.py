@@ -20,6 +20,13 @@ def flat(v):
     return v
 
 
+def summary(o):
+    """Raw bytes (blobs, undecoded payloads) as their length."""
+    if isinstance(o, (bytes, bytearray, memoryview)):
+        return {"bytes": len(o)}
+    return str(o)
+
+
 def main(path):
     out = {}
     for chunk in RrdReader(path).stream():
@@ -40,7 +47,7 @@ def main(path):
                         values.add(x)
             if values:
                 e[name + "#values"] = sorted(values)
-    print(json.dumps(out, sort_keys=True))
+    print(json.dumps(out, sort_keys=True, default=summary))
 
 
 if __name__ == "__main__":

@@ -5,13 +5,51 @@
 //! always calls it pays nothing when nothing listens (measured by
 //! `cargo bench -p l2m-viz --bench observer`).
 
-use l2m_core::{Action, ArcOracle, FrameSource, Observation, StepFrame};
+use l2m_core::{Action, ArcOracle, EgoGrid, FrameSource, Observation, Pose2, StepFrame};
+use l2m_record::episode::{GridPlacement, frames};
 use l2m_record::{Array, EpisodeRecorder, StepRecord};
 
 use crate::capture::{capture_maps, step_extra};
 use crate::error::Result;
 use crate::frame::{EpisodeHeader, GroundTruth, MapSet, VizStep, maps};
 use crate::recorder::EpisodeViz;
+
+/// Where map snapshot `name` lies, for its `foxglove.Grid`: the global and
+/// ground-truth maps (`global/`, `gt/`) in the `map` frame, on the grid of
+/// the episode's first pose; the egocentric crops (`ego/`) in `base_link`;
+/// image-space layers and square-less arrays are not placed.
+fn placement(name: &str, a: &Array<f32>, map_frame: Option<(Pose2, f32)>) -> Option<GridPlacement> {
+    let (start, cell) = map_frame?;
+    let &[_, h, w] = a.shape() else {
+        return None;
+    };
+    if h != w || h == 0 {
+        return None;
+    }
+    let (frame, pose) = if name.starts_with("global/") || name.starts_with("gt/") {
+        (frames::MAP, start)
+    } else if name.starts_with("ego/") {
+        (frames::BASE, Pose2::new(0.0, 0.0, 0.0))
+    } else {
+        return None;
+    };
+    let grid = EgoGrid::new(h, cell);
+    let at = |r: i64, c: i64| {
+        let p = grid.cell_to_world(&pose, r, c);
+        [f64::from(p.x), f64::from(p.y)]
+    };
+    // The steps over the whole side, so that the f32 positions' rounding
+    // is spread over it.
+    let n = (h - 1).max(1) as i64;
+    let (o, c1, r1) = (at(0, 0), at(0, n), at(n, 0));
+    let step = |p: [f64; 2]| [(p[0] - o[0]) / n as f64, (p[1] - o[1]) / n as f64];
+    Some(GridPlacement {
+        frame_id: frame.into(),
+        origin: o,
+        col_step: step(c1),
+        row_step: step(r1),
+    })
+}
 
 /// Feeds the rerun visualiser and the episode recorder of one episode.
 #[derive(Default)]
@@ -21,6 +59,8 @@ pub struct StepObserver {
     oracle: Option<ArcOracle>,
     maps: MapSet,
     gt_semantic: Option<Array<f32>>,
+    /// The global map's first pose and cell size (from the header).
+    map_frame: Option<(Pose2, f32)>,
     last_step: Option<u32>,
     last_snapshot: Option<u32>,
     error: Option<String>,
@@ -57,6 +97,7 @@ impl StepObserver {
             return Ok(());
         }
         self.gt_semantic = gt.semantic.clone();
+        self.map_frame = Some((header.start, header.map_cell));
         self.viz.begin(header, gt)
     }
 
@@ -125,7 +166,15 @@ impl StepObserver {
         {
             list.push((maps::GT_SEMANTIC, gt));
         }
-        m.record_maps(step, &list)?;
+        let placed: Vec<(&str, &Array<f32>, Option<GridPlacement>)> = list
+            .iter()
+            .map(|&(name, a)| (name, a, placement(name, a, self.map_frame)))
+            .collect();
+        let placed: Vec<(&str, &Array<f32>, Option<&GridPlacement>)> = placed
+            .iter()
+            .map(|(n, a, p)| (*n, *a, p.as_ref()))
+            .collect();
+        m.record_placed_maps(step, &placed)?;
         self.last_snapshot = Some(step);
         Ok(())
     }
