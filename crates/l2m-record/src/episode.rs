@@ -447,7 +447,7 @@ fn grid_part(m: &Grid, reversed: bool) -> std::result::Result<Array<f32>, String
         || w == 0
         || m.cell_stride as usize != 4 * c
         || row != Some(m.row_stride as usize)
-        || m.data.len() % (m.row_stride.max(1) as usize) != 0
+        || !m.data.len().is_multiple_of(m.row_stride.max(1) as usize)
     {
         return Err(format!(
             "{c} fields, {w} columns, cell stride {}, row stride {}, {} bytes: not a whole grid of float32 cells",
@@ -1187,7 +1187,7 @@ mod tests {
             };
             assert_eq!(p.reversed(), flip);
             let g = grid_message(&a, &p, None);
-            let pose = g.pose.clone().unwrap();
+            let pose = g.pose.unwrap();
             let (pos, q) = (pose.position.unwrap(), pose.orientation.unwrap());
             let theta = 2.0 * q.z.atan2(q.w);
             let back = grid_part(&g, flip).unwrap();
