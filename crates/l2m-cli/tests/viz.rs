@@ -188,13 +188,14 @@ fn eval_records_and_replays_an_episode() {
             "/camera/depth/image_raw",
             "/camera/color/camera_info",
             "/tf",
+            "/markers",
         ] {
             assert_eq!(v["message_counts"][topic].as_u64(), Some(steps), "{topic}");
             let m = &v["first_messages"][topic];
-            let stamped = if topic == "/tf" {
-                &m["transforms"][0]
-            } else {
-                m
+            let stamped = match topic {
+                "/tf" => &m["transforms"][0],
+                "/markers" => &m["entities"][0],
+                _ => m,
             };
             assert_eq!(
                 stamped["timestamp"], "1970-01-01T00:00:00Z",

@@ -21,13 +21,16 @@ use std::fs::File;
 use std::io::{BufReader, Read, Seek};
 use std::path::Path;
 
+use foxglove::messages::line_primitive::Type as LineType;
 use foxglove::messages::packed_element_field::NumericType;
+use foxglove::messages::scene_entity_deletion::Type as DeletionType;
 use foxglove::messages::{
-    CameraCalibration, FrameTransform, FrameTransforms, Grid, PackedElementField, Pose, Quaternion,
-    RawImage, Timestamp, Vector2, Vector3,
+    CameraCalibration, Color, FrameTransform, FrameTransforms, Grid, LinePrimitive,
+    PackedElementField, Point3, Pose, Quaternion, RawImage, SceneEntity, SceneEntityDeletion,
+    SceneUpdate, SpherePrimitive, Timestamp, Vector2, Vector3,
 };
 use l2m_core::image::{DepthImage, Image, LabelImage, RgbImage};
-use l2m_core::{Action, CameraIntrinsics, Pose2};
+use l2m_core::{Action, CameraIntrinsics, EgoGrid, Pose2};
 use serde::{Deserialize, Serialize};
 
 use crate::container::{self, AtomicMcap, McapFile, MessageCursor};
@@ -61,6 +64,10 @@ pub mod topics {
     /// `map` → `base_link` (the pose) and `base_link` → `camera`,
     /// `foxglove.FrameTransforms`, every step.
     pub const TF: &str = "/tf";
+    /// The trajectory so far (entity `trajectory`, a line strip) and the
+    /// long-term goal (entity `goal`, a sphere, when the recorder knows the
+    /// map's grid), `foxglove.SceneUpdate` in `map`, every step.
+    pub const MARKERS: &str = "/markers";
     /// Prefix of the map snapshot channels: `/map/<name>`, f32, `[C, H, W]`.
     pub const MAP_PREFIX: &str = "/map/";
 }
@@ -82,6 +89,31 @@ pub struct EpisodeMeta {
     /// camera sits at the floor).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera: Option<CameraIntrinsics>,
+    /// The global map's grid, which turns the steps' goal cells into the
+    /// goal marker's position (without it, no goal marker is written).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map: Option<MapGeometry>,
+}
+
+/// The grid of an episode's global map (`l2m-map`'s `MapFrame`): `size`
+/// cells of `cell` metres a side, placed at the episode's first pose.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MapGeometry {
+    /// The first pose of the episode (world frame).
+    pub start: Pose2,
+    /// Cells per side.
+    pub size: usize,
+    /// Cell side, metres.
+    pub cell: f32,
+}
+
+impl MapGeometry {
+    /// The world position of the centre of cell `[row, col]`.
+    pub fn cell_centre(&self, [row, col]: [usize; 2]) -> [f64; 2] {
+        let p =
+            EgoGrid::new(self.size, self.cell).cell_to_world(&self.start, row as i64, col as i64);
+        [f64::from(p.x), f64::from(p.y)]
+    }
 }
 
 impl EpisodeMeta {
@@ -92,7 +124,14 @@ impl EpisodeMeta {
             snapshot_interval,
             params: serde_json::Value::Null,
             camera: None,
+            map: None,
         }
+    }
+
+    /// The same meta with the global map's grid.
+    pub fn with_map(mut self, map: MapGeometry) -> Self {
+        self.map = Some(map);
+        self
     }
 
     /// The same meta with the observations' camera.
@@ -238,6 +277,7 @@ impl EpisodeInfo {
             ("map_names".to_string(), json(&self.map_names)),
             ("params".to_string(), json(&self.meta.params)),
             ("camera".to_string(), json(&self.meta.camera)),
+            ("map".to_string(), json(&self.meta.map)),
             ("record".to_string(), json(&self.record)),
         ])
     }
@@ -260,6 +300,7 @@ impl EpisodeInfo {
                 snapshot_interval: container::parse_field(m, path, R, "snapshot_interval")?,
                 params: container::json_field(m, path, R, "params")?,
                 camera: container::json_field(m, path, R, "camera")?,
+                map: container::json_field(m, path, R, "map")?,
             },
             steps: container::parse_field(m, path, R, "steps")?,
             snapshots: container::parse_field(m, path, R, "snapshots")?,
@@ -305,6 +346,73 @@ fn step_schema() -> serde_json::Value {
 /// `s` ns, as its log time).
 fn timestamp(t: u64) -> Timestamp {
     Timestamp::new((t / 1_000_000_000) as u32, (t % 1_000_000_000) as u32)
+}
+
+/// Height of the trajectory and goal markers above the floor, metres.
+const MARKER_HEIGHT: f64 = 0.05;
+
+/// The trajectory (`trajectory`, a green line strip through `points`) and
+/// the goal (`goal`, a red sphere; deleted when there is none), in `map`.
+fn markers(points: &[Point3], goal: Option<[f64; 2]>, stamp: Option<Timestamp>) -> SceneUpdate {
+    let entity = |id: &str| SceneEntity {
+        timestamp: stamp,
+        frame_id: frames::MAP.into(),
+        id: id.into(),
+        frame_locked: true,
+        ..SceneEntity::default()
+    };
+    let colour = |r: f64, g: f64, b: f64| Some(Color { r, g, b, a: 1.0 });
+    let identity = || {
+        Some(Pose {
+            position: Some(Vector3::default()),
+            orientation: Some(Quaternion {
+                w: 1.0,
+                ..Quaternion::default()
+            }),
+        })
+    };
+    let mut entities = vec![SceneEntity {
+        lines: vec![LinePrimitive {
+            r#type: LineType::LineStrip as i32,
+            pose: identity(),
+            thickness: 0.05,
+            points: points.to_vec(),
+            color: colour(0.1, 0.8, 0.2),
+            ..LinePrimitive::default()
+        }],
+        ..entity("trajectory")
+    }];
+    let mut deletions = Vec::new();
+    match goal {
+        Some([x, y]) => entities.push(SceneEntity {
+            spheres: vec![SpherePrimitive {
+                pose: Some(Pose {
+                    position: Some(Vector3 {
+                        x,
+                        y,
+                        z: MARKER_HEIGHT,
+                    }),
+                    orientation: identity().and_then(|p| p.orientation),
+                }),
+                size: Some(Vector3 {
+                    x: 0.3,
+                    y: 0.3,
+                    z: 0.3,
+                }),
+                color: colour(0.9, 0.1, 0.1),
+            }],
+            ..entity("goal")
+        }),
+        None => deletions.push(SceneEntityDeletion {
+            timestamp: stamp,
+            r#type: DeletionType::MatchingId as i32,
+            id: "goal".into(),
+        }),
+    }
+    SceneUpdate {
+        deletions,
+        entities,
+    }
 }
 
 /// The pinhole of `camera` as a calibration of the `camera` frame: no
@@ -497,6 +605,9 @@ pub struct EpisodeRecorder {
     semantic_ch: Option<u16>,
     camera_ch: Option<u16>,
     tf_ch: u16,
+    markers_ch: u16,
+    /// The positions recorded so far (the trajectory marker).
+    trajectory: Vec<Point3>,
     maps: BTreeMap<String, u16>,
     /// Per map channel: `Some(rows reversed)` for a Grid, `None` for tensors.
     grids: HashMap<u16, Option<bool>>,
@@ -518,6 +629,7 @@ impl EpisodeRecorder {
             None => None,
         };
         let tf_ch = out.add_foxglove_channel::<FrameTransforms>(topics::TF)?;
+        let markers_ch = out.add_foxglove_channel::<SceneUpdate>(topics::MARKERS)?;
         Ok(Self {
             out,
             meta,
@@ -527,6 +639,8 @@ impl EpisodeRecorder {
             semantic_ch: None,
             camera_ch,
             tf_ch,
+            markers_ch,
+            trajectory: Vec::new(),
             maps: BTreeMap::new(),
             grids: HashMap::new(),
             last_step: None,
@@ -655,6 +769,22 @@ impl EpisodeRecorder {
             s,
             t,
             &transforms(&record.pose, height, stamp),
+        )?;
+        self.trajectory.push(Point3 {
+            x: f64::from(p.x),
+            y: f64::from(p.y),
+            z: MARKER_HEIGHT,
+        });
+        let goal = self
+            .meta
+            .map
+            .zip(record.goal_cell)
+            .map(|(m, cell)| m.cell_centre(cell));
+        self.out.write_foxglove(
+            ("markers", self.markers_ch),
+            s,
+            t,
+            &markers(&self.trajectory, goal, stamp),
         )?;
         self.last_step = Some(s);
         self.steps += 1;

@@ -13,6 +13,7 @@ use std::path::Path;
 use std::process::Command;
 
 use common::{SMALL, meta, record_episode, scratch, sequence};
+use l2m_record::episode::MapGeometry;
 use l2m_record::{DatasetWriter, EpisodeMeta, Shard};
 
 fn python_with_mcap() -> Result<(), String> {
@@ -74,9 +75,16 @@ fn python_mcap_reader_opens_dataset_and_episode_files() {
     let ep = dir.join("episode.mcap");
     let size = common::sequence(0, 1, SMALL).remove(0).rgb;
     let camera = l2m_core::CameraIntrinsics::default().with_size(size.width, size.height);
+    let geometry = MapGeometry {
+        start: common::sequence(0, 1, SMALL).remove(0).pose,
+        size: 8,
+        cell: 0.1,
+    };
     record_episode(
         &ep,
-        EpisodeMeta::new(4, 2).with_camera(camera),
+        EpisodeMeta::new(4, 2)
+            .with_camera(camera)
+            .with_map(geometry),
         5,
         &serde_json::json!({"success": false, "spl": 0.0}),
     );
@@ -143,6 +151,7 @@ fn python_mcap_reader_opens_dataset_and_episode_files() {
         ("/camera/semantic/image_raw", 5),
         ("/camera/color/camera_info", 5),
         ("/tf", 5),
+        ("/markers", 5),
         ("/map/ego_sem", 3),
     ] {
         assert_eq!(e["message_counts"][topic], n, "{topic}: {e}");
@@ -175,6 +184,7 @@ fn python_mcap_reader_opens_dataset_and_episode_files() {
         ("/camera/semantic/image_raw", "foxglove.RawImage"),
         ("/camera/color/camera_info", "foxglove.CameraCalibration"),
         ("/tf", "foxglove.FrameTransforms"),
+        ("/markers", "foxglove.SceneUpdate"),
     ] {
         let c = channel(topic);
         assert_eq!(c["schema_name"], schema, "{c}");
@@ -236,6 +246,28 @@ fn python_mcap_reader_opens_dataset_and_episode_files() {
     assert_eq!(tfs[1]["child_frame_id"], "camera");
     let z = tfs[1]["translation"]["z"].as_f64().unwrap();
     assert!((z - f64::from(cam.camera_height)).abs() < 1e-6);
+    // The trajectory so far (one point at step 0) and the goal cell [1, 2]
+    // of the map's grid, in the map frame.
+    let entities = first["/markers"]["entities"].as_array().unwrap();
+    let by_id = |id: &str| entities.iter().find(|e| e["id"] == id).unwrap();
+    let line = &by_id("trajectory")["lines"][0];
+    assert_eq!(by_id("trajectory")["frame_id"], "map");
+    let pts = line["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 1);
+    assert!((pts[0]["x"].as_f64().unwrap() - f64::from(f.pose.x)).abs() < 1e-6);
+    let sphere = &by_id("goal")["spheres"][0]["pose"]["position"];
+    let [gx, gy] = geometry.cell_centre([1, 2]);
+    let grid = l2m_core::EgoGrid::new(8, 0.1);
+    let want = grid.cell_to_world(&f.pose, 1, 2);
+    assert!((gx - f64::from(want.x)).abs() < 1e-6 && (gy - f64::from(want.y)).abs() < 1e-6);
+    assert!(
+        (sphere["x"].as_f64().unwrap() - gx).abs() < 1e-6,
+        "{sphere}"
+    );
+    assert!(
+        (sphere["y"].as_f64().unwrap() - gy).abs() < 1e-6,
+        "{sphere}"
+    );
 }
 
 /// `rerun mcap convert` (the rerun SDK's CLI, rerun-sdk 0.36.3) turns an

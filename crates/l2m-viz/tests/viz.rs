@@ -346,6 +346,7 @@ fn bad_recordings_are_refused_with_the_file_named() {
             snapshot_interval: 0,
             params: header(4).to_json(),
             camera: None,
+            map: None,
         },
     );
     let e = write_strip(&bare, &dir, StripOptions::default())

@@ -17,6 +17,7 @@ use anyhow::{Context, Result, bail};
 use glam::Vec2;
 use l2m_agent::{ArcOracle, SensorMapAgent};
 use l2m_core::{Action, CameraIntrinsics, GoalCategory, Observation, StepOutcome};
+use l2m_record::episode::MapGeometry;
 use l2m_record::{Array, EpisodeMeta, EpisodeRecorder};
 use l2m_runner::{Agent, EpisodeRecord, RunError};
 use l2m_viz::{
@@ -339,6 +340,11 @@ impl Agent for ObservedAgent {
                     snapshot_interval: self.snapshot_interval,
                     params: header.to_json(),
                     camera: Some(self.camera),
+                    map: Some(MapGeometry {
+                        start: header.start,
+                        size: header.map_size,
+                        cell: header.map_cell,
+                    }),
                 };
                 match EpisodeRecorder::create(path, meta) {
                     Ok(r) => Some(r),

@@ -99,6 +99,7 @@ pub fn observed_episode(
                 snapshot_interval: interval,
                 params: header.to_json(),
                 camera: Some(header.camera),
+                map: None,
             },
         )
         .unwrap()
