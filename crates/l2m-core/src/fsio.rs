@@ -59,8 +59,34 @@ pub struct AtomicFile {
     path: PathBuf,
 }
 
+/// Removes, from `folder`, the temporary files that a killed writer left
+/// there: `{prefix}` + six random letters or digits + `.tmp`, the names
+/// `tempfile` gives (the atomic writers here and in `l2m-nn` use a prefix
+/// per destination, `.{file name}.`). A run that writes the same file again
+/// thus leaves nothing of the killed one behind. Best effort: a file that
+/// cannot be listed or removed stays.
+pub fn remove_stale_temporaries(folder: &Path, prefix: &str) {
+    let Ok(entries) = std::fs::read_dir(folder) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(rest) = name.to_str().and_then(|n| n.strip_prefix(prefix)) else {
+            continue;
+        };
+        let stale = rest
+            .strip_suffix(".tmp")
+            .is_some_and(|r| r.len() == 6 && r.bytes().all(|b| b.is_ascii_alphanumeric()));
+        if stale && e.file_type().is_ok_and(|t| t.is_file()) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 impl AtomicFile {
-    /// Starts writing `path` (its folder must exist).
+    /// Starts writing `path` (its folder must exist), after removing the
+    /// temporary files a killed writer of `path` left beside it
+    /// ([`remove_stale_temporaries`]).
     pub fn create(path: impl AsRef<Path>) -> Result<Self, WriteError> {
         let path = path.as_ref().to_path_buf();
         let name = path
@@ -68,6 +94,7 @@ impl AtomicFile {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
         let prefix = format!(".{name}.");
+        remove_stale_temporaries(folder_of(&path), &prefix);
         let mut builder = tempfile::Builder::new();
         builder.prefix(&prefix).suffix(".tmp");
         // The file that lands at the destination is an ordinary output
@@ -167,6 +194,29 @@ mod tests {
             e.contains("dir.md") && e.contains("a folder is there"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_killed_writers_temporary_is_removed_by_the_next_write() {
+        let d = scratch("stale");
+        let p = d.join("m.json");
+        // What a killed writer of m.json leaves, and files that only look alike.
+        let stale = d.join(".m.json.Ab3dE9.tmp");
+        let others = [
+            ".m.json.x.Ab3dE9.tmp",
+            ".m.json.toolong1.tmp",
+            ".n.json.Ab3dE9.tmp",
+        ];
+        std::fs::write(&stale, b"torn").unwrap();
+        for o in others {
+            std::fs::write(d.join(o), b"x").unwrap();
+        }
+        write_atomic(&p, b"whole").unwrap();
+        assert!(!stale.exists());
+        for o in others {
+            assert!(d.join(o).exists(), "{o} is not m.json's");
+        }
+        assert_eq!(std::fs::read(&p).unwrap(), b"whole");
     }
 
     #[test]

@@ -402,8 +402,18 @@ pub fn write_safetensors(
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
     };
+    // A prefix per destination, `.{file name}.`, as `l2m_core::fsio`'s
+    // atomic files: the temporary a killed write left is removed here when
+    // the same file is written again.
+    let prefix = format!(
+        ".{}.",
+        path.file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    );
+    remove_stale_temporaries(folder, &prefix);
     let mut builder = tempfile::Builder::new();
-    builder.prefix(".l2m-weights.").suffix(".tmp");
+    builder.prefix(&prefix).suffix(".tmp");
     // An ordinary file's mode (0o666 less the umask), not 0o600.
     #[cfg(unix)]
     {
@@ -417,9 +427,44 @@ pub fn write_safetensors(
     Ok(())
 }
 
+/// Removes `folder`'s `{prefix}` + six random letters or digits + `.tmp`
+/// files: what a killed write of the same destination left (the rule of
+/// `l2m_core::fsio::remove_stale_temporaries`; this crate does not depend
+/// on `l2m-core`).
+fn remove_stale_temporaries(folder: &Path, prefix: &str) {
+    let Ok(entries) = std::fs::read_dir(folder) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let stale = name
+            .to_str()
+            .and_then(|n| n.strip_prefix(prefix))
+            .and_then(|r| r.strip_suffix(".tmp"))
+            .is_some_and(|r| r.len() == 6 && r.bytes().all(|b| b.is_ascii_alphanumeric()));
+        if stale && e.file_type().is_ok_and(|t| t.is_file()) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_killed_writes_temporary_is_removed_by_the_next_write() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("member_0.safetensors");
+        let stale = dir.path().join(".member_0.safetensors.Q1w2E3.tmp");
+        let other = dir.path().join(".member_1.safetensors.Q1w2E3.tmp");
+        std::fs::write(&stale, b"torn").unwrap();
+        std::fs::write(&other, b"torn").unwrap();
+        let mut tensors = BTreeMap::new();
+        tensors.insert("w".to_string(), Tensor::full(&[2], 1.0));
+        write_safetensors(&p, &tensors, None).unwrap();
+        assert!(!stale.exists() && other.exists() && p.exists());
+    }
 
     /// The same tensors and metadata give the same bytes, and safetensors
     /// reads the metadata and the tensors back.
