@@ -36,16 +36,24 @@ fn source(members: usize) -> LearnedSource {
     LearnedSource::new(seg, ens, "test-ensemble")
 }
 
-#[test]
-fn learned_source_fills_the_maps_and_the_snapshot() {
-    let mut env = common::env(common::two_rooms());
-    let camera = env.camera();
+/// L2M with UpperBound goals on `source`'s map, without a stop rule.
+fn upper_bound_agent(
+    camera: l2m_core::CameraIntrinsics,
+    source: LearnedSource,
+) -> SensorMapAgent<'static> {
     let cfg = MapAgentConfig {
         goal: GoalKind::Uncertainty(UncertaintyGoalConfig::for_strategy(Strategy::UpperBound)),
         stop: None,
         ..MapAgentConfig::default()
     };
-    let mut agent = SensorMapAgent::with_source(cfg, camera, None, Box::new(source(3))).unwrap();
+    SensorMapAgent::with_source(cfg, camera, None, Box::new(source)).unwrap()
+}
+
+#[test]
+fn learned_source_fills_the_maps_and_the_snapshot() {
+    let mut env = common::env(common::two_rooms());
+    let camera = env.camera();
+    let mut agent = upper_bound_agent(camera, source(3));
     let mut obs = env.reset(common::start()).unwrap();
     agent.reset(&obs, GoalCategory::Bed, 1);
     for _ in 0..3 {
@@ -235,13 +243,7 @@ fn sequential_networks_give_the_pool_maps() {
     let run = |sequential: bool| {
         let mut env = common::env(common::two_rooms());
         let camera = env.camera();
-        let cfg = MapAgentConfig {
-            goal: GoalKind::Uncertainty(UncertaintyGoalConfig::for_strategy(Strategy::UpperBound)),
-            stop: None,
-            ..MapAgentConfig::default()
-        };
-        let src = source(2).with_sequential(sequential);
-        let mut agent = SensorMapAgent::with_source(cfg, camera, None, Box::new(src)).unwrap();
+        let mut agent = upper_bound_agent(camera, source(2).with_sequential(sequential));
         let mut obs = env.reset(common::start()).unwrap();
         agent.reset(&obs, GoalCategory::Bed, 1);
         let mut actions = Vec::new();

@@ -574,12 +574,15 @@ fn bayes_update(
     let cplane = crop_grid.size * crop_grid.size;
     let taps = &plan.taps;
     let t = taps.len();
+    if t == 0 {
+        return;
+    }
     // The observation of each class at each tap, then (in place) the
-    // unnormalised posterior.
+    // posterior.
     let mut post = vec![0f32; c * t];
     let mut lo = vec![f32::INFINITY; t];
     let mut hi = vec![f32::NEG_INFINITY; t];
-    for (k, o) in post.chunks_exact_mut(t.max(1)).enumerate().take(c) {
+    for (k, o) in post.chunks_exact_mut(t).enumerate() {
         let src = &crop[k * cplane..(k + 1) * cplane];
         for (((o, tap), lo), hi) in o.iter_mut().zip(taps).zip(&mut lo).zip(&mut hi) {
             let v = tap.sample(src);
@@ -589,41 +592,33 @@ fn bayes_update(
         }
     }
     let mut sum = vec![0f32; t];
-    let prior = |k: usize| &layer[k * plane..(k + 1) * plane];
-    match mode {
-        BayesMode::Exact => {
-            for k in 0..c {
-                let (p, o) = (prior(k), &mut post[k * t..(k + 1) * t]);
-                for ((o, tap), s) in o.iter_mut().zip(taps).zip(&mut sum) {
-                    *o = p[tap.target] * (*o + OBSERVATION_EPS);
-                    *s += *o;
-                }
+    for (k, o) in post.chunks_exact_mut(t).enumerate() {
+        let prior = &layer[k * plane..(k + 1) * plane];
+        for ((o, tap), s) in o.iter_mut().zip(taps).zip(&mut sum) {
+            let p = prior[tap.target];
+            *o = match mode {
+                BayesMode::Exact => p * (*o + OBSERVATION_EPS),
+                BayesMode::Floor { floor } => p.max(floor) * o.max(floor),
+            };
+            *s += *o;
+        }
+    }
+    let divide = |post: &mut [f32], by: &[f32]| {
+        for o in post.chunks_exact_mut(t) {
+            o.iter_mut().zip(by).for_each(|(o, &s)| *o /= s);
+        }
+    };
+    divide(&mut post, &sum);
+    if let BayesMode::Floor { floor } = mode {
+        // Floor the normalised posterior again and renormalise.
+        let mut sum2 = vec![0f32; t];
+        for o in post.chunks_exact_mut(t) {
+            for (o, s2) in o.iter_mut().zip(&mut sum2) {
+                *o = o.max(floor);
+                *s2 += *o;
             }
         }
-        BayesMode::Floor { floor } => {
-            for k in 0..c {
-                let (p, o) = (prior(k), &mut post[k * t..(k + 1) * t]);
-                for ((o, tap), s) in o.iter_mut().zip(taps).zip(&mut sum) {
-                    *o = p[tap.target].max(floor) * o.max(floor);
-                    *s += *o;
-                }
-            }
-            // Renormalise, floor again, and the sum of the floored values.
-            let mut sum2 = vec![0f32; t];
-            for k in 0..c {
-                let o = &mut post[k * t..(k + 1) * t];
-                for ((o, &s), s2) in o.iter_mut().zip(&sum).zip(&mut sum2) {
-                    *o = (*o / s).max(floor);
-                    *s2 += *o;
-                }
-            }
-            for k in 0..c {
-                let o = &mut post[k * t..(k + 1) * t];
-                for (o, &s2) in o.iter_mut().zip(&sum2) {
-                    *o /= s2;
-                }
-            }
-        }
+        divide(&mut post, &sum2);
     }
     // A uniform observation carries no evidence (the prior stays exactly),
     // nor does one whose posterior cannot be normalised.
@@ -633,23 +628,11 @@ fn bayes_update(
         .zip(&sum)
         .map(|((lo, hi), &s)| lo != hi && s > 0.0 && s.is_finite())
         .collect();
-    for k in 0..c {
+    for (k, o) in post.chunks_exact(t).enumerate() {
         let dst = &mut layer[k * plane..(k + 1) * plane];
-        let o = &post[k * t..(k + 1) * t];
-        match mode {
-            BayesMode::Exact => {
-                for (((&o, tap), &s), &keep) in o.iter().zip(taps).zip(&sum).zip(&keep) {
-                    if keep {
-                        dst[tap.target] = o / s;
-                    }
-                }
-            }
-            BayesMode::Floor { .. } => {
-                for ((&o, tap), &keep) in o.iter().zip(taps).zip(&keep) {
-                    if keep {
-                        dst[tap.target] = o;
-                    }
-                }
+        for ((&o, tap), &keep) in o.iter().zip(taps).zip(&keep) {
+            if keep {
+                dst[tap.target] = o;
             }
         }
     }

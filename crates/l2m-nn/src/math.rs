@@ -19,11 +19,7 @@ pub fn exp_nonpositive(x: f32) -> f32 {
     let shifted = t + ROUND;
     let fi = shifted - ROUND;
     let f = t - fi;
-    let p = 1.0
-        + f * (std::f32::consts::LN_2
-            + f * (0.240_226_5
-                + f * (0.055_504_11
-                    + f * (0.009_618_129 + f * (0.001_333_355_8 + f * 0.000_154_035_3)))));
+    let p = exp2_fraction(f);
     // The integer `fi` (in -126..=0) read from the bits of `shifted`, whose
     // unit in the last place is 1 there: the same value as `fi as i32`,
     // without the saturating float-to-int conversion that kept the loops
@@ -32,6 +28,17 @@ pub fn exp_nonpositive(x: f32) -> f32 {
     let scale = f32::from_bits(((i + 127).max(0) as u32) << 23);
     let v = if xc <= -87.0 { 0.0 } else { scale * p };
     if x.is_nan() { f32::NAN } else { v }
+}
+
+/// `2^f` for `f` in `[-1/2, 1/2]`: the degree-6 Taylor polynomial, accurate
+/// to about 1e-7 there.
+#[inline(always)]
+fn exp2_fraction(f: f32) -> f32 {
+    1.0 + f
+        * (std::f32::consts::LN_2
+            + f * (0.240_226_5
+                + f * (0.055_504_11
+                    + f * (0.009_618_129 + f * (0.001_333_355_8 + f * 0.000_154_035_3)))))
 }
 
 #[cfg(test)]
@@ -45,11 +52,7 @@ mod tests {
         const ROUND: f32 = 12_582_912.0;
         let fi = (t + ROUND) - ROUND;
         let f = t - fi;
-        let p = 1.0
-            + f * (std::f32::consts::LN_2
-                + f * (0.240_226_5
-                    + f * (0.055_504_11
-                        + f * (0.009_618_129 + f * (0.001_333_355_8 + f * 0.000_154_035_3)))));
+        let p = exp2_fraction(f);
         let scale = f32::from_bits(((fi as i32 + 127).max(0) as u32) << 23);
         let v = if xc <= -87.0 { 0.0 } else { scale * p };
         if x.is_nan() { f32::NAN } else { v }

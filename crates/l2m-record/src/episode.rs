@@ -794,7 +794,7 @@ impl EpisodeRecorder {
     /// Records map snapshots as [`record_placed_maps`](Self::record_placed_maps),
     /// none of them placed (all `l2m.tensor` arrays).
     pub fn record_maps(&mut self, step: u32, maps: &[(&str, &Array<f32>)]) -> Result<()> {
-        let placed: Vec<(&str, &Array<f32>, Option<&GridPlacement>)> =
+        let placed: Vec<(&str, &Array<f32>, Option<GridPlacement>)> =
             maps.iter().map(|&(n, a)| (n, a, None)).collect();
         self.record_placed_maps(step, &placed)
     }
@@ -809,7 +809,7 @@ impl EpisodeRecorder {
     pub fn record_placed_maps(
         &mut self,
         step: u32,
-        maps: &[(&str, &Array<f32>, Option<&GridPlacement>)],
+        maps: &[(&str, &Array<f32>, Option<GridPlacement>)],
     ) -> Result<()> {
         if self.last_step != Some(step) {
             return Err(Error::invalid(
@@ -845,7 +845,8 @@ impl EpisodeRecorder {
                 });
             }
         }
-        for &(name, a, place) in maps {
+        for (name, a, place) in maps {
+            let (name, place) = (*name, place.as_ref());
             let ch = match self.maps.get(name) {
                 Some(&ch) => ch,
                 None => {

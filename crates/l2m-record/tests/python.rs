@@ -16,38 +16,45 @@ use common::{SMALL, meta, record_episode, scratch, sequence};
 use l2m_record::episode::MapGeometry;
 use l2m_record::{DatasetWriter, EpisodeMeta, Shard};
 
-fn python_with_mcap() -> Result<(), String> {
-    let out = Command::new("python3")
-        .args(["-c", "import mcap.reader, mcap_protobuf.decoder"])
-        .output()
-        .map_err(|e| format!("cannot run python3: {e}"))?;
-    if out.status.success() {
-        Ok(())
-    } else {
-        Err(format!(
-            "python3 cannot import mcap and its protobuf decoder ({}); install them with `python3 -m pip install mcap mcap-protobuf-support`",
-            String::from_utf8_lossy(&out.stderr)
-                .lines()
-                .last()
-                .unwrap_or("")
-                .trim()
-        ))
+/// Whether `python3` runs `code` (an import check); otherwise the test is
+/// skipped with `install` as the advice, or fails when the environment
+/// variable `require` is `1` (as `cargo xtask test` sets when it installed
+/// the packages).
+fn python_ready(test: &str, code: &str, require: &str, install: &str) -> bool {
+    let why = match Command::new("python3").args(["-c", code]).output() {
+        Ok(o) if o.status.success() => return true,
+        Ok(o) => String::from_utf8_lossy(&o.stderr)
+            .lines()
+            .last()
+            .unwrap_or("")
+            .trim()
+            .to_string(),
+        Err(e) => format!("cannot run python3: {e}"),
+    };
+    if std::env::var(require).is_ok_and(|v| v == "1") {
+        panic!("{require}=1 but python3 fails `{code}` ({why})");
     }
+    eprintln!("SKIPPED {test}: python3 fails `{code}` ({why}); {install}");
+    false
+}
+
+/// Runs `python3 ARGS`, which must succeed (`what` names it in the
+/// failure), and returns its standard output.
+fn python3(args: &[&std::ffi::OsStr], what: &str) -> Vec<u8> {
+    let out = Command::new("python3").args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{what} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out.stdout
 }
 
 fn read_with_python(files: &[&Path]) -> Vec<serde_json::Value> {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/read_with_python.py");
-    let out = Command::new("python3")
-        .arg(script)
-        .args(files)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "the Python mcap reader failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout)
+    let mut args = vec![script.as_os_str()];
+    args.extend(files.iter().map(|f| f.as_os_str()));
+    String::from_utf8(python3(&args, "the Python mcap reader"))
         .unwrap()
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
@@ -56,11 +63,12 @@ fn read_with_python(files: &[&Path]) -> Vec<serde_json::Value> {
 
 #[test]
 fn python_mcap_reader_opens_dataset_and_episode_files() {
-    if let Err(why) = python_with_mcap() {
-        if std::env::var("L2M_REQUIRE_PYTHON_MCAP").is_ok_and(|v| v == "1") {
-            panic!("L2M_REQUIRE_PYTHON_MCAP=1 but {why}");
-        }
-        eprintln!("SKIPPED python_mcap_reader_opens_dataset_and_episode_files: {why}");
+    if !python_ready(
+        "python_mcap_reader_opens_dataset_and_episode_files",
+        "import mcap.reader, mcap_protobuf.decoder",
+        "L2M_REQUIRE_PYTHON_MCAP",
+        "python3 -m pip install mcap mcap-protobuf-support",
+    ) {
         return;
     }
     let dir = scratch("python");
@@ -167,8 +175,13 @@ fn python_mcap_reader_opens_dataset_and_episode_files() {
     );
     assert_eq!(e["first_messages"]["/map/ego_sem"]["id"], 4);
 
-    // The Foxglove channels, decoded by the protobuf runtime from the
-    // descriptors in the file.
+    check_foxglove_channels(e, &geometry);
+}
+
+/// The Foxglove channels of the episode report `e`, decoded by the
+/// protobuf runtime from the descriptors in the file, against what
+/// `record_episode` wrote with map grid `geometry`.
+fn check_foxglove_channels(e: &serde_json::Value, geometry: &MapGeometry) {
     let channel = |topic: &str| {
         e["channels"]
             .as_array()
@@ -280,15 +293,12 @@ fn python_mcap_reader_opens_dataset_and_episode_files() {
 /// installed it).
 #[test]
 fn rerun_mcap_convert_finds_image_pinhole_and_transforms() {
-    let have = Command::new("python3")
-        .args(["-c", "import rerun; assert rerun.__version__ == '0.36.3'"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !have {
-        if std::env::var("L2M_REQUIRE_PYTHON_RERUN").is_ok_and(|v| v == "1") {
-            panic!("L2M_REQUIRE_PYTHON_RERUN=1 but python3 cannot import rerun 0.36.3");
-        }
-        eprintln!("SKIPPED rerun_mcap_convert: python3 -m pip install rerun-sdk==0.36.3");
+    if !python_ready(
+        "rerun_mcap_convert_finds_image_pinhole_and_transforms",
+        "import rerun; assert rerun.__version__ == '0.36.3'",
+        "L2M_REQUIRE_PYTHON_RERUN",
+        "python3 -m pip install rerun-sdk==0.36.3",
+    ) {
         return;
     }
     let dir = scratch("rerun-convert");
@@ -303,30 +313,13 @@ fn rerun_mcap_convert_finds_image_pinhole_and_transforms() {
         &serde_json::json!({"success": true}),
     );
     let rrd = dir.join("episode.rrd");
-    let out = Command::new("python3")
-        .args(["-m", "rerun", "mcap", "convert"])
-        .arg(&ep)
-        .arg("-o")
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "rerun mcap convert failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let convert = ["-m", "rerun", "mcap", "convert"].map(std::ffi::OsStr::new);
+    let mut args = convert.to_vec();
+    args.extend([ep.as_os_str(), "-o".as_ref(), rrd.as_os_str()]);
+    python3(&args, "rerun mcap convert");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/rrd_components.py");
-    let out = Command::new("python3")
-        .arg(script)
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "reading the .rrd failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let out = python3(&[script.as_os_str(), rrd.as_os_str()], "reading the .rrd");
+    let v: serde_json::Value = serde_json::from_slice(&out).unwrap();
     let first = |entity: &str, column: &str| v[entity][column].clone();
     let rows = |entity: &str, column: &str| v[entity][format!("{column}#rows")].as_u64();
     let fmt = first("/camera/color/image_raw", "Image:format");

@@ -170,10 +170,6 @@ impl StepObserver {
             .iter()
             .map(|&(name, a)| (name, a, placement(name, a, self.map_frame)))
             .collect();
-        let placed: Vec<(&str, &Array<f32>, Option<&GridPlacement>)> = placed
-            .iter()
-            .map(|(n, a, p)| (*n, *a, p.as_ref()))
-            .collect();
         m.record_placed_maps(step, &placed)?;
         self.last_snapshot = Some(step);
         Ok(())
