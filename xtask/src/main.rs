@@ -189,10 +189,11 @@ fn ensure_system_packages() -> Result<(), String> {
     run(inst)
 }
 
-/// True if `python3 -c "import mcap"` succeeds.
+/// True if `python3` imports the `mcap` reader, its protobuf decoder and
+/// the ROS 2 writer (`mcap-ros2-support`, the robot-bag tests).
 fn python_mcap_present() -> bool {
     Command::new("python3")
-        .args(["-c", "import mcap, mcap_protobuf.decoder"])
+        .args(["-c", "import mcap, mcap_protobuf.decoder, mcap_ros2.writer"])
         .output()
         .map(|o| o.status.success())
         .unwrap_or(false)
@@ -266,8 +267,12 @@ fn habitat_lab_present() -> bool {
 fn ensure_python_packages() -> Result<(), String> {
     if !python_mcap_present() {
         pip_install(
-            &["mcap".as_ref(), "mcap-protobuf-support".as_ref()],
-            "the Python `mcap` reader and its protobuf decoder",
+            &[
+                "mcap".as_ref(),
+                "mcap-protobuf-support".as_ref(),
+                "mcap-ros2-support".as_ref(),
+            ],
+            "the Python `mcap` reader, its protobuf decoder and the ROS 2 bag writer",
         );
     }
     if !python_rerun_present() {

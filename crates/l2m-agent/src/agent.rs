@@ -575,6 +575,48 @@ impl<'s> SensorMapAgent<'s> {
         nav
     }
 
+    /// Integrates `obs` into the maps without choosing an action: the
+    /// mapping of a recorded run, whose poses come from the recording.
+    /// The maps, [`FrameSource::step_frame`] and the counters are what
+    /// [`Agent::act`] leaves; the navigator is not consulted.
+    ///
+    /// # Panics
+    /// Before [`Agent::reset`].
+    pub fn observe(&mut self, obs: &Observation) {
+        assert!(
+            self.state.is_some(),
+            "SensorMapAgent::observe called before reset"
+        );
+        self.integrate(obs);
+        self.advance(obs);
+    }
+
+    /// Counts the step and places the agent in the map after [`integrate`]:
+    /// `(step, agent cell, yaw in the map)`, or `None` (an error recorded)
+    /// if the pose is outside the map.
+    fn advance(&mut self, obs: &Observation) -> Option<(usize, (usize, usize), f32)> {
+        let st = self.state.as_mut()?;
+        let step = st.step;
+        st.step += 1;
+        self.stats.steps += 1;
+        let pose = obs.pose;
+        let Some(agent_cell) = st.map.agent_cell(&pose) else {
+            let size = st.map.size();
+            self.record(AgentError::OutsideMap {
+                x: pose.x,
+                y: pose.y,
+                size,
+                step,
+            });
+            return None;
+        };
+        update_known(st, &self.cfg, agent_cell);
+        let yaw_in_map = wrap_angle(pose.yaw - st.start.yaw);
+        st.last = Some((agent_cell, yaw_in_map));
+        st.last_pose = pose;
+        Some((step, agent_cell, yaw_in_map))
+    }
+
     /// Integrates one observation into the maps (steps 1 to 5 of section 5.6).
     fn integrate(&mut self, obs: &Observation) {
         let Some(st) = self.state.as_mut() else {
@@ -829,26 +871,11 @@ impl Agent for SensorMapAgent<'_> {
         );
         self.integrate(obs);
         let t0 = Instant::now();
-        let st = self.state.as_mut().expect("checked above");
-        let step = st.step;
-        st.step += 1;
-        self.stats.steps += 1;
-        let pose = obs.pose;
-        let Some(agent_cell) = st.map.agent_cell(&pose) else {
-            let size = st.map.size();
-            let a = [Action::MoveForward, Action::TurnLeft, Action::TurnRight][st.rng.below(3)];
-            self.record(AgentError::OutsideMap {
-                x: pose.x,
-                y: pose.y,
-                size,
-                step,
-            });
-            return a;
+        let Some((step, agent_cell, yaw_in_map)) = self.advance(obs) else {
+            let st = self.state.as_mut().expect("checked above");
+            return [Action::MoveForward, Action::TurnLeft, Action::TurnRight][st.rng.below(3)];
         };
-        update_known(st, &self.cfg, agent_cell);
-        let yaw_in_map = wrap_angle(pose.yaw - st.start.yaw);
-        st.last = Some((agent_cell, yaw_in_map));
-        st.last_pose = pose;
+        let st = self.state.as_mut().expect("checked above");
         let (target, navigator) = (st.target, &mut st.navigator);
         let view = episode_view(
             &st.map,

@@ -41,6 +41,8 @@ enum Command {
     Compare(cmd::compare::Args),
     /// Join the shard folders of one eval run (eval --shard i/n) into one.
     Merge(cmd::merge::Args),
+    /// Map a recorded robot run (ROS 2 bag or Foxglove MCAP) with the learned models.
+    Map(cmd::map::Args),
     /// Map-quality evaluation of the projection baselines (Acc / IoU / F1).
     MapEval(cmd::map_eval::Args),
     /// Collect offline map-predictor training data (MCAP) along shortest paths.
@@ -78,6 +80,7 @@ fn main() -> anyhow::Result<()> {
         Command::Classes(a) => a.run(),
         Command::Eval(a) => a.run(),
         Command::Compare(a) => a.run(),
+        Command::Map(a) => a.run(),
         Command::MapEval(a) => a.run(),
         Command::Merge(a) => a.run(),
         Command::Collect(a) => a.run(),

@@ -150,9 +150,95 @@ impl CameraIntrinsics {
     }
 }
 
+/// A standard (OpenCV / ROS `sensor_msgs/CameraInfo`) pinhole camera:
+/// pixel `(u, v)` sees the optical-frame direction
+/// `((u - cx) / fx, (v - cy) / fy, 1)` (x right, y down, z forward), pixel
+/// centres at integer coordinates. A robot's camera comes as one; l2m's
+/// models see [`CameraIntrinsics`], whose [`CameraIntrinsics::pinhole`] is
+/// this model too.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pinhole {
+    /// Image width, pixels.
+    pub width: usize,
+    /// Image height, pixels.
+    pub height: usize,
+    /// Horizontal focal length, pixels.
+    pub fx: f64,
+    /// Vertical focal length, pixels.
+    pub fy: f64,
+    /// Principal point, column.
+    pub cx: f64,
+    /// Principal point, row.
+    pub cy: f64,
+}
+
+impl Pinhole {
+    /// The pinhole of an l2m camera ([`CameraIntrinsics::pinhole`]).
+    pub fn of(camera: &CameraIntrinsics) -> Self {
+        let (fx, fy, cx, cy) = camera.pinhole();
+        Self {
+            width: camera.width,
+            height: camera.height,
+            fx: f64::from(fx),
+            fy: f64::from(fy),
+            cx: f64::from(cx),
+            cy: f64::from(cy),
+        }
+    }
+
+    /// Checks that the image is non-empty and the focal lengths and
+    /// principal point are finite, with positive focal lengths.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.width == 0 || self.height == 0 {
+            return Err(format!("the image is {}x{}", self.width, self.height));
+        }
+        for (name, v) in [
+            ("fx", self.fx),
+            ("fy", self.fy),
+            ("cx", self.cx),
+            ("cy", self.cy),
+        ] {
+            if !v.is_finite() {
+                return Err(format!("{name} is {v}"));
+            }
+        }
+        if self.fx <= 0.0 || self.fy <= 0.0 {
+            return Err(format!(
+                "the focal lengths must be positive (fx {}, fy {})",
+                self.fx, self.fy
+            ));
+        }
+        Ok(())
+    }
+
+    /// Horizontal field of view between the outer pixel centres, radians.
+    pub fn hfov(&self) -> f64 {
+        let w1 = (self.width.max(2) - 1) as f64;
+        (self.cx / self.fx).atan() + ((w1 - self.cx) / self.fx).atan()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_pinhole_of_a_camera_sees_its_rays() {
+        let c = CameraIntrinsics::default().with_size(40, 30);
+        let p = Pinhole::of(&c);
+        p.validate().unwrap();
+        assert!((p.hfov() - f64::from(c.hfov)).abs() < 1e-5);
+        for (u, v) in [(0usize, 0usize), (39, 29), (7, 21)] {
+            let r = c.ray(u as f32, v as f32);
+            // l2m: X right, Y up, looking along -Z; optical: y down, z forward.
+            let (x, y) = (f64::from(r.x), f64::from(-r.y));
+            assert!((p.fx * x + p.cx - u as f64).abs() < 1e-3, "u {u}");
+            assert!((p.fy * y + p.cy - v as f64).abs() < 1e-3, "v {v}");
+        }
+        assert!(Pinhole { fx: 0.0, ..p }.validate().is_err());
+        assert!(Pinhole { width: 0, ..p }.validate().is_err());
+        assert!(Pinhole { cy: f64::NAN, ..p }.validate().is_err());
+    }
 
     #[test]
     fn the_ray_table_unprojects_as_the_camera_does() {

@@ -48,7 +48,7 @@ pub mod pool;
 pub mod rng;
 pub mod traits;
 
-pub use camera::CameraIntrinsics;
+pub use camera::{CameraIntrinsics, Pinhole};
 pub use classes::{GoalCategory, OccupancyClass, SemanticClass};
 pub use frame::{EgoLayers, FrameSource, MapLayers, StepFrame};
 pub use geometry::{Pose2, wrap_angle};

@@ -20,6 +20,14 @@ pub enum ProjectionError {
         /// Camera height, pixels.
         expected_height: usize,
     },
+    /// A camera model or an image that does not fit its camera.
+    #[error("{what}: {detail}")]
+    Camera {
+        /// Which camera or image.
+        what: &'static str,
+        /// What is wrong.
+        detail: String,
+    },
     /// An image with no pixels.
     #[error("{what} image is empty ({width}x{height}); expected at least 1x1")]
     EmptyImage {

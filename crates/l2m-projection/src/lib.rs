@@ -16,6 +16,8 @@
 //!   [`semantic_histogram`]), the one recipe training and the agent share.
 //! * [`sensor`]: [`SensorProjection`], the semantic sensor through that
 //!   histogram as an `l2m_core::SemanticSource` ("Sem. Sensor Proj.").
+//! * [`remap`]: [`PinholeRemap`], images of any pinhole camera (a
+//!   robot's) resampled to the model camera.
 //! * [`gt`]: ground-truth crops ([`gt_crop`]) cut from a north-up world map
 //!   in exactly the frame of the projections (quirk Q2 fixed by
 //!   construction; the published offset as an option).
@@ -36,6 +38,7 @@ pub mod crop;
 pub mod depth;
 pub mod error;
 pub mod gt;
+pub mod remap;
 pub mod resize;
 pub mod segmentation;
 pub mod semantic;
@@ -48,6 +51,7 @@ pub use depth::{
 };
 pub use error::ProjectionError;
 pub use gt::{GtCropOptions, gt_crop, gt_crop_i64};
+pub use remap::PinholeRemap;
 pub use resize::{downsample_area, resize_nearest};
 pub use segmentation::{
     ProjectedSegmentation, SEGMENTER_IMAGE_SIZE, SegmProjection, SegmentationError,

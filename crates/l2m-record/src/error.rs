@@ -90,6 +90,37 @@ pub enum Error {
         /// What is wrong.
         detail: String,
     },
+    /// A recorded run lacks a topic it needs.
+    #[error("{path}: no `{topic}` topic for {role}; the file has: {present}")]
+    MissingTopic {
+        /// The file concerned.
+        path: PathBuf,
+        /// The topic looked for.
+        topic: String,
+        /// What it was for.
+        role: String,
+        /// The topics present, with schemas and counts.
+        present: String,
+    },
+    /// A topic's schema, pixel encoding or sizes are not what this build
+    /// reads (a recorded run's stream that cannot be used as it is).
+    #[error("{path}: topic `{topic}`: {detail}")]
+    Topic {
+        /// The file concerned.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// What is not supported, and what is.
+        detail: String,
+    },
+    /// The camera's frame cannot be placed in the world frame.
+    #[error("{path}: {detail}")]
+    NoTransform {
+        /// The file concerned.
+        path: PathBuf,
+        /// Which frames, and which exist.
+        detail: String,
+    },
     /// A value given to a writer has the wrong shape.
     #[error("field `{field}`: expected shape {expected}, got {found}")]
     Shape {

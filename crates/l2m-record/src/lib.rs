@@ -12,6 +12,10 @@
 //!   episode per file: observations, step records, map snapshots and the
 //!   episode record.
 //!
+//! * [`bag`]: robot recordings in: the RGB-D frames and camera poses of a
+//!   ROS 2 bag (CDR) or a Foxglove-schema recording, paired and placed for
+//!   mapping ([`bag::RobotRun`]).
+//!
 //! Both use one MCAP channel per stream with documented schemas (the
 //! `l2m.tensor` binary array encoding of [`tensor`], JSON for poses and step
 //! records, and in episode files the Foxglove protobuf schemas for the
@@ -23,9 +27,10 @@
 //!
 //! Dependency rule: this crate depends on `l2m-core` (images, poses,
 //! actions, class counts), `mcap`, `foxglove` (its message types only, no
-//! default features), `serde`, `serde_json` and `thiserror` only; no
+//! default features), `glam` (the transform tree), `serde`, `serde_json` and `thiserror` only; no
 //! model, world or runner crate.
 
+pub mod bag;
 mod container;
 pub mod dataset;
 pub mod episode;

@@ -111,14 +111,34 @@ impl StepObserver {
         let Some(frame) = agent.step_frame() else {
             return;
         };
-        if let Err(e) = self.observe(&frame.with_step(obs, action), obs, action) {
+        if let Err(e) = self.observe(&frame.with_step(obs, action), obs, Some(action)) {
+            self.error.get_or_insert_with(|| e.to_string());
+        }
+    }
+
+    /// After `agent` integrated `obs` without acting (the mapping of a
+    /// recorded run): the step record has no action.
+    pub fn after_observe(&mut self, obs: &Observation, agent: &dyn FrameSource) {
+        if !self.is_active() {
+            return;
+        }
+        let Some(mut frame) = agent.step_frame() else {
+            return;
+        };
+        frame.obs = Some(obs);
+        if let Err(e) = self.observe(&frame, obs, None) {
             self.error.get_or_insert_with(|| e.to_string());
         }
     }
 
     /// Records and logs one step; `obs` and `action` are the ones attached
     /// to `snap` (taken by reference so that nothing is cloned).
-    fn observe(&mut self, snap: &StepFrame<'_>, obs: &Observation, action: Action) -> Result<()> {
+    fn observe(
+        &mut self,
+        snap: &StepFrame<'_>,
+        obs: &Observation,
+        action: Option<Action>,
+    ) -> Result<()> {
         let step = snap.step as u32;
         let distance = self
             .oracle
@@ -128,9 +148,9 @@ impl StepObserver {
         let record = StepRecord {
             step,
             pose: snap.pose,
-            action: Some(action),
+            action,
             goal_cell: snap.goal.map(|(r, c)| [r, c]),
-            stop: action == Action::Stop || snap.stopped,
+            stop: action == Some(Action::Stop) || snap.stopped,
             extra: serde_json::to_value(&extra).expect("step extras serialise"),
         };
         let due = self.mcap.as_ref().is_some_and(|m| m.snapshot_due(step));

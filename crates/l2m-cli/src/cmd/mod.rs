@@ -7,6 +7,7 @@ pub mod compare;
 pub mod demo;
 pub mod episodes;
 pub mod eval;
+pub mod map;
 pub mod map_eval;
 pub mod merge;
 pub mod nn_conformance;
