@@ -137,12 +137,20 @@ impl<'a> Cdr<'a> {
     }
 }
 
-/// A CDR writer for tests (the same layout, little-endian).
-#[cfg(test)]
-pub(crate) struct CdrWriter(pub Vec<u8>);
+/// A CDR writer of the same layout (little-endian), for tests and tools
+/// that make ROS 2 messages; the bytes are `.0`.
+#[derive(Clone, Debug)]
+pub struct CdrWriter(pub Vec<u8>);
 
-#[cfg(test)]
+impl Default for CdrWriter {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+#[allow(missing_docs)]
 impl CdrWriter {
+    /// An empty little-endian payload (the header only).
     pub fn new() -> Self {
         Self(vec![0, 1, 0, 0])
     }
