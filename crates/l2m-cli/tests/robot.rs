@@ -200,8 +200,10 @@ fn our_recording_maps_to_the_live_map() {
     ] {
         assert_eq!(st.tensor(name).unwrap().shape(), [c, 384, 384], "{name}");
     }
-    let grid: serde_json::Value =
-        serde_json::from_str(&meta.metadata().as_ref().unwrap()["grid"]).unwrap();
+    let about: serde_json::Value =
+        serde_json::from_str(&meta.metadata().as_ref().unwrap()["l2m.map"]).unwrap();
+    assert_eq!(about["semantic_classes"][1], "chair");
+    let grid = &about["grid"];
     assert_eq!(grid["frame_id"], "map");
     assert_eq!(grid["size"], 384);
 }

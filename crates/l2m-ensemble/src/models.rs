@@ -628,12 +628,38 @@ impl Ensemble {
             occ: Vec::new(),
             sem: Vec::new(),
         };
-        for m in &mut self.members {
-            let logits = m.predict(&[o.clone(), s.clone()])?;
-            out.occ
-                .push(softmax_planes(logits[0].data(), OCC_CLASSES, cells));
-            out.sem
-                .push(softmax_planes(logits[1].data(), SEM_CLASSES, cells));
+        let run = |members: &mut [Model]| -> Result<Vec<(Vec<f32>, Vec<f32>)>> {
+            members
+                .iter_mut()
+                .map(|m| {
+                    let logits = m.predict(&[o.clone(), s.clone()])?;
+                    Ok((
+                        softmax_planes(logits[0].data(), OCC_CLASSES, cells),
+                        softmax_planes(logits[1].data(), SEM_CLASSES, cells),
+                    ))
+                })
+                .collect()
+        };
+        // With a free pool, two halves of the ensemble run side by side,
+        // each member's ops on its own thread: the small members gain
+        // nothing from splitting their ops, but a core each. Every member
+        // computes exactly what it computes alone.
+        let probs = if self.members.len() > 1 && l2m_nn::pool_threads() > 1 {
+            let half = self.members.len().div_ceil(2);
+            let (a, b) = self.members.split_at_mut(half);
+            let (ra, rb) = l2m_nn::join(
+                || l2m_nn::sequential(|| run(a)),
+                || l2m_nn::sequential(|| run(b)),
+            );
+            let mut v = ra?;
+            v.extend(rb?);
+            v
+        } else {
+            run(&mut self.members)?
+        };
+        for (occ, sem) in probs {
+            out.occ.push(occ);
+            out.sem.push(sem);
         }
         Ok(out)
     }

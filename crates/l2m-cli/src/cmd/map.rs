@@ -587,17 +587,18 @@ fn write_layers(
         .collect::<std::result::Result<Vec<_>, _>>()
         .map_err(|e| anyhow::anyhow!("building map.safetensors: {e}"))?;
     let classes: Vec<&str> = SemanticClass::ALL.iter().map(|c| c.name()).collect();
-    let metadata: std::collections::HashMap<String, String> = [
-        ("grid".to_string(), grid.to_string()),
-        ("semantic_classes".to_string(), json!(classes).to_string()),
-        (
-            "occupancy_classes".to_string(),
-            json!(["void", "occupied", "free"]).to_string(),
-        ),
-        ("target".to_string(), target.name().to_string()),
-    ]
-    .into_iter()
-    .collect();
+    // One metadata entry (a JSON object with sorted keys), so that the
+    // file's bytes do not depend on a hash map's order.
+    let about = json!({
+        "grid": grid,
+        "semantic_classes": classes,
+        "occupancy_classes": ["void", "occupied", "free"],
+        "target": target.name(),
+    });
+    let metadata: std::collections::HashMap<String, String> =
+        [("l2m.map".to_string(), about.to_string())]
+            .into_iter()
+            .collect();
     let file = safetensors::serialize(views, &Some(metadata))
         .map_err(|e| anyhow::anyhow!("serialising map.safetensors: {e}"))?;
     l2m_core::fsio::write_atomic(out.join("map.safetensors"), &file)
