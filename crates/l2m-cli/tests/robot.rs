@@ -301,7 +301,7 @@ fn bad_bags_get_named_errors() {
     // A missing topic lists those present.
     let e = run(&["--rgb-topic", "/nope"], rec, "missing topic");
     assert!(
-        e.contains("no `/nope` topic") && e.contains("/camera/depth/image_raw (foxglove.RawImage"),
+        e.contains("no `/nope` topic") && e.contains("/camera/color/image_raw (foxglove.RawImage"),
         "{e}"
     );
     // A topic of the wrong kind.

@@ -2,7 +2,8 @@
 
 Usage: ros2_bag.py IN.mcap OUT.mcap VARIANT
 
-Reads IN with the Python `mcap` reader and `mcap_protobuf`'s decoder and
+Reads IN with the Python `mcap` reader and the decoders of `mcap_protobuf`
+(the Foxglove channels) and `mcap_ros2` (the depth) and
 writes OUT with `mcap-ros2-support`'s ROS 2 writer (CDR, `ros2msg`
 schemas), as a robot's rosbag2 recording would hold the same frames:
 
@@ -26,6 +27,7 @@ import sys
 
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
+from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 from mcap_ros2.writer import Writer
 
 TIME = """builtin_interfaces/Time stamp
@@ -185,7 +187,7 @@ def main():
     steps = {}
     target = None
     with open(src, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        reader = make_reader(f, decoder_factories=[DecoderFactory(), Ros2DecoderFactory()])
         for schema, channel, message, proto in reader.iter_decoded_messages(
             topics=["/camera/color/image_raw", "/camera/depth/image_raw",
                     "/camera/color/camera_info", "/tf"]

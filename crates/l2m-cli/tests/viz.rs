@@ -192,6 +192,11 @@ fn eval_records_and_replays_an_episode() {
         ] {
             assert_eq!(v["message_counts"][topic].as_u64(), Some(steps), "{topic}");
             let m = &v["first_messages"][topic];
+            if topic == "/camera/depth/image_raw" {
+                // A ROS 2 image: its header stamp.
+                assert_eq!(m["stamp"], serde_json::json!({"sec": 0, "nanosec": 0}));
+                continue;
+            }
             let stamped = match topic {
                 "/tf" => &m["transforms"][0],
                 "/markers" => &m["entities"][0],
@@ -251,7 +256,7 @@ fn eval_records_and_replays_an_episode() {
         let c = python_json(&script, &converted);
         for (entity, column) in [
             ("/camera/color/image_raw", "Image:buffer"),
-            ("/camera/depth/image_raw", "Image:buffer"),
+            ("/camera/depth/image_raw", "DepthImage:buffer"),
             ("/camera/color/camera_info", "Pinhole:image_from_camera"),
             ("/tf", "Transform3D:translation"),
             ("/tf", "Transform3D:quaternion"),
@@ -259,7 +264,7 @@ fn eval_records_and_replays_an_episode() {
             assert!(c[entity][column].is_array(), "{entity} {column}: {c}");
         }
         assert_eq!(
-            c["/camera/depth/image_raw"]["Image:format"]["channel_datatype"],
+            c["/camera/depth/image_raw"]["DepthImage:format"]["channel_datatype"],
             34
         );
         let live = rrd_entities(&rrd);
@@ -288,6 +293,36 @@ fn eval_records_and_replays_an_episode() {
         }
         assert!(live.contains("/"));
         assert_eq!(replayed, live, "replay gives the entities of the live run");
+
+        // `map --rrd` on the same recording logs the mapping as an episode,
+        // under the recording's name.
+        let map_rrd = dir.join("map.rrd");
+        let o = l2m(&[
+            "map",
+            "--input",
+            s(&mcap),
+            "--out",
+            s(&dir.join("map")),
+            "--rrd",
+            s(&map_rrd),
+        ]);
+        ok(&o, "l2m map --rrd");
+        let mapped = rrd_entities(&map_rrd);
+        let stem = mcap.file_stem().unwrap().to_str().unwrap();
+        for rel in [
+            "camera/rgb",
+            "camera/depth",
+            "ego/semantic",
+            "map/semantic",
+            "map/target_probability",
+            "map/trajectory",
+        ] {
+            let p = format!("/episode/{}/{rel}", l2m_viz::safe_id(stem));
+            assert!(
+                mapped.contains(&p),
+                "{p} not in the map recording: {mapped:?}"
+            );
+        }
     }
 }
 

@@ -147,6 +147,20 @@ impl AtomicMcap {
             .map_err(|e| Error::mcap(&tmp, format!("adding channel {topic}"), e))
     }
 
+    /// A channel of a ROS 2 message type (`sensor_msgs/msg/Image`, ...):
+    /// schema encoding `ros2msg` with the message definition `msgdef` (the
+    /// type's `.msg` text and its dependencies, as rosbag2 stores it),
+    /// message encoding `cdr`.
+    pub fn add_ros2_channel(&mut self, topic: &str, datatype: &str, msgdef: &str) -> Result<u16> {
+        let tmp = self.tmp.clone();
+        let w = self.writer();
+        let schema_id = w
+            .add_schema(datatype, "ros2msg", msgdef.as_bytes())
+            .map_err(|e| Error::mcap(&tmp, format!("adding the schema of {topic}"), e))?;
+        w.add_channel(schema_id, topic, "cdr", &BTreeMap::new())
+            .map_err(|e| Error::mcap(&tmp, format!("adding channel {topic}"), e))
+    }
+
     /// Writes one Foxglove message (see [`Self::add_foxglove_channel`]).
     pub fn write_foxglove<M: foxglove::Encode>(
         &mut self,

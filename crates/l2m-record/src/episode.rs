@@ -6,12 +6,15 @@
 //!
 //! Every message of step `s` has `log_time = publish_time = sequence = s`.
 //!
-//! The observation and the poses are in the Foxglove schemas (protobuf
-//! `foxglove.RawImage`, `foxglove.CameraCalibration`,
-//! `foxglove.FrameTransforms`) on the topics a ROS 2 camera driver uses, so
-//! Foxglove shows the images and `rerun mcap convert` turns them into
-//! Image, DepthImage, Pinhole and Transform3D entities; the step records
-//! are JSON with a JSON Schema, and the map snapshots `l2m.tensor` arrays.
+//! The observation and the poses are in standard schemas on the topics a
+//! ROS 2 camera driver uses: the colour image, the camera and the poses in
+//! the Foxglove schemas (protobuf `foxglove.RawImage`,
+//! `foxglove.CameraCalibration`, `foxglove.FrameTransforms`), the depth as
+//! a ROS 2 `sensor_msgs/msg/Image` (CDR, `32FC1`), so Foxglove shows the
+//! images and `rerun mcap convert` turns them into Image, DepthImage (it
+//! makes a depth image only of a ROS 2 image), Pinhole and Transform3D
+//! entities; the step records are JSON with a JSON Schema, and the map
+//! snapshots `foxglove.Grid` (or `l2m.tensor` arrays).
 //! Frames: `map` (the world: x east, y north, z up, metres), `base_link`
 //! (the agent on the floor: x forward, y left, z up) and `camera` (the
 //! optical frame at the camera height: x right, y down, z forward).
@@ -37,10 +40,14 @@ use crate::container::{self, AtomicMcap, McapFile, MessageCursor};
 use crate::error::{Error, Result};
 use crate::tensor::{self, Array, Dtype, shape_str};
 
-/// Version of the episode layout written by this build; readers reject
-/// others (version 1 stored the images as `l2m.tensor` arrays on `/rgb`,
-/// `/depth` and `/semantic`).
-pub const EPISODE_FORMAT_VERSION: u32 = 2;
+/// Version of the episode layout written by this build (version 1 stored
+/// the images as `l2m.tensor` arrays on `/rgb`, `/depth` and `/semantic`;
+/// version 2 the depth as a `foxglove.RawImage`). Readers take versions 2
+/// and 3 and reject others.
+pub const EPISODE_FORMAT_VERSION: u32 = 3;
+
+/// The episode layout versions this build reads.
+pub const EPISODE_FORMAT_VERSIONS_READ: [u32; 2] = [2, 3];
 /// Name of the file-level metadata record.
 pub const EPISODE_METADATA: &str = "l2m.episode";
 /// The MCAP header profile of episode files.
@@ -52,8 +59,9 @@ pub mod topics {
     pub const STEP: &str = "/step";
     /// RGB, `foxglove.RawImage`, encoding `rgb8`, row 0 at the top.
     pub const RGB: &str = "/camera/color/image_raw";
-    /// Planar depth in metres, `foxglove.RawImage`, encoding `32FC1`
-    /// (little-endian), 0 where nothing is within range.
+    /// Planar depth in metres, ROS 2 `sensor_msgs/msg/Image` in CDR
+    /// (schema encoding `ros2msg`), encoding `32FC1` (little-endian), 0
+    /// where nothing is within range (`foxglove.RawImage` in version 2).
     pub const DEPTH: &str = "/camera/depth/image_raw";
     /// Ground-truth image labels (27-class indices), `foxglove.RawImage`,
     /// encoding `mono8` (only if recorded).
@@ -285,16 +293,19 @@ impl EpisodeInfo {
     fn from_metadata(m: &BTreeMap<String, String>, path: &Path) -> Result<Self> {
         const R: &str = EPISODE_METADATA;
         let version = container::field(m, path, R, "format_version")?;
-        if version != EPISODE_FORMAT_VERSION.to_string() {
+        let Some(format_version) = EPISODE_FORMAT_VERSIONS_READ
+            .into_iter()
+            .find(|v| version == v.to_string())
+        else {
             return Err(Error::UnsupportedVersion {
                 path: path.to_path_buf(),
                 kind: EPISODE_METADATA,
                 found: version.to_string(),
                 expected: EPISODE_FORMAT_VERSION,
             });
-        }
+        };
         Ok(Self {
-            format_version: EPISODE_FORMAT_VERSION,
+            format_version,
             meta: EpisodeMeta {
                 episode_index: container::parse_field(m, path, R, "episode_index")?,
                 snapshot_interval: container::parse_field(m, path, R, "snapshot_interval")?,
@@ -623,7 +634,11 @@ impl EpisodeRecorder {
         let mut out = AtomicMcap::create(path.as_ref(), EPISODE_PROFILE)?;
         let step_ch = out.add_json_channel(topics::STEP, "l2m.EpisodeStep", &step_schema())?;
         let rgb_ch = out.add_foxglove_channel::<RawImage>(topics::RGB)?;
-        let depth_ch = out.add_foxglove_channel::<RawImage>(topics::DEPTH)?;
+        let depth_ch = out.add_ros2_channel(
+            topics::DEPTH,
+            "sensor_msgs/msg/Image",
+            crate::bag::msgs::IMAGE_MSGDEF,
+        )?;
         let camera_ch = match meta.camera {
             Some(_) => Some(out.add_foxglove_channel::<CameraCalibration>(topics::CAMERA_INFO)?),
             None => None,
@@ -749,12 +764,15 @@ impl EpisodeRecorder {
             t,
             &image("rgb8", 3, rgb.data.clone()),
         )?;
-        self.out.write_foxglove(
-            ("depth", self.depth_ch),
-            s,
+        let depth_msg = crate::bag::msgs::encode_image(
             t,
-            &image("32FC1", 4, depth_bytes),
-        )?;
+            frames::CAMERA,
+            (w as u32, h as u32),
+            "32FC1",
+            (w * 4) as u32,
+            &depth_bytes,
+        );
+        self.out.write_raw(self.depth_ch, s, t, &depth_msg)?;
         if let (Some(l), Some(ch)) = (semantic, semantic_ch) {
             self.out
                 .write_foxglove(("semantic", ch), s, t, &image("mono8", 1, l.data.clone()))?;
@@ -1005,9 +1023,29 @@ fn raw_image_part(stream: &Stream, m: &RawImage) -> std::result::Result<PartData
     })
 }
 
+/// A ROS 2 `sensor_msgs/msg/Image` as the equivalent `foxglove.RawImage`
+/// (little-endian pixels only).
+fn ros2_raw_image(data: &[u8]) -> std::result::Result<RawImage, String> {
+    let m = crate::bag::msgs::image(crate::bag::msgs::Codec::Ros2, data)?;
+    if m.big_endian {
+        return Err("a big-endian image (recordings hold little-endian pixels)".into());
+    }
+    Ok(RawImage {
+        timestamp: None,
+        frame_id: m.frame_id,
+        width: m.width,
+        height: m.height,
+        encoding: m.encoding,
+        step: m.step,
+        data: m.data.into_owned().into(),
+    })
+}
+
 struct Decoder<'a> {
     path: &'a Path,
     streams: &'a HashMap<u16, Stream>,
+    /// The image channels in ROS 2 CDR (the depth of version 3).
+    ros2: &'a std::collections::HashSet<u16>,
     /// The map channels stored as `foxglove.Grid`, with their row order.
     grids: &'a HashMap<u16, bool>,
 }
@@ -1039,8 +1077,12 @@ impl Decoder<'_> {
                 let at = |d: String| {
                     self.corrupt(stream, format!("at log time {}: {d}", header.log_time))
                 };
-                let image = <RawImage as foxglove::Decode>::decode(data)
-                    .map_err(|e| at(format!("not a foxglove.RawImage: {e}")))?;
+                let image = if self.ros2.contains(&header.channel_id) {
+                    ros2_raw_image(data).map_err(at)?
+                } else {
+                    <RawImage as foxglove::Decode>::decode(data)
+                        .map_err(|e| at(format!("not a foxglove.RawImage: {e}")))?
+                };
                 let step = u32::try_from(header.log_time)
                     .map_err(|_| at("the log time is not a step index".into()))?;
                 (step, raw_image_part(stream, &image).map_err(at)?)
@@ -1147,6 +1189,7 @@ pub struct EpisodeReader<R = BufReader<File>> {
     info: EpisodeInfo,
     streams: HashMap<u16, Stream>,
     grids: HashMap<u16, bool>,
+    ros2: std::collections::HashSet<u16>,
 }
 
 impl EpisodeReader<BufReader<File>> {
@@ -1193,11 +1236,19 @@ impl<R: Read + Seek> EpisodeReader<R> {
                 (id, reversed)
             })
             .collect();
+        let ros2 = file
+            .summary
+            .channels
+            .iter()
+            .filter(|(_, c)| c.message_encoding == "cdr")
+            .map(|(&id, _)| id)
+            .collect();
         Ok(Self {
             file,
             info,
             streams,
             grids,
+            ros2,
         })
     }
 
@@ -1223,6 +1274,7 @@ impl<R: Read + Seek> EpisodeReader<R> {
             dec: Decoder {
                 path: &self.file.path,
                 streams: &self.streams,
+                ros2: &self.ros2,
                 grids: &self.grids,
             },
             cursor,

@@ -65,9 +65,9 @@ fn read_with_python(files: &[&Path]) -> Vec<serde_json::Value> {
 fn python_mcap_reader_opens_dataset_and_episode_files() {
     if !python_ready(
         "python_mcap_reader_opens_dataset_and_episode_files",
-        "import mcap.reader, mcap_protobuf.decoder",
+        "import mcap.reader, mcap_protobuf.decoder, mcap_ros2.decoder",
         "L2M_REQUIRE_PYTHON_MCAP",
-        "python3 -m pip install mcap mcap-protobuf-support",
+        "python3 -m pip install mcap mcap-protobuf-support mcap-ros2-support",
     ) {
         return;
     }
@@ -168,7 +168,7 @@ fn python_mcap_reader_opens_dataset_and_episode_files() {
     let record: serde_json::Value = serde_json::from_str(em["record"].as_str().unwrap()).unwrap();
     assert_eq!(record, serde_json::json!({"success": false, "spl": 0.0}));
     assert_eq!(em["snapshot_interval"], "2");
-    assert_eq!(em["format_version"], "2");
+    assert_eq!(em["format_version"], "3");
     assert_eq!(
         e["first_messages"]["/map/ego_sem"]["shape"],
         serde_json::json!([27, 4, 4])
@@ -191,9 +191,18 @@ fn check_foxglove_channels(e: &serde_json::Value, geometry: &MapGeometry) {
             .cloned()
             .unwrap()
     };
+    // The depth is a ROS 2 image, decoded by mcap_ros2 from the message
+    // definition in the file.
+    let c = channel("/camera/depth/image_raw");
+    assert_eq!(c["schema_name"], "sensor_msgs/msg/Image", "{c}");
+    assert_eq!(c["schema_encoding"], "ros2msg", "{c}");
+    assert_eq!(c["message_encoding"], "cdr", "{c}");
+    assert_eq!(
+        e["first_messages"]["/camera/depth/image_raw"]["_type"],
+        "sensor_msgs/msg/Image"
+    );
     for (topic, schema) in [
         ("/camera/color/image_raw", "foxglove.RawImage"),
-        ("/camera/depth/image_raw", "foxglove.RawImage"),
         ("/camera/semantic/image_raw", "foxglove.RawImage"),
         ("/camera/color/camera_info", "foxglove.CameraCalibration"),
         ("/tf", "foxglove.FrameTransforms"),
@@ -223,6 +232,8 @@ fn check_foxglove_channels(e: &serde_json::Value, geometry: &MapGeometry) {
     assert_eq!(rgb["frame_id"], "camera");
     let depth = &first["/camera/depth/image_raw"];
     assert_eq!(depth["encoding"], "32FC1");
+    assert_eq!(depth["frame_id"], "camera");
+    assert_eq!(depth["is_bigendian"], 0);
     assert_eq!(depth["step"].as_u64(), Some(4 * w));
     assert_eq!(depth["data"]["bytes"].as_u64(), Some(4 * w * h));
     assert_eq!(
@@ -285,8 +296,9 @@ fn check_foxglove_channels(e: &serde_json::Value, geometry: &MapGeometry) {
 
 /// `rerun mcap convert` (the rerun SDK's CLI, rerun-sdk 0.36.3) turns an
 /// episode file's Foxglove channels into rerun entities: the images into
-/// Image (RGB as 8-bit RGB, depth as one 32-bit float channel: rerun 0.36's
-/// Foxglove importer gives DepthImage only for ROS 2 `sensor_msgs/Image`),
+/// Image (RGB as 8-bit RGB) and DepthImage (one 32-bit float channel: rerun
+/// 0.36's importer makes a depth image only of a ROS 2 `sensor_msgs/Image`,
+/// which is why the depth channel is one),
 /// the calibration into a Pinhole with our K, the transforms into
 /// Transform3D between the named frames. Skipped when the SDK is missing,
 /// unless `L2M_REQUIRE_PYTHON_RERUN=1` (as `cargo xtask test` sets when it
@@ -333,10 +345,10 @@ fn rerun_mcap_convert_finds_image_pinhole_and_transforms() {
         rows("/camera/color/image_raw", "Image:buffer"),
         Some(u64::from(steps))
     );
-    let depth = first("/camera/depth/image_raw", "Image:format");
+    let depth = first("/camera/depth/image_raw", "DepthImage:format");
     assert_eq!(depth["channel_datatype"], 34, "one f32 channel: {v}");
     assert_eq!(
-        rows("/camera/depth/image_raw", "Image:buffer"),
+        rows("/camera/depth/image_raw", "DepthImage:buffer"),
         Some(u64::from(steps))
     );
     let (fx, fy, cx, cy) = camera.pinhole();

@@ -10,14 +10,17 @@ summary statistics' counts, the metadata records, and for each channel the
 decoded header of its first message (`l2m.tensor`: dtype, shape, payload
 length checked against the shape; `json`: the keys of the object;
 `protobuf`, the Foxglove schemas: the message decoded by the protobuf
-runtime from the schema's own descriptor, `mcap_protobuf`'s decoder, with
-the image bytes replaced by their length and the first pixel).
+runtime from the schema's own descriptor, `mcap_protobuf`'s decoder; `cdr`,
+ROS 2 messages: decoded from the schema's message definition by
+`mcap_ros2`'s decoder; images with their bytes replaced by their length and
+the first pixel).
 
 Exits 1 with a message on stderr if a file cannot be read or a message does
 not match its documented encoding. Requires the `mcap` package (which pulls
 in `zstandard` and `lz4`) and, for files with protobuf channels,
-`mcap-protobuf-support` (which pulls in `protobuf`):
-`python3 -m pip install mcap mcap-protobuf-support`.
+`mcap-protobuf-support` (which pulls in `protobuf`), for files with ROS 2
+channels `mcap-ros2-support`:
+`python3 -m pip install mcap mcap-protobuf-support mcap-ros2-support`.
 """
 
 import json
@@ -31,6 +34,11 @@ try:
     from mcap_protobuf.decoder import DecoderFactory
 except ImportError:  # only files with protobuf channels need them
     DecoderFactory = None
+
+try:
+    from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
+except ImportError:  # only files with ROS 2 channels need it
+    Ros2DecoderFactory = None
 
 TENSOR_HEADER = struct.Struct("<4sBBBBQII")  # 24 bytes, see docs/formats.md (MCAP section)
 DTYPES = {1: ("u8", 1), 2: ("f32", 4)}
@@ -68,6 +76,30 @@ def describe_protobuf(message):
     return d
 
 
+def describe_ros2(schema, message):
+    """A decoded ROS 2 message as JSON (the fields of an image and its
+    header), images summarised as for protobuf."""
+    if schema.name != "sensor_msgs/msg/Image":
+        return {"_type": schema.name}
+    raw = bytes(message.data)
+    d = {
+        "_type": schema.name,
+        "stamp": {"sec": message.header.stamp.sec, "nanosec": message.header.stamp.nanosec},
+        "frame_id": message.header.frame_id,
+        "width": message.width,
+        "height": message.height,
+        "encoding": message.encoding,
+        "is_bigendian": message.is_bigendian,
+        "step": message.step,
+        "data": {"bytes": len(raw)},
+    }
+    if message.encoding == "32FC1" and len(raw) >= 4:
+        d["data"]["first"] = struct.unpack_from("<f", raw, 0)[0]
+    elif len(raw) >= 1:
+        d["data"]["first"] = raw[0]
+    return d
+
+
 def describe(path):
     with open(path, "rb") as f:
         has_protobuf = False
@@ -77,9 +109,15 @@ def describe(path):
             has_protobuf = any(s.encoding == "protobuf" for s in summary.schemas.values())
         if has_protobuf and DecoderFactory is None:
             raise ValueError("protobuf channels, but mcap_protobuf is not installed")
+        has_ros2 = summary is not None and any(
+            s.encoding == "ros2msg" for s in summary.schemas.values()
+        )
+        if has_ros2 and Ros2DecoderFactory is None:
+            raise ValueError("ROS 2 channels, but mcap_ros2 is not installed")
         f.seek(0)
         reader = make_reader(f)
         factory = DecoderFactory() if has_protobuf else None
+        ros2_factory = Ros2DecoderFactory() if has_ros2 else None
         decoders = {}
         header = reader.get_header()
         summary = reader.get_summary()
@@ -89,7 +127,7 @@ def describe(path):
         for cid, ch in sorted(summary.channels.items()):
             schema = summary.schemas.get(ch.schema_id)
             schema_doc = None
-            if schema is not None and schema.data and schema.encoding != "protobuf":
+            if schema is not None and schema.data and schema.encoding not in ("protobuf", "ros2msg"):
                 schema_doc = json.loads(schema.data.decode("utf-8"))
             channels.append(
                 {
@@ -121,6 +159,13 @@ def describe(path):
                     if decode is None:
                         raise ValueError(f"{channel.topic}: no protobuf decoder for {schema.name}")
                     first[channel.topic] = describe_protobuf(decode(message.data))
+                elif channel.message_encoding == "cdr":
+                    if channel.id not in decoders:
+                        decoders[channel.id] = ros2_factory.decoder_for("cdr", schema)
+                    decode = decoders[channel.id]
+                    if decode is None:
+                        raise ValueError(f"{channel.topic}: no ROS 2 decoder for {schema.name}")
+                    first[channel.topic] = describe_ros2(schema, decode(message.data))
         stats = {}
         if summary.statistics is not None:
             for cid, n in summary.statistics.channel_message_counts.items():

@@ -170,6 +170,48 @@ pub fn image(codec: Codec, data: &[u8]) -> Result<ImageMsg<'_>, String> {
     }
 }
 
+/// The message definition of `sensor_msgs/msg/Image` with its
+/// dependencies, as rosbag2 stores it in a `ros2msg` schema.
+pub const IMAGE_MSGDEF: &str = "\
+std_msgs/Header header
+uint32 height
+uint32 width
+string encoding
+uint8 is_bigendian
+uint32 step
+uint8[] data
+================================================================================
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+";
+
+/// A `sensor_msgs/msg/Image` in little-endian CDR.
+pub fn encode_image(
+    stamp: u64,
+    frame_id: &str,
+    (width, height): (u32, u32),
+    encoding: &str,
+    step: u32,
+    data: &[u8],
+) -> Vec<u8> {
+    let mut c = super::cdr::CdrWriter::new();
+    c.i32((stamp / 1_000_000_000) as i32)
+        .u32((stamp % 1_000_000_000) as u32)
+        .string(frame_id)
+        .u32(height)
+        .u32(width)
+        .string(encoding)
+        .u8(0)
+        .u32(step)
+        .bytes(data);
+    c.0
+}
+
 /// The colour encodings [`ImageMsg::to_rgb`] reads.
 pub const RGB_ENCODINGS: &str = "rgb8, bgr8, rgba8, bgra8";
 /// The depth encodings [`ImageMsg::to_depth`] reads.
