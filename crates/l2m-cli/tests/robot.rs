@@ -1,9 +1,10 @@
 //! `l2m map` on recorded runs: a live episode of our world (`eval --record`,
 //! learned map) is mapped again from its recording (Foxglove schemas) and
 //! from ROS 2 bags that the Python ROS 2 MCAP writer (`mcap-ros2-support`)
-//! makes of its frames (`tests/ros2_bag.py`: rgb8 + 32FC1 + /tf, and bgr8 +
-//! 16UC1 millimetres + /odom with jittered stamps); each map must equal the
-//! live episode's within the tolerances stated below. Bad bags must fail
+//! makes of its frames (`tests/ros2_bag.py`: rgb8 + 32FC1 + /tf; bgr8 +
+//! 16UC1 millimetres + /odom with jittered stamps; a camera of half the
+//! resolution); each map must equal the live episode's within the
+//! tolerances stated below (and in docs/robot.md). Bad bags must fail
 //! with errors that name what is wrong.
 //!
 //! The Python bag checks are skipped with a message when `mcap_ros2` is
@@ -261,6 +262,18 @@ fn ros2_bags_from_the_python_writer_reproduce_the_live_map() {
         &differences(&live_maps, &maps),
         0.01,
     );
+
+    // A camera of half the resolution (K halved): resampled to the models'
+    // camera by nearest pixel, so the images are the live ones at half
+    // the detail; the maps agree on most cells (a wrong K would move every
+    // projected point and agree on few).
+    let half = dir.join("half.mcap");
+    assert!(python_bag("half", &half));
+    let (maps, summary) = map_run(&half, &dir.join("half"), &[]);
+    assert_eq!(summary["camera"]["identity"], false);
+    assert_eq!(summary["camera"]["source"]["width"], 128);
+    assert!(summary["camera"]["coverage"].as_f64().unwrap() > 0.99);
+    assert_close("half resolution", &differences(&live_maps, &maps), 0.01);
 
     // A tolerance tighter than the 4 ms skips every frame, with the reason.
     let o = l2m(&[

@@ -16,6 +16,8 @@ schemas), as a robot's rosbag2 recording would hold the same frames:
 - `bad_encoding`: `a` with the colour images labelled yuv422.
 - `bad_size`: `a` with a calibration one pixel wider than the images.
 - `tilted`: `a` with the camera pitched down by 10 degrees.
+- `half`: `a` from a camera of half the resolution: every second pixel of
+  every second row, with the calibration to match (K halved).
 
 Prints a JSON line: frames written, the episode's target, the camera.
 """
@@ -180,7 +182,7 @@ def transform(t, parent, child, tr, q):
 
 def main():
     src, dst, variant = sys.argv[1], sys.argv[2], sys.argv[3]
-    assert variant in ("a", "b", "bad_encoding", "bad_size", "tilted"), variant
+    assert variant in ("a", "b", "bad_encoding", "bad_size", "tilted", "half"), variant
     bad = variant if variant != "a" and variant != "b" else None
     if bad:
         variant = "a"
@@ -273,22 +275,38 @@ def main():
                                        for d in metres))
                 dbytes, dencoding, dstep = mm.tobytes(), "16UC1", 2 * depth.width
                 t_rgb = t + 4_000_000
+            width, height = rgb.width, rgb.height
+            k_matrix = list(info.K) if hasattr(info, "K") else list(info.k)
+            p_matrix = list(info.P) if hasattr(info, "P") else list(info.p)
+            if bad == "half":
+                # Pixel (u, v) of the half camera is pixel (2u, 2v) of the
+                # full one: u_full = 2 u_half, so fx and cx halve.
+                colour = b"".join(colour[(2 * v * width + 2 * u) * 3:(2 * v * width + 2 * u) * 3 + 3]
+                                  for v in range(height // 2) for u in range(width // 2))
+                dbytes = b"".join(dbytes[(2 * v * width + 2 * u) * 4:(2 * v * width + 2 * u) * 4 + 4]
+                                  for v in range(height // 2) for u in range(width // 2))
+                width, height = width // 2, height // 2
+                step_bytes, dstep = 3 * width, 4 * width
+                for i in (0, 2, 4, 5):
+                    k_matrix[i] /= 2.0
+                for i in (0, 2, 5, 6):
+                    p_matrix[i] /= 2.0
             w.write_message("/camera/color/image_raw", s_image, {
-                "header": header(t_rgb, CAMERA_FRAME), "height": rgb.height,
-                "width": rgb.width, "encoding": encoding, "is_bigendian": 0,
+                "header": header(t_rgb, CAMERA_FRAME), "height": height,
+                "width": width, "encoding": encoding, "is_bigendian": 0,
                 "step": step_bytes, "data": colour,
             }, log_time=t_rgb, publish_time=t_rgb, sequence=k)
             w.write_message("/camera/depth/image_raw", s_image, {
-                "header": header(t, CAMERA_FRAME), "height": depth.height,
-                "width": depth.width, "encoding": dencoding, "is_bigendian": 0,
+                "header": header(t, CAMERA_FRAME), "height": height,
+                "width": width, "encoding": dencoding, "is_bigendian": 0,
                 "step": dstep, "data": dbytes,
             }, log_time=t, publish_time=t, sequence=k)
             w.write_message("/camera/color/camera_info", s_info, {
-                "header": header(t_rgb, CAMERA_FRAME), "height": info.height,
-                "width": info.width + (bad == "bad_size"), "distortion_model": "plumb_bob",
-                "d": [0.0] * 5, "k": list(info.K) if hasattr(info, "K") else list(info.k),
+                "header": header(t_rgb, CAMERA_FRAME), "height": height,
+                "width": width + (bad == "bad_size"), "distortion_model": "plumb_bob",
+                "d": [0.0] * 5, "k": k_matrix,
                 "r": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                "p": list(info.P) if hasattr(info, "P") else list(info.p),
+                "p": p_matrix,
                 "binning_x": 0, "binning_y": 0,
                 "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0,
                         "do_rectify": False},
