@@ -46,6 +46,7 @@ pub mod image;
 pub mod obs;
 pub mod pool;
 pub mod rng;
+pub mod simd;
 pub mod traits;
 
 pub use camera::{CameraIntrinsics, Pinhole};

@@ -146,6 +146,16 @@ pub struct MemberProbs {
 /// least `len` values. The one implementation of the ensemble's first two
 /// moments (`l2m-ensemble`'s statistics and map evaluation use it).
 pub fn member_mean_variance(members: &[Vec<f32>], len: usize) -> (Vec<f32>, Vec<f32>) {
+    member_mean_variance_dispatch(members, len)
+}
+
+crate::avx2_dispatch!(
+    fn member_mean_variance_dispatch(members: &[Vec<f32>], len: usize) -> (Vec<f32>, Vec<f32>)
+        => member_mean_variance_any
+);
+
+#[inline(always)]
+fn member_mean_variance_any(members: &[Vec<f32>], len: usize) -> (Vec<f32>, Vec<f32>) {
     let n = members.len();
     let mut mean = vec![0.0f32; len];
     let mut variance = vec![0.0f32; len];

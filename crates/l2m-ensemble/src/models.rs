@@ -345,51 +345,71 @@ pub fn argmax_labels(probs: &[f32], classes: usize, width: usize, height: usize)
 /// contiguously, so the loops vectorise; every cell's sum runs over the
 /// classes in order, so the result is that of the cell-by-cell formula.
 pub fn softmax_planes(logits: &[f32], classes: usize, cells: usize) -> Vec<f32> {
+    softmax_planes_dispatch(logits, classes, cells)
+}
+
+l2m_core::avx2_dispatch!(
+    fn softmax_planes_dispatch(logits: &[f32], classes: usize, cells: usize) -> Vec<f32>
+        => softmax_planes_any
+);
+
+#[inline(always)]
+fn softmax_planes_any(logits: &[f32], classes: usize, cells: usize) -> Vec<f32> {
     debug_assert_eq!(logits.len(), classes * cells);
     let mut out = vec![0.0f32; classes * cells];
     if classes == 0 {
         return out;
     }
-    let block = |c0: usize, n: usize, out: &mut [f32]| {
-        let mut mx = [f32::NEG_INFINITY; SOFTMAX_LANES];
-        for k in 0..classes {
-            let x = &logits[k * cells + c0..][..n];
-            for (m, &x) in mx.iter_mut().zip(x) {
-                *m = m.max(x);
-            }
-        }
-        let mut sum = [0.0f32; SOFTMAX_LANES];
-        for k in 0..classes {
-            let x = &logits[k * cells + c0..][..n];
-            let o = &mut out[k * cells + c0..][..n];
-            let mut e = [0.0f32; SOFTMAX_LANES];
-            for ((e, &x), &m) in e.iter_mut().zip(x).zip(&mx) {
-                *e = exp_nonpositive(x - m);
-            }
-            for ((o, &e), acc) in o.iter_mut().zip(&e).zip(sum.iter_mut()) {
-                *o = e;
-                *acc += e;
-            }
-        }
-        let mut inv = [0.0f32; SOFTMAX_LANES];
-        for (i, &s) in inv.iter_mut().zip(&sum) {
-            *i = 1.0 / s;
-        }
-        for k in 0..classes {
-            let o = &mut out[k * cells + c0..][..n];
-            for (o, &i) in o.iter_mut().zip(&inv) {
-                *o *= i;
-            }
-        }
-    };
     let whole = cells - cells % SOFTMAX_LANES;
     for c0 in (0..whole).step_by(SOFTMAX_LANES) {
-        block(c0, SOFTMAX_LANES, &mut out);
+        softmax_block(logits, classes, cells, c0, SOFTMAX_LANES, &mut out);
     }
     if whole < cells {
-        block(whole, cells - whole, &mut out);
+        softmax_block(logits, classes, cells, whole, cells - whole, &mut out);
     }
     out
+}
+
+/// One block of `n <= SOFTMAX_LANES` cells from `c0` of [`softmax_planes`].
+#[inline(always)]
+fn softmax_block(
+    logits: &[f32],
+    classes: usize,
+    cells: usize,
+    c0: usize,
+    n: usize,
+    out: &mut [f32],
+) {
+    let mut mx = [f32::NEG_INFINITY; SOFTMAX_LANES];
+    for k in 0..classes {
+        let x = &logits[k * cells + c0..][..n];
+        for (m, &x) in mx.iter_mut().zip(x) {
+            *m = m.max(x);
+        }
+    }
+    let mut sum = [0.0f32; SOFTMAX_LANES];
+    for k in 0..classes {
+        let x = &logits[k * cells + c0..][..n];
+        let o = &mut out[k * cells + c0..][..n];
+        let mut e = [0.0f32; SOFTMAX_LANES];
+        for ((e, &x), &m) in e.iter_mut().zip(x).zip(&mx) {
+            *e = exp_nonpositive(x - m);
+        }
+        for ((o, &e), acc) in o.iter_mut().zip(&e).zip(sum.iter_mut()) {
+            *o = e;
+            *acc += e;
+        }
+    }
+    let mut inv = [0.0f32; SOFTMAX_LANES];
+    for (i, &s) in inv.iter_mut().zip(&sum) {
+        *i = 1.0 / s;
+    }
+    for k in 0..classes {
+        let o = &mut out[k * cells + c0..][..n];
+        for (o, &i) in o.iter_mut().zip(&inv) {
+            *o *= i;
+        }
+    }
 }
 
 /// Cells [`softmax_planes`] takes at a time.

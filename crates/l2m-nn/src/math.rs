@@ -6,7 +6,7 @@
 /// argument reduction dominates); branch-free so loops
 /// vectorise. Arguments below -87 give 0 (the probability underflows in
 /// f32 anyway); NaN stays NaN.
-#[inline]
+#[inline(always)]
 pub fn exp_nonpositive(x: f32) -> f32 {
     let xc = x.clamp(-87.0, 0.0);
     let t = xc * std::f32::consts::LOG2_E;
