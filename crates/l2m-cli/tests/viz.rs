@@ -294,35 +294,39 @@ fn eval_records_and_replays_an_episode() {
         assert!(live.contains("/"));
         assert_eq!(replayed, live, "replay gives the entities of the live run");
 
-        // `map --rrd` on the same recording logs the mapping as an episode,
-        // under the recording's name.
-        let map_rrd = dir.join("map.rrd");
-        let o = l2m(&[
-            "map",
-            "--input",
-            s(&mcap),
-            "--out",
-            s(&dir.join("map")),
-            "--rrd",
-            s(&map_rrd),
-        ]);
-        ok(&o, "l2m map --rrd");
-        let mapped = rrd_entities(&map_rrd);
-        let stem = mcap.file_stem().unwrap().to_str().unwrap();
-        for rel in [
-            "camera/rgb",
-            "camera/depth",
-            "ego/semantic",
-            "map/semantic",
-            "map/target_probability",
-            "map/trajectory",
-        ] {
-            let p = format!("/episode/{}/{rel}", l2m_viz::safe_id(stem));
-            assert!(
-                mapped.contains(&p),
-                "{p} not in the map recording: {mapped:?}"
-            );
-        }
+        check_map_rrd(&dir, &mcap);
+    }
+}
+
+/// `map --rrd` on an episode recording logs the mapping as an episode,
+/// under the recording's name.
+fn check_map_rrd(dir: &Path, mcap: &Path) {
+    let map_rrd = dir.join("map.rrd");
+    let o = l2m(&[
+        "map",
+        "--input",
+        s(mcap),
+        "--out",
+        s(&dir.join("map")),
+        "--rrd",
+        s(&map_rrd),
+    ]);
+    ok(&o, "l2m map --rrd");
+    let mapped = rrd_entities(&map_rrd);
+    let stem = mcap.file_stem().unwrap().to_str().unwrap();
+    for rel in [
+        "camera/rgb",
+        "camera/depth",
+        "ego/semantic",
+        "map/semantic",
+        "map/target_probability",
+        "map/trajectory",
+    ] {
+        let p = format!("/episode/{}/{rel}", l2m_viz::safe_id(stem));
+        assert!(
+            mapped.contains(&p),
+            "{p} not in the map recording: {mapped:?}"
+        );
     }
 }
 
