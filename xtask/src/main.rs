@@ -291,6 +291,57 @@ fn ensure_python_packages() -> Result<(), String> {
     Ok(())
 }
 
+/// The largest crates that only the rerun SDK brings into the build (by
+/// source size), compiled without optimisation in the rerun test run.
+const RERUN_ONLY_HEAVY: &[&str] = &[
+    "re_sdk_types",
+    "re_types_core",
+    "re_chunk",
+    "re_log_types",
+    "re_log_encoding",
+    "re_protos",
+    "re_sorbet",
+    "re_video",
+    "re_sdk",
+    "re_grpc_client",
+    "re_mcap",
+    "re_ros_msg",
+    "re_mp4",
+    "cros-codecs",
+    "pxfm",
+    "jiff",
+    "rustls",
+    "arrow",
+    "arrow-arith",
+    "arrow-array",
+    "arrow-buffer",
+    "arrow-cast",
+    "arrow-data",
+    "arrow-ipc",
+    "arrow-json",
+    "arrow-ord",
+    "arrow-row",
+    "arrow-schema",
+    "arrow-select",
+    "arrow-string",
+    "moxcms",
+    "fixed",
+    "image",
+    "chrono",
+    "ndarray",
+    "hyper",
+    "hyper-util",
+    "prost-reflect",
+    "h2",
+    "tonic",
+    "tower",
+    "tokio-util",
+    "zerovec",
+    "icu_properties",
+    "tiff",
+    "zune-jpeg",
+];
+
 /// The test runs of `cargo xtask test`: the workspace without rerun, then
 /// the test targets that need it (`required-features = ["rerun"]`), which
 /// the first run skips. Arguments for the test binaries (after `--`) go to
@@ -304,8 +355,11 @@ fn test_runs(rest: &[String]) -> Vec<Vec<String>> {
         return runs;
     }
     // `--workspace` again, so that the dependencies' features are those of
-    // the first run plus rerun's and little is rebuilt.
-    runs.push(own(&[
+    // the first run plus rerun's. Rerun's features on the crates both builds
+    // share still rebuild most of the graph, so the largest crates only
+    // rerun brings in compile unoptimised here: the tests write small
+    // recordings, and this build is most of a CI run's time.
+    let mut rerun = own(&[
         "test",
         "--workspace",
         "--features",
@@ -314,7 +368,12 @@ fn test_runs(rest: &[String]) -> Vec<Vec<String>> {
         "viz",
         "--test",
         "python",
-    ]));
+    ]);
+    for krate in RERUN_ONLY_HEAVY {
+        rerun.push("--config".into());
+        rerun.push(format!("profile.dev.package.{krate}.opt-level=0"));
+    }
+    runs.push(rerun);
     for r in &mut runs {
         r.extend(rest.iter().cloned());
     }
