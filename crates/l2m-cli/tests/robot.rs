@@ -337,6 +337,9 @@ fn bad_bags_get_named_errors() {
         "wrong schema",
     );
     assert!(e.contains("carries image, not camera info"), "{e}");
+    // Ground truth is the simulator's, not a recording's.
+    let e = run(&["--ground-truth"], rec, "ground truth");
+    assert!(e.contains("no ground truth"), "{e}");
     // One topic for two streams.
     let e = run(
         &["--depth-topic", "/camera/color/image_raw"],

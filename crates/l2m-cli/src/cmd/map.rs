@@ -263,6 +263,9 @@ impl Args {
 
     fn check(&self) -> Result<GoalCategory> {
         self.viz.check()?;
+        if self.viz.ground_truth {
+            bail!("--ground-truth: a recorded run has no ground truth to show");
+        }
         if !(self.sync_tolerance_ms >= 0.0 && self.tf_tolerance_ms >= 0.0) {
             bail!("--sync-tolerance-ms and --tf-tolerance-ms must be >= 0");
         }
