@@ -141,16 +141,12 @@ pub struct MemberProbs {
     pub sem: Vec<Vec<f32>>,
 }
 
-/// The per-element mean over `members` and the unbiased variance (zero
-/// for a single member), both summed in `f64`; every member must hold at
-/// least `len` values. The one implementation of the ensemble's first two
-/// moments (`l2m-ensemble`'s statistics and map evaluation use it).
-pub fn member_mean_variance(members: &[Vec<f32>], len: usize) -> (Vec<f32>, Vec<f32>) {
-    member_mean_variance_dispatch(members, len)
-}
-
 crate::avx2_dispatch!(
-    fn member_mean_variance_dispatch(members: &[Vec<f32>], len: usize) -> (Vec<f32>, Vec<f32>)
+    /// The per-element mean over `members` and the unbiased variance (zero
+    /// for a single member), both summed in `f64`; every member must hold at
+    /// least `len` values. The one implementation of the ensemble's first two
+    /// moments (`l2m-ensemble`'s statistics and map evaluation use it).
+    pub fn member_mean_variance(members: &[Vec<f32>], len: usize) -> (Vec<f32>, Vec<f32>)
         => member_mean_variance_any
 );
 

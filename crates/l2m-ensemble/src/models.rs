@@ -338,18 +338,14 @@ pub fn argmax_labels(probs: &[f32], classes: usize, width: usize, height: usize)
     )
 }
 
-/// Softmax over the classes of one channel-major `classes x cells` logit
-/// map, max-subtracted, with [`exp_nonpositive`] instead of libm's `expf`
-/// (which is slow enough on some machines to dominate an agent step).
-/// Cells are taken [`SOFTMAX_LANES`] at a time, each class plane read
-/// contiguously, so the loops vectorise; every cell's sum runs over the
-/// classes in order, so the result is that of the cell-by-cell formula.
-pub fn softmax_planes(logits: &[f32], classes: usize, cells: usize) -> Vec<f32> {
-    softmax_planes_dispatch(logits, classes, cells)
-}
-
 l2m_core::avx2_dispatch!(
-    fn softmax_planes_dispatch(logits: &[f32], classes: usize, cells: usize) -> Vec<f32>
+    /// Softmax over the classes of one channel-major `classes x cells` logit
+    /// map, max-subtracted, with [`exp_nonpositive`] instead of libm's `expf`
+    /// (which is slow enough on some machines to dominate an agent step).
+    /// Cells are taken [`SOFTMAX_LANES`] at a time, each class plane read
+    /// contiguously, so the loops vectorise; every cell's sum runs over the
+    /// classes in order, so the result is that of the cell-by-cell formula.
+    pub fn softmax_planes(logits: &[f32], classes: usize, cells: usize) -> Vec<f32>
         => softmax_planes_any
 );
 

@@ -284,11 +284,8 @@ impl<R: Read + Seek> RobotRun<R> {
         roles.extend(t.odometry.iter().map(|x| ("odometry", x.as_str())));
         for (i, (a, x)) in roles.iter().enumerate() {
             if let Some((b, _)) = roles[..i].iter().find(|(_, y)| y == x) {
-                return Err(Error::Topic {
-                    path: self.file.path.clone(),
-                    topic: x.to_string(),
-                    detail: format!("named as both the {b} topic and the {a} topic"),
-                });
+                let detail = format!("named as both the {b} topic and the {a} topic");
+                return Err(self.topic_error(x, detail));
             }
         }
         let mut wanted: Vec<(&str, Option<Role>, Kind)> = vec![
@@ -312,33 +309,25 @@ impl<R: Read + Seek> RobotRun<R> {
                     .as_ref()
                     .map(|s| s.name.clone())
                     .unwrap_or_default();
-                let unsupported = |detail: String| Error::Topic {
-                    path: self.file.path.clone(),
-                    topic: topic.to_string(),
-                    detail,
-                };
-                let codec = match (kind, role) {
-                    (Kind::Transforms | Kind::Odometry, None) => {
-                        let (k, codec) =
-                            msgs::classify(&schema, &c.message_encoding).map_err(unsupported)?;
-                        if !matches!(k, Kind::Transforms | Kind::Odometry) {
-                            return Err(unsupported(format!(
-                                "schema `{schema}` carries no transforms"
-                            )));
-                        }
-                        codec
-                    }
-                    _ => msgs::expect_kind(&schema, &c.message_encoding, kind)
-                        .map_err(unsupported)?,
-                };
-                let role = role.unwrap_or_else(|| {
-                    let (k, _) =
-                        msgs::classify(&schema, &c.message_encoding).expect("classified above");
-                    Role::Transforms {
-                        kind: k,
+                let path = &self.file.path;
+                let (found, codec) = msgs::classify(&schema, &c.message_encoding)
+                    .map_err(|e| topic_error(path, topic, e))?;
+                let role = match (role, found) {
+                    // A transform topic may carry transforms or odometry.
+                    (None, Kind::Transforms | Kind::Odometry) => Role::Transforms {
+                        kind: found,
                         fixed: topic.ends_with("tf_static"),
+                    },
+                    (None, _) => {
+                        let e = format!("schema `{schema}` carries no transforms");
+                        return Err(topic_error(path, topic, e));
                     }
-                });
+                    (Some(r), _) => {
+                        msgs::expect_kind(&schema, &c.message_encoding, kind)
+                            .map_err(|e| topic_error(path, topic, e))?;
+                        r
+                    }
+                };
                 self.channels.insert(
                     c.id,
                     ChannelRole {
@@ -379,12 +368,8 @@ impl<R: Read + Seek> RobotRun<R> {
         Ok(())
     }
 
-    fn corrupt(&self, topic: &str, detail: String) -> Error {
-        Error::Topic {
-            path: self.file.path.clone(),
-            topic: topic.to_string(),
-            detail,
-        }
+    fn topic_error(&self, topic: &str, detail: String) -> Error {
+        topic_error(&self.file.path, topic, detail)
     }
 
     /// Reads everything but the pixels; layouts and encodings are checked
@@ -450,20 +435,12 @@ impl<R: Read + Seek> RobotRun<R> {
                         for m in &v {
                             transforms += 1;
                             if let Err(e) = tf.insert(m, fixed, log_time) {
-                                errors.get_or_insert(Error::Topic {
-                                    path: path.clone(),
-                                    topic: topic.clone(),
-                                    detail: e,
-                                });
+                                errors.get_or_insert(topic_error(&path, &topic, e));
                             }
                         }
                     }
                     Err((topic, detail)) => {
-                        errors.get_or_insert(Error::Topic {
-                            path: path.clone(),
-                            topic,
-                            detail,
-                        });
+                        errors.get_or_insert(topic_error(&path, &topic, detail));
                     }
                 }
                 if errors.is_some() {
@@ -477,23 +454,23 @@ impl<R: Read + Seek> RobotRun<R> {
         tf.finish();
         let t = self.topics.clone();
         let camera = camera.ok_or_else(|| {
-            self.corrupt(
+            self.topic_error(
                 &t.camera_info,
                 "the topic has no messages (no camera calibration)".into(),
             )
         })?;
         camera
             .pinhole()
-            .map_err(|e| self.corrupt(&t.camera_info, e))?;
+            .map_err(|e| self.topic_error(&t.camera_info, e))?;
         for (list, topic) in [(&rgb, &t.rgb), (&depth, &t.depth)] {
             let Some(first) = list.first() else {
-                return Err(self.corrupt(topic, "the topic has no images".into()));
+                return Err(self.topic_error(topic, "the topic has no images".into()));
             };
             if let Some(m) = list
                 .iter()
                 .find(|m| (m.width, m.height) != (first.width, first.height))
             {
-                return Err(self.corrupt(
+                return Err(self.topic_error(
                     topic,
                     format!(
                         "mismatched sizes: image {} is {}x{}, the first is {}x{}",
@@ -502,7 +479,7 @@ impl<R: Read + Seek> RobotRun<R> {
                 ));
             }
             if (first.width, first.height) != (camera.width, camera.height) {
-                return Err(self.corrupt(
+                return Err(self.topic_error(
                     topic,
                     format!(
                         "mismatched sizes: the images are {}x{} but the calibration on `{}` is \
@@ -571,7 +548,7 @@ impl<R: Read + Seek> RobotRun<R> {
                     return Ok(None);
                 }
                 let corrupt = |e: String| {
-                    self_corrupt(
+                    corrupt(
                         &path,
                         &c.topic,
                         format!("message at log time {} ns: {e}", h.log_time),
@@ -646,7 +623,18 @@ enum Pixels {
     Depth(usize, DepthImage),
 }
 
-fn self_corrupt(path: &Path, topic: &str, detail: String) -> Error {
+/// A topic whose messages cannot be used as they are (schema, encoding,
+/// sizes), found before any mapping.
+fn topic_error(path: &Path, topic: &str, detail: String) -> Error {
+    Error::Topic {
+        path: path.to_path_buf(),
+        topic: topic.to_string(),
+        detail,
+    }
+}
+
+/// A message that does not decode on the second reading.
+fn corrupt(path: &Path, topic: &str, detail: String) -> Error {
     Error::Corrupt {
         path: path.to_path_buf(),
         topic: topic.to_string(),

@@ -249,38 +249,17 @@ impl ImageMsg<'_> {
     /// Checks the encoding (depth or colour) and the sizes without
     /// converting anything.
     pub fn check(&self, depth: bool) -> Result<(), String> {
-        let bytes = match (depth, self.encoding.as_str()) {
-            (false, "rgb8" | "bgr8") => 3,
-            (false, "rgba8" | "bgra8") => 4,
-            (true, "16UC1" | "mono16") => 2,
-            (true, "32FC1") => 4,
-            (false, e) => {
-                return Err(format!(
-                    "unknown colour encoding `{e}` (this build reads {RGB_ENCODINGS})"
-                ));
-            }
-            (true, e) => {
-                return Err(format!(
-                    "unknown depth encoding `{e}` (this build reads {DEPTH_ENCODINGS})"
-                ));
-            }
+        let bytes = if depth {
+            depth_layout(&self.encoding)?.1
+        } else {
+            colour_layout(&self.encoding)?.1
         };
         self.rows(bytes).map(|_| ())
     }
 
     /// The colour image, or why not.
     pub fn to_rgb(&self) -> Result<RgbImage, String> {
-        let (order, bytes): ([usize; 3], usize) = match self.encoding.as_str() {
-            "rgb8" => ([0, 1, 2], 3),
-            "bgr8" => ([2, 1, 0], 3),
-            "rgba8" => ([0, 1, 2], 4),
-            "bgra8" => ([2, 1, 0], 4),
-            e => {
-                return Err(format!(
-                    "unknown colour encoding `{e}` (this build reads {RGB_ENCODINGS})"
-                ));
-            }
-        };
+        let (order, bytes) = colour_layout(&self.encoding)?;
         let step = self.rows(bytes)?;
         let (w, h) = (self.width as usize, self.height as usize);
         let mut img = Image::new(w, h, 3, 0u8);
@@ -298,16 +277,7 @@ impl ImageMsg<'_> {
     /// The planar depth in metres, 0 where there is no return (0, NaN,
     /// infinite or negative readings), or why not.
     pub fn to_depth(&self) -> Result<DepthImage, String> {
-        let millimetres = match self.encoding.as_str() {
-            "16UC1" | "mono16" => true,
-            "32FC1" => false,
-            e => {
-                return Err(format!(
-                    "unknown depth encoding `{e}` (this build reads {DEPTH_ENCODINGS})"
-                ));
-            }
-        };
-        let bytes = if millimetres { 2 } else { 4 };
+        let (millimetres, bytes) = depth_layout(&self.encoding)?;
         let step = self.rows(bytes)?;
         let (w, h) = (self.width as usize, self.height as usize);
         let mut img = Image::new(w, h, 1, 0.0f32);
@@ -337,6 +307,30 @@ impl ImageMsg<'_> {
             }
         }
         Ok(img)
+    }
+}
+
+/// The channel order (into RGB) and bytes per pixel of a colour encoding.
+fn colour_layout(encoding: &str) -> Result<([usize; 3], usize), String> {
+    match encoding {
+        "rgb8" => Ok(([0, 1, 2], 3)),
+        "bgr8" => Ok(([2, 1, 0], 3)),
+        "rgba8" => Ok(([0, 1, 2], 4)),
+        "bgra8" => Ok(([2, 1, 0], 4)),
+        e => Err(format!(
+            "unknown colour encoding `{e}` (this build reads {RGB_ENCODINGS})"
+        )),
+    }
+}
+
+/// Whether a depth encoding is in millimetres, and its bytes per pixel.
+fn depth_layout(encoding: &str) -> Result<(bool, usize), String> {
+    match encoding {
+        "16UC1" | "mono16" => Ok((true, 2)),
+        "32FC1" => Ok((false, 4)),
+        e => Err(format!(
+            "unknown depth encoding `{e}` (this build reads {DEPTH_ENCODINGS})"
+        )),
     }
 }
 
