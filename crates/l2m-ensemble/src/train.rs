@@ -498,15 +498,6 @@ impl Optimizer {
                 )));
             }
             let p = model.params_mut().get_mut(name)?;
-            let g = if self.cfg.weight_decay != 0.0 {
-                let mut d = g.clone();
-                for (dv, &pv) in d.data_mut().iter_mut().zip(p.data()) {
-                    *dv += self.cfg.weight_decay * pv;
-                }
-                d
-            } else {
-                g.clone()
-            };
             let st = self
                 .moments
                 .entry(name.clone())
@@ -518,8 +509,9 @@ impl Optimizer {
                 beta2: self.cfg.beta2,
                 eps: self.cfg.eps,
                 t: st.2,
+                weight_decay: self.cfg.weight_decay,
             };
-            backend.adam_update(p, &g, &mut st.0, &mut st.1, h)?;
+            backend.adam_update(p, g, &mut st.0, &mut st.1, h)?;
         }
         Ok(())
     }
@@ -770,7 +762,10 @@ pub fn eval_loss(model: &mut Model, inputs: &[Tensor], targets: &[Labels]) -> Re
     let backend = model.backend().clone();
     let mut total = 0.0;
     for (o, t) in outs.iter().zip(targets) {
-        total += backend.cross_entropy(o, t, &CeOptions::default())?.0;
+        total += backend
+            .cross_entropy(o, t, &CeOptions::default())?
+            .0
+            .try_data()?[0] as f64;
     }
     Ok(total)
 }

@@ -140,13 +140,13 @@ impl Backend for Timed {
     fn relu_backward(&self, x: &Tensor, dy: &Tensor) -> Result<Tensor> {
         self.t("relu_backward", || self.inner.relu_backward(x, dy))
     }
-    fn max_pool2d(&self, x: &Tensor, p: PoolParams) -> Result<(Tensor, Vec<u32>)> {
+    fn max_pool2d(&self, x: &Tensor, p: PoolParams) -> Result<(Tensor, PoolIndices)> {
         self.t("max_pool", || self.inner.max_pool2d(x, p))
     }
     fn max_pool2d_backward(
         &self,
         s: &[usize],
-        a: &[u32],
+        a: &PoolIndices,
         dy: &Tensor,
         p: PoolParams,
     ) -> Result<Tensor> {
@@ -165,13 +165,22 @@ impl Backend for Timed {
     fn add(&self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
         self.t("add", || self.inner.add(a, b))
     }
+    fn accumulate(&self, a: &mut Tensor, g: &Tensor) -> Result<()> {
+        self.t("accumulate", || self.inner.accumulate(a, g))
+    }
+    fn scale(&self, x: &Tensor, s: f32) -> Result<Tensor> {
+        self.t("scale", || self.inner.scale(x, s))
+    }
+    fn bn_running_update(&self, r: &mut Tensor, b: &Tensor, m: f32, u: Option<f64>) -> Result<()> {
+        self.t("bn_running", || self.inner.bn_running_update(r, b, m, u))
+    }
     fn concat_channels(&self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
         self.t("concat", || self.inner.concat_channels(a, b))
     }
     fn split_channels(&self, x: &Tensor, ca: usize) -> Result<(Tensor, Tensor)> {
         self.t("split", || self.inner.split_channels(x, ca))
     }
-    fn cross_entropy(&self, z: &Tensor, t: &Labels, o: &CeOptions) -> Result<(f64, Tensor)> {
+    fn cross_entropy(&self, z: &Tensor, t: &Labels, o: &CeOptions) -> Result<(Tensor, Tensor)> {
         self.t("cross_entropy", || self.inner.cross_entropy(z, t, o))
     }
     fn adam_update(

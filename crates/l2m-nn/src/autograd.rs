@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use crate::backend::{Backend, BnBatchStats, CeOptions, ConvParams, PoolParams};
+use crate::backend::{Backend, BnBatchStats, CeOptions, ConvParams, PoolIndices, PoolParams};
 use crate::error::{NnError, Result};
 use crate::tensor::{Labels, Tensor, check_same};
 
@@ -42,7 +42,7 @@ enum Op {
     },
     MaxPool {
         x: Var,
-        argmax: Vec<u32>,
+        argmax: PoolIndices,
         p: PoolParams,
     },
     Add {
@@ -148,7 +148,10 @@ impl Graph {
         &self.nodes[v.0].value
     }
     /// A leaf; `requires_grad` decides whether its gradient is computed.
+    /// The value moves into the backend's store once here
+    /// ([`Backend::adopt`]), not at every op that reads it.
     pub fn leaf(&mut self, t: Tensor, requires_grad: bool) -> Var {
+        let t = self.backend.adopt(t);
         self.push(t, Op::Leaf, requires_grad)
     }
     /// A leaf without gradient (data).
@@ -274,11 +277,7 @@ impl Graph {
             .backend
             .cross_entropy(self.value(logits), target, opts)?;
         let ng = self.ng(logits);
-        Ok(self.push(
-            Tensor::scalar(loss as f32),
-            Op::CrossEntropy { logits, dlogits },
-            ng,
-        ))
+        Ok(self.push(loss, Op::CrossEntropy { logits, dlogits }, ng))
     }
 
     /// Backward pass from a loss of shape [1] (seed dL/dloss = 1).
@@ -299,15 +298,15 @@ impl Graph {
         let be = &self.backend;
         let mut grads: Vec<Option<Tensor>> = (0..self.nodes.len()).map(|_| None).collect();
         grads[root.0] = Some(seed);
-        fn acc(grads: &mut [Option<Tensor>], v: Var, g: Tensor) -> Result<()> {
+        let acc = |grads: &mut [Option<Tensor>], v: Var, g: Tensor| -> Result<()> {
             match &mut grads[v.0] {
-                Some(e) => e.add_assign(&g),
+                Some(e) => be.accumulate(e, &g),
                 slot @ None => {
                     *slot = Some(g);
                     Ok(())
                 }
             }
-        }
+        };
         for i in (0..=root.0).rev() {
             let node = &self.nodes[i];
             if !node.needs_grad || matches!(node.op, Op::Leaf) {
@@ -400,11 +399,14 @@ impl Graph {
                     be.upsample_bilinear2x_backward(self.value(*x).shape(), &g)?,
                 )?,
                 Op::CrossEntropy { logits, dlogits } => {
-                    let s = g.data()[0];
-                    let mut d = dlogits.clone();
-                    if s != 1.0 {
-                        d.data_mut().iter_mut().for_each(|v| *v *= s);
-                    }
+                    // The seed is a host scalar (1 or a loss scale) unless a
+                    // caller seeds with a device tensor: then it is read back.
+                    let s = g.try_data()?[0];
+                    let d = if s == 1.0 {
+                        dlogits.clone()
+                    } else {
+                        be.scale(dlogits, s)?
+                    };
                     acc(&mut grads, *logits, d)?;
                 }
             }
@@ -421,7 +423,7 @@ impl Graph {
         grads: &mut [Option<Tensor>],
         vars: [Var; 3],
         gs: [Tensor; 3],
-        acc: fn(&mut [Option<Tensor>], Var, Tensor) -> Result<()>,
+        acc: impl Fn(&mut [Option<Tensor>], Var, Tensor) -> Result<()>,
     ) -> Result<()> {
         for (v, g) in vars.into_iter().zip(gs) {
             if self.ng(v) {

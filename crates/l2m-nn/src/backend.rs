@@ -1,12 +1,16 @@
 //! The backend interface: one trait composed of the op families the models
 //! need, a [`Device`] choice, and the hyper-parameter structs of the ops.
 //!
-//! Every backend consumes and produces host [`Tensor`]s, so the CPU backend
-//! ([`crate::cpu::CpuBackend`]) is the reference that any other backend is
-//! compared against, and results of every backend are readable on the CPU.
-//! A device backend (the wgpu kernels in [`crate::gpu`]) implements the same
-//! trait; the autograd [`crate::autograd::Graph`] and the modules only ever
-//! talk to `dyn Backend`.
+//! Backends exchange [`Tensor`]s, whose values live in the store of the
+//! backend that made them: host memory for the CPU backend
+//! ([`crate::cpu::CpuBackend`], the reference every other backend is
+//! compared against), device buffers for the wgpu backend
+//! ([`crate::gpu_backend::GpuBackend`]), which keeps them there across ops
+//! and steps. Any backend accepts any tensor (a host tensor is uploaded, a
+//! device tensor read back), so results of every backend are readable on
+//! the CPU; [`Backend::adopt`] moves a tensor into a backend's store once,
+//! for values used many times (parameters, a batch). The autograd
+//! [`crate::autograd::Graph`] and the modules only ever talk to `dyn Backend`.
 
 use std::sync::Arc;
 
@@ -106,17 +110,44 @@ pub struct ConvGrads {
     pub db: Option<Tensor>,
 }
 
-/// Per-channel batch statistics of a train-mode batch norm.
+/// Per-channel batch statistics of a train-mode batch norm, in the store
+/// of the backend that computed them.
 #[derive(Clone, Debug)]
 pub struct BnBatchStats {
-    /// Batch mean per channel.
-    pub mean: Vec<f32>,
-    /// Biased batch variance per channel.
-    pub var: Vec<f32>,
-    /// 1/√(var + eps) per channel.
-    pub invstd: Vec<f32>,
+    /// Batch mean per channel, `[C]`.
+    pub mean: Tensor,
+    /// Biased batch variance per channel, `[C]`.
+    pub var: Tensor,
+    /// 1/√(var + eps) per channel, when the backend keeps it (the CPU
+    /// backend does, from the f64 variance); otherwise recomputed from `var`.
+    pub invstd: Option<Tensor>,
+    /// The ε of the forward pass.
+    pub eps: f32,
     /// Number of values per channel (B·H·W).
     pub count: usize,
+}
+
+/// Arg-max positions of a max pool (per output element, the flat index
+/// within its N·C input plane), in the store of the backend that made them.
+#[derive(Clone, Debug)]
+pub enum PoolIndices {
+    /// In host memory.
+    Host(Vec<u32>),
+    /// In a device buffer of this context.
+    Device(crate::gpu::GpuTensor, Arc<crate::gpu::GpuContext>),
+}
+
+impl PoolIndices {
+    /// The indices in host memory (read back from a device).
+    pub fn to_host(&self) -> Result<std::borrow::Cow<'_, [u32]>> {
+        match self {
+            PoolIndices::Host(v) => Ok(std::borrow::Cow::Borrowed(v)),
+            PoolIndices::Device(t, ctx) => ctx
+                .download_u32(t)
+                .map(std::borrow::Cow::Owned)
+                .map_err(|e| NnError::Device(e.to_string())),
+        }
+    }
 }
 
 /// Options of the softmax cross-entropy.
@@ -142,12 +173,24 @@ pub struct AdamStep {
     pub eps: f32,
     /// Step number t ≥ 1 (for bias correction).
     pub t: u64,
+    /// L2 weight decay added to the gradient (`g + weight_decay · p`, as
+    /// `torch.optim.Adam`'s `weight_decay`); 0 for none.
+    pub weight_decay: f32,
 }
 
 /// The op families a backend provides. All tensors are NCHW.
 pub trait Backend: Send + Sync + std::fmt::Debug {
     /// Which device this is.
     fn device(&self) -> Device;
+    /// `t` in this backend's store, for a value used by many ops (a
+    /// parameter, a batch): a device backend uploads a host tensor once
+    /// here rather than at every op. The CPU backend returns `t` as it is
+    /// (a device tensor is read back when an op first reads it). When the
+    /// move fails, `t` is returned unchanged and the op that uses it
+    /// reports the error.
+    fn adopt(&self, t: Tensor) -> Tensor {
+        t
+    }
     /// Cross-correlation of `x` [N,Ci,H,W] with `w` [Co,Ci,k,k], optional bias [Co].
     fn conv2d(&self, x: &Tensor, w: &Tensor, b: Option<&Tensor>, p: ConvParams) -> Result<Tensor>;
     /// Gradients of [`Backend::conv2d`] given dL/dy.
@@ -200,15 +243,26 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
     fn relu(&self, x: &Tensor) -> Tensor;
     /// dy where x > 0, else 0 (0 at x = 0).
     fn relu_backward(&self, x: &Tensor, dy: &Tensor) -> Result<Tensor>;
+    /// Updates a batch norm's running statistic in place from the batch's:
+    /// `r ← (1 − momentum)·r + momentum·b` for the mean (`unbias` `None`),
+    /// `r ← (1 − momentum)·r + momentum·b·unbias` for the variance (with
+    /// `unbias` = count/(count − 1), the unbiased variance).
+    fn bn_running_update(
+        &self,
+        running: &mut Tensor,
+        batch: &Tensor,
+        momentum: f32,
+        unbias: Option<f64>,
+    ) -> Result<()>;
     /// Max pool; returns the output and, per output element, the flat index
     /// (within its N·C plane) of the first maximum in row-major window order.
-    fn max_pool2d(&self, x: &Tensor, p: PoolParams) -> Result<(Tensor, Vec<u32>)>;
+    fn max_pool2d(&self, x: &Tensor, p: PoolParams) -> Result<(Tensor, PoolIndices)>;
     /// Scatters dy to the arg-max positions (gradients add up); `p` is the
     /// forward's window.
     fn max_pool2d_backward(
         &self,
         x_shape: &[usize],
-        argmax: &[u32],
+        argmax: &PoolIndices,
         dy: &Tensor,
         p: PoolParams,
     ) -> Result<Tensor>;
@@ -218,19 +272,25 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
     fn upsample_bilinear2x_backward(&self, x_shape: &[usize], dy: &Tensor) -> Result<Tensor>;
     /// a + b (same shapes).
     fn add(&self, a: &Tensor, b: &Tensor) -> Result<Tensor>;
+    /// `acc += g` in place (same shapes): gradient accumulation.
+    fn accumulate(&self, acc: &mut Tensor, g: &Tensor) -> Result<()>;
+    /// s · x.
+    fn scale(&self, x: &Tensor, s: f32) -> Result<Tensor>;
     /// Concatenation along channels, `a` first.
     fn concat_channels(&self, a: &Tensor, b: &Tensor) -> Result<Tensor>;
     /// Splits along channels into the first `ca` channels and the rest.
     fn split_channels(&self, x: &Tensor, ca: usize) -> Result<(Tensor, Tensor)>;
     /// Mean softmax cross-entropy of logits [B,C,...] (or [N,C]) against
-    /// targets [B,...]; returns the loss and dL/dlogits.
+    /// targets [B,...]; returns the loss (shape [1], in this backend's
+    /// store: reading it is the step's one read-back) and dL/dlogits.
     fn cross_entropy(
         &self,
         logits: &Tensor,
         target: &Labels,
         opts: &CeOptions,
-    ) -> Result<(f64, Tensor)>;
-    /// One in-place Adam update of `p` with gradient `g` and moments `m`, `v`.
+    ) -> Result<(Tensor, Tensor)>;
+    /// One in-place Adam update of `p` with gradient `g` (plus
+    /// `h.weight_decay · p`) and moments `m`, `v`.
     fn adam_update(
         &self,
         p: &mut Tensor,

@@ -1,27 +1,40 @@
-//! [`GpuBackend`]: the [`Backend`] trait on the wgpu kernels of [`crate::gpu`].
+//! [`GpuBackend`]: the [`Backend`] trait on the wgpu kernels of [`crate::gpu`],
+//! with tensors that live on the device.
 //!
-//! The trait exchanges host [`Tensor`]s, so each op uploads its operands,
-//! runs the WGSL kernels and downloads the result. That makes the GPU a
-//! drop-in for the autograd tape, the models and the conformance runner
-//! (correctness on any adapter, lavapipe included), but every op pays two
-//! transfers: it is not the fast path a device-resident tensor type would be.
+//! Every op takes its operands' device buffers as they are (a host operand
+//! is uploaded, once per use) and returns device tensors, so parameters,
+//! activations, gradients, batch statistics, pooling indices and the
+//! optimiser's moments stay on the device across ops and training steps;
+//! the host sees values only when it reads them ([`Tensor::data`]: the
+//! loss, metrics, a checkpoint, a prediction it uses). [`GpuBackend::transfers`]
+//! counts the traffic.
+//!
+//! [`GpuBackend::host_resident`] keeps the behaviour this backend had
+//! before (`1bbf0b3`): every op uploads its operands and reads its results
+//! back, so a step pays two transfers an op. It exists to measure the
+//! difference in one run (`benches/train_step.rs --gpu`).
+//!
 //! Eval-mode batch-norm backward has no GPU kernel and runs on the CPU
 //! reference (nothing in training needs it).
 
+use std::sync::Arc;
+
 use crate::backend::{
-    AdamStep, Backend, BnBatchStats, CeOptions, ConvGrads, ConvParams, Device, PoolParams,
+    AdamStep, Backend, BnBatchStats, CeOptions, ConvGrads, ConvParams, Device, PoolIndices,
+    PoolParams,
 };
 use crate::cpu::CpuBackend;
 use crate::error::{NnError, Result};
 use crate::gpu::ops::{self, AdamConfig, Conv2dOpts, CrossEntropyOpts, MaxPool2dOpts};
-use crate::gpu::{GpuContext, GpuError, GpuTensor};
+use crate::gpu::{GpuContext, GpuError, GpuTensor, Transfers};
 use crate::tensor::{Labels, Tensor};
 
 /// The wgpu backend behind the [`Backend`] trait.
 #[derive(Debug)]
 pub struct GpuBackend {
-    ctx: GpuContext,
+    ctx: Arc<GpuContext>,
     cpu: CpuBackend,
+    resident: bool,
 }
 
 fn gerr(e: GpuError) -> NnError {
@@ -31,20 +44,78 @@ fn gerr(e: GpuError) -> NnError {
 impl GpuBackend {
     /// Opens the default adapter; fails with [`NnError::Device`] when none exists.
     pub fn new() -> Result<Self> {
-        Ok(Self {
-            ctx: GpuContext::new().map_err(gerr)?,
+        Ok(Self::with_context(
+            Arc::new(GpuContext::new().map_err(gerr)?),
+            true,
+        ))
+    }
+    /// The backend as it was before tensors lived on the device: every op
+    /// uploads its operands and reads its results back (host tensors in and
+    /// out). Same kernels, same results; for measuring what residency saves.
+    pub fn host_resident() -> Result<Self> {
+        Ok(Self::with_context(
+            Arc::new(GpuContext::new().map_err(gerr)?),
+            false,
+        ))
+    }
+    /// A backend on an existing context; `resident` chooses device-resident
+    /// tensors (the default) or the host-resident behaviour.
+    pub fn with_context(ctx: Arc<GpuContext>, resident: bool) -> Self {
+        Self {
+            ctx,
             cpu: CpuBackend::new(),
-        })
+            resident,
+        }
     }
     /// The wgpu context.
     pub fn context(&self) -> &GpuContext {
         &self.ctx
     }
-    fn up(&self, t: &Tensor) -> Result<GpuTensor> {
-        self.ctx.upload(t.data(), t.shape()).map_err(gerr)
+    /// True when results stay on the device ([`GpuBackend::new`]).
+    pub fn is_resident(&self) -> bool {
+        self.resident
     }
-    fn down(&self, t: &GpuTensor) -> Result<Tensor> {
-        Tensor::new(t.shape(), self.ctx.download(t).map_err(gerr)?)
+    /// Host↔device traffic of this backend's context so far.
+    pub fn transfers(&self) -> Transfers {
+        self.ctx.transfers()
+    }
+    /// The device buffer of `t`: its own when it lives in this context,
+    /// else an upload.
+    fn g(&self, t: &Tensor) -> Result<GpuTensor> {
+        if let Some(v) = t.device_view(&self.ctx) {
+            return Ok(v);
+        }
+        self.ctx.upload(t.try_data()?, t.shape()).map_err(gerr)
+    }
+    /// A kernel's result as a tensor: on the device, or read back when host-resident.
+    fn out(&self, t: GpuTensor) -> Result<Tensor> {
+        if self.resident {
+            let shape = t.shape.clone();
+            Ok(Tensor::from_device(&shape, t, self.ctx.clone()))
+        } else {
+            Tensor::new(t.shape(), self.ctx.download(&t).map_err(gerr)?)
+        }
+    }
+    /// The buffer an in-place kernel writes into `t`: `t` moves to this
+    /// device (or, host-resident, a temporary upload that [`Self::written`]
+    /// reads back).
+    fn for_write(&self, t: &mut Tensor) -> Result<GpuTensor> {
+        if !self.resident {
+            return self.g(t);
+        }
+        if t.device_view(&self.ctx).is_none() {
+            let buf = self.ctx.upload(t.try_data()?, t.shape()).map_err(gerr)?;
+            *t = Tensor::from_device(t.shape(), buf, self.ctx.clone());
+        }
+        t.device_for_write(&self.ctx)?
+            .ok_or_else(|| NnError::Device("in-place op: tensor is not on this device".into()))
+    }
+    /// Completes an in-place write started by [`Self::for_write`].
+    fn written(&self, t: &mut Tensor, buf: &GpuTensor) -> Result<()> {
+        if !self.resident {
+            *t = Tensor::new(t.shape(), self.ctx.download(buf).map_err(gerr)?)?;
+        }
+        Ok(())
     }
     fn conv_opts(p: ConvParams) -> Conv2dOpts {
         Conv2dOpts {
@@ -59,23 +130,6 @@ impl GpuBackend {
             padding: p.padding,
         }
     }
-    fn ce(
-        &self,
-        logits: &Tensor,
-        target: &Labels,
-        opts: &CeOptions,
-    ) -> Result<(GpuTensor, GpuTensor, Option<GpuTensor>)> {
-        let z = self.up(logits)?;
-        let t = self
-            .ctx
-            .upload_targets(target.data(), target.shape())
-            .map_err(gerr)?;
-        let w = match &opts.class_weights {
-            Some(w) => Some(self.ctx.upload(w, &[w.len()]).map_err(gerr)?),
-            None => None,
-        };
-        Ok((z, t, w))
-    }
 }
 
 impl Backend for GpuBackend {
@@ -83,12 +137,26 @@ impl Backend for GpuBackend {
         Device::Gpu
     }
 
+    fn adopt(&self, t: Tensor) -> Tensor {
+        if !self.resident || t.device_view(&self.ctx).is_some() {
+            return t;
+        }
+        let up = t
+            .try_data()
+            .ok()
+            .and_then(|d| self.ctx.upload(d, t.shape()).ok());
+        match up {
+            Some(buf) => Tensor::from_device(t.shape(), buf, self.ctx.clone()),
+            None => t,
+        }
+    }
+
     fn conv2d(&self, x: &Tensor, w: &Tensor, b: Option<&Tensor>, p: ConvParams) -> Result<Tensor> {
-        let (gx, gw) = (self.up(x)?, self.up(w)?);
-        let gb = b.map(|b| self.up(b)).transpose()?;
+        let (gx, gw) = (self.g(x)?, self.g(w)?);
+        let gb = b.map(|b| self.g(b)).transpose()?;
         let y = ops::conv2d_forward(&self.ctx, &gx, &gw, gb.as_ref(), Self::conv_opts(p))
             .map_err(gerr)?;
-        self.down(&y)
+        self.out(y)
     }
 
     fn conv2d_backward(
@@ -100,17 +168,24 @@ impl Backend for GpuBackend {
         has_bias: bool,
         need_dx: bool,
     ) -> Result<ConvGrads> {
-        let (gx, gw, gdy) = (self.up(x)?, self.up(w)?, self.up(dy)?);
-        let r = ops::conv2d_backward(&self.ctx, &gx, &gw, &gdy, has_bias, Self::conv_opts(p))
-            .map_err(gerr)?;
+        let (gx, gw, gdy) = (self.g(x)?, self.g(w)?, self.g(dy)?);
+        let o = Self::conv_opts(p);
+        let dx = if need_dx {
+            let d = ops::conv2d_backward_input(&self.ctx, &gdy, &gw, &gx.shape, o).map_err(gerr)?;
+            Some(self.out(d)?)
+        } else {
+            None
+        };
+        let dw = ops::conv2d_backward_weight(&self.ctx, &gx, &gdy, &gw.shape, o).map_err(gerr)?;
+        let db = if has_bias {
+            Some(self.out(ops::conv2d_backward_bias(&self.ctx, &gdy).map_err(gerr)?)?)
+        } else {
+            None
+        };
         Ok(ConvGrads {
-            dx: if need_dx {
-                Some(self.down(&r.dx)?)
-            } else {
-                None
-            },
-            dw: self.down(&r.dw)?,
-            db: r.db.map(|d| self.down(&d)).transpose()?,
+            dx,
+            dw: self.out(dw)?,
+            db,
         })
     }
 
@@ -121,22 +196,17 @@ impl Backend for GpuBackend {
         beta: &Tensor,
         eps: f32,
     ) -> Result<(Tensor, BnBatchStats)> {
-        let (gx, gg, gb) = (self.up(x)?, self.up(gamma)?, self.up(beta)?);
+        let (gx, gg, gb) = (self.g(x)?, self.g(gamma)?, self.g(beta)?);
         let (y, st) =
             ops::batch_norm_train_forward(&self.ctx, &gx, &gg, &gb, None, eps).map_err(gerr)?;
-        let mean = self.ctx.download(&st.mean).map_err(gerr)?;
-        let var = self.ctx.download(&st.var).map_err(gerr)?;
-        let invstd = var
-            .iter()
-            .map(|&v| (1.0 / (v as f64 + eps as f64).sqrt()) as f32)
-            .collect();
         let [n, _, h, w] = x.dims4("batch_norm input")?;
         Ok((
-            self.down(&y)?,
+            self.out(y)?,
             BnBatchStats {
-                mean,
-                var,
-                invstd,
+                mean: self.out(st.mean)?,
+                var: self.out(st.var)?,
+                invstd: None,
+                eps,
                 count: n * h * w,
             },
         ))
@@ -149,26 +219,14 @@ impl Backend for GpuBackend {
         stats: &BnBatchStats,
         dy: &Tensor,
     ) -> Result<(Tensor, Tensor, Tensor)> {
-        let (gx, gg, gdy) = (self.up(x)?, self.up(gamma)?, self.up(dy)?);
-        let c = stats.mean.len();
-        // Recover ε from invstd = 1/√(var + ε) (exact up to rounding).
-        let eps = stats
-            .invstd
-            .first()
-            .zip(stats.var.first())
-            .map_or(1e-5, |(&is, &v)| {
-                ((1.0 / (is as f64 * is as f64)) - v as f64).max(0.0) as f32
-            });
+        let (gx, gg, gdy) = (self.g(x)?, self.g(gamma)?, self.g(dy)?);
         let st = ops::BatchNormStats {
-            mean: self.ctx.upload(&stats.mean, &[c]).map_err(gerr)?,
-            var: self.ctx.upload(&stats.var, &[c]).map_err(gerr)?,
+            mean: self.g(&stats.mean)?,
+            var: self.g(&stats.var)?,
         };
-        let g = ops::batch_norm_backward(&self.ctx, &gx, &gdy, &gg, &st, eps).map_err(gerr)?;
-        Ok((
-            self.down(&g.dx)?,
-            self.down(&g.dgamma)?,
-            self.down(&g.dbeta)?,
-        ))
+        let g =
+            ops::batch_norm_backward(&self.ctx, &gx, &gdy, &gg, &st, stats.eps).map_err(gerr)?;
+        Ok((self.out(g.dx)?, self.out(g.dgamma)?, self.out(g.dbeta)?))
     }
 
     fn batch_norm_eval(
@@ -181,15 +239,15 @@ impl Backend for GpuBackend {
         eps: f32,
     ) -> Result<Tensor> {
         let (gx, gg, gb, gm, gv) = (
-            self.up(x)?,
-            self.up(gamma)?,
-            self.up(beta)?,
-            self.up(mean)?,
-            self.up(var)?,
+            self.g(x)?,
+            self.g(gamma)?,
+            self.g(beta)?,
+            self.g(mean)?,
+            self.g(var)?,
         );
         let y =
             ops::batch_norm_eval_forward(&self.ctx, &gx, &gg, &gb, &gm, &gv, eps).map_err(gerr)?;
-        self.down(&y)
+        self.out(y)
     }
 
     fn batch_norm_eval_backward(
@@ -205,65 +263,104 @@ impl Backend for GpuBackend {
             .batch_norm_eval_backward(x, gamma, mean, var, eps, dy)
     }
 
+    fn bn_running_update(
+        &self,
+        running: &mut Tensor,
+        batch: &Tensor,
+        momentum: f32,
+        unbias: Option<f64>,
+    ) -> Result<()> {
+        crate::tensor::check_same(
+            running.shape(),
+            batch.shape(),
+            "batch norm running statistic",
+        )?;
+        let b = self.g(batch)?;
+        let r = self.for_write(running)?;
+        let factor = unbias.unwrap_or(1.0) as f32;
+        ops::running_update(&self.ctx, &r, &b, momentum, factor).map_err(gerr)?;
+        self.written(running, &r)
+    }
+
     fn relu(&self, x: &Tensor) -> Tensor {
         let run = || -> Result<Tensor> {
-            let y = ops::relu_forward(&self.ctx, &self.up(x)?).map_err(gerr)?;
-            self.down(&y)
+            let y = ops::relu_forward(&self.ctx, &self.g(x)?).map_err(gerr)?;
+            self.out(y)
         };
         // The trait's relu is infallible; a device failure falls back to the CPU.
         run().unwrap_or_else(|_| self.cpu.relu(x))
     }
 
     fn relu_backward(&self, x: &Tensor, dy: &Tensor) -> Result<Tensor> {
-        let g = ops::relu_backward(&self.ctx, &self.up(x)?, &self.up(dy)?).map_err(gerr)?;
-        self.down(&g)
+        let g = ops::relu_backward(&self.ctx, &self.g(x)?, &self.g(dy)?).map_err(gerr)?;
+        self.out(g)
     }
 
-    fn max_pool2d(&self, x: &Tensor, p: PoolParams) -> Result<(Tensor, Vec<u32>)> {
+    fn max_pool2d(&self, x: &Tensor, p: PoolParams) -> Result<(Tensor, PoolIndices)> {
         let r =
-            ops::max_pool2d_forward(&self.ctx, &self.up(x)?, Self::pool_opts(p)).map_err(gerr)?;
-        Ok((
-            self.down(&r.y)?,
-            self.ctx.download_u32(&r.indices).map_err(gerr)?,
-        ))
+            ops::max_pool2d_forward(&self.ctx, &self.g(x)?, Self::pool_opts(p)).map_err(gerr)?;
+        let idx = if self.resident {
+            PoolIndices::Device(r.indices, self.ctx.clone())
+        } else {
+            PoolIndices::Host(self.ctx.download_u32(&r.indices).map_err(gerr)?)
+        };
+        Ok((self.out(r.y)?, idx))
     }
 
     fn max_pool2d_backward(
         &self,
         x_shape: &[usize],
-        argmax: &[u32],
+        argmax: &PoolIndices,
         dy: &Tensor,
         p: PoolParams,
     ) -> Result<Tensor> {
         // The arg-max convention (flat index within the input plane) is shared with the CPU backend.
-        let idx = self.ctx.upload_u32(argmax, dy.shape()).map_err(gerr)?;
+        let idx = match argmax {
+            PoolIndices::Device(t, c) if Arc::ptr_eq(c, &self.ctx) => t.clone(),
+            other => self
+                .ctx
+                .upload_u32(&other.to_host()?, dy.shape())
+                .map_err(gerr)?,
+        };
         let g =
-            ops::max_pool2d_backward(&self.ctx, &self.up(dy)?, &idx, x_shape, Self::pool_opts(p))
+            ops::max_pool2d_backward(&self.ctx, &self.g(dy)?, &idx, x_shape, Self::pool_opts(p))
                 .map_err(gerr)?;
-        self.down(&g)
+        self.out(g)
     }
 
     fn upsample_bilinear2x(&self, x: &Tensor) -> Result<Tensor> {
-        let y = ops::upsample_bilinear2x_forward(&self.ctx, &self.up(x)?).map_err(gerr)?;
-        self.down(&y)
+        let y = ops::upsample_bilinear2x_forward(&self.ctx, &self.g(x)?).map_err(gerr)?;
+        self.out(y)
     }
 
     fn upsample_bilinear2x_backward(&self, x_shape: &[usize], dy: &Tensor) -> Result<Tensor> {
-        let g = ops::upsample_bilinear2x_backward(&self.ctx, &self.up(dy)?).map_err(gerr)?;
-        let t = self.down(&g)?;
-        crate::tensor::check_same(x_shape, t.shape(), "upsample backward dx")?;
-        Ok(t)
+        let g = ops::upsample_bilinear2x_backward(&self.ctx, &self.g(dy)?).map_err(gerr)?;
+        crate::tensor::check_same(x_shape, g.shape(), "upsample backward dx")?;
+        self.out(g)
     }
 
     fn add(&self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
-        let y = ops::add(&self.ctx, &self.up(a)?, &self.up(b)?).map_err(gerr)?;
-        self.down(&y)
+        let y = ops::add(&self.ctx, &self.g(a)?, &self.g(b)?).map_err(gerr)?;
+        self.out(y)
+    }
+
+    fn accumulate(&self, acc: &mut Tensor, g: &Tensor) -> Result<()> {
+        crate::tensor::check_same(acc.shape(), g.shape(), "gradient accumulation")?;
+        let src = self.g(g)?;
+        let dst = self.for_write(acc)?;
+        ops::add_assign(&self.ctx, &dst, &src).map_err(gerr)?;
+        self.written(acc, &dst)
+    }
+
+    fn scale(&self, x: &Tensor, s: f32) -> Result<Tensor> {
+        let y = ops::scale(&self.ctx, &self.g(x)?, s).map_err(gerr)?;
+        self.out(y)
     }
 
     fn concat_channels(&self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
-        let (ga, gb) = (self.up(a)?, self.up(b)?);
+        let (ga, gb) = (self.g(a)?, self.g(b)?);
         let y = ops::concat_channels(&self.ctx, &[&ga, &gb]).map_err(gerr)?;
-        self.down(&y)
+        self.out(y)
     }
 
     fn split_channels(&self, x: &Tensor, ca: usize) -> Result<(Tensor, Tensor)> {
@@ -273,13 +370,13 @@ impl Backend for GpuBackend {
                 "split_channels: {ca} > {c} channels"
             )));
         }
-        let parts = ops::split_channels(&self.ctx, &self.up(x)?, &[ca, c - ca]).map_err(gerr)?;
-        match &parts[..] {
-            [a, b] => Ok((self.down(a)?, self.down(b)?)),
-            _ => Err(NnError::Device(format!(
-                "split_channels returned {} parts, expected 2",
-                parts.len()
-            ))),
+        let parts = ops::split_channels(&self.ctx, &self.g(x)?, &[ca, c - ca]).map_err(gerr)?;
+        let mut it = parts.into_iter();
+        match (it.next(), it.next(), it.next()) {
+            (Some(a), Some(b), None) => Ok((self.out(a)?, self.out(b)?)),
+            _ => Err(NnError::Device(
+                "split_channels returned other than 2 parts".into(),
+            )),
         }
     }
 
@@ -288,8 +385,16 @@ impl Backend for GpuBackend {
         logits: &Tensor,
         target: &Labels,
         opts: &CeOptions,
-    ) -> Result<(f64, Tensor)> {
-        let (z, t, w) = self.ce(logits, target, opts)?;
+    ) -> Result<(Tensor, Tensor)> {
+        let z = self.g(logits)?;
+        let t = self
+            .ctx
+            .upload_targets(target.data(), target.shape())
+            .map_err(gerr)?;
+        let w = match &opts.class_weights {
+            Some(w) => Some(self.ctx.upload(w, &[w.len()]).map_err(gerr)?),
+            None => None,
+        };
         let ignore_index = opts
             .ignore_index
             .map(|i| {
@@ -304,8 +409,7 @@ impl Backend for GpuBackend {
         let f = ops::cross_entropy_forward(&self.ctx, &z, &t, o()).map_err(gerr)?;
         let g = ops::cross_entropy_backward(&self.ctx, &z, &t, o(), &f.total_weight, None)
             .map_err(gerr)?;
-        let loss = self.ctx.download(&f.loss).map_err(gerr)?;
-        Ok((loss.first().copied().unwrap_or(0.0) as f64, self.down(&g)?))
+        Ok((self.out(f.loss)?, self.out(g)?))
     }
 
     fn adam_update(
@@ -316,7 +420,6 @@ impl Backend for GpuBackend {
         v: &mut Tensor,
         h: AdamStep,
     ) -> Result<()> {
-        let (gp, gg, gm, gv) = (self.up(p)?, self.up(g)?, self.up(m)?, self.up(v)?);
         let t = u32::try_from(h.t)
             .map_err(|_| NnError::Invalid(format!("adam step {} does not fit u32", h.t)))?;
         let cfg = AdamConfig {
@@ -324,11 +427,13 @@ impl Backend for GpuBackend {
             beta1: h.beta1,
             beta2: h.beta2,
             eps: h.eps,
+            weight_decay: h.weight_decay,
         };
+        let gg = self.g(g)?;
+        let (gp, gm, gv) = (self.for_write(p)?, self.for_write(m)?, self.for_write(v)?);
         ops::adam_step(&self.ctx, &gp, &gg, &gm, &gv, t, cfg).map_err(gerr)?;
-        *p = self.down(&gp)?;
-        *m = self.down(&gm)?;
-        *v = self.down(&gv)?;
-        Ok(())
+        self.written(p, &gp)?;
+        self.written(m, &gm)?;
+        self.written(v, &gv)
     }
 }

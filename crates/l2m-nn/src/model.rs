@@ -171,6 +171,12 @@ impl Model {
                 inputs.len()
             )));
         }
+        // Parameters live in the backend's store (a no-op once they do, as
+        // after the first step on a device, or always on the CPU).
+        for (_, t, _) in self.params.iter_mut() {
+            let v = std::mem::replace(t, Tensor::zeros(&[0]));
+            *t = self.backend.adopt(v);
+        }
         let mut f = Forward {
             graph,
             params: &mut self.params,
@@ -251,7 +257,8 @@ impl Model {
         let vars: Vec<Var> = inputs.iter().map(|t| g.input(t.clone())).collect();
         let outs = self.forward(&mut g, &vars, true)?;
         let loss = self.loss_per_output(&mut g, &outs, targets, opts)?;
-        let lv = g.value(loss).data()[0] as f64;
+        // The step's one read-back on a device backend.
+        let lv = g.value(loss).try_data()?[0] as f64;
         let grads = g.backward(loss)?.named(&g);
         let outs = outs.iter().map(|&o| g.value(o).clone()).collect();
         Ok((lv, outs, grads))

@@ -102,16 +102,15 @@ impl Forward<'_> {
                     st.count
                 )));
             }
-            let m = BN_MOMENTUM;
             let unbias = st.count as f64 / (st.count - 1) as f64;
-            let rm = self.params.get_mut(&mk)?;
-            for (r, &mu) in rm.data_mut().iter_mut().zip(&st.mean) {
-                *r = (1.0 - m) * *r + m * mu;
-            }
-            let rv = self.params.get_mut(&vk)?;
-            for (r, &v) in rv.data_mut().iter_mut().zip(&st.var) {
-                *r = ((1.0 - m as f64) * *r as f64 + m as f64 * v as f64 * unbias) as f32;
-            }
+            let be = self.graph.backend().clone();
+            be.bn_running_update(self.params.get_mut(&mk)?, &st.mean, BN_MOMENTUM, None)?;
+            be.bn_running_update(
+                self.params.get_mut(&vk)?,
+                &st.var,
+                BN_MOMENTUM,
+                Some(unbias),
+            )?;
             Ok(y)
         } else {
             let (rm, rv) = (self.params.get(&mk)?.clone(), self.params.get(&vk)?.clone());

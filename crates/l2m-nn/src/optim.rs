@@ -130,29 +130,25 @@ impl Adam {
             })
             .collect();
         let (lr, cfg) = (self.lr, self.cfg);
-        work.into_par_iter()
-            .map(|(g, p, st)| {
-                let decayed;
-                let g = if cfg.weight_decay != 0.0 {
-                    let mut d = g.clone();
-                    for (dv, &pv) in d.data_mut().iter_mut().zip(p.data()) {
-                        *dv += cfg.weight_decay * pv;
-                    }
-                    decayed = d;
-                    &decayed
-                } else {
-                    g
-                };
-                let h = AdamStep {
-                    lr,
-                    beta1: cfg.beta1,
-                    beta2: cfg.beta2,
-                    eps: cfg.eps,
-                    t: st.t,
-                };
-                backend.adam_update(p, g, &mut st.m, &mut st.v, h)
-            })
-            .collect::<Result<Vec<()>>>()?;
+        let update = |(g, p, st): (&Tensor, &mut Tensor, &mut Moments)| {
+            let h = AdamStep {
+                lr,
+                beta1: cfg.beta1,
+                beta2: cfg.beta2,
+                eps: cfg.eps,
+                t: st.t,
+                weight_decay: cfg.weight_decay,
+            };
+            backend.adam_update(p, g, &mut st.m, &mut st.v, h)
+        };
+        // A device backend queues its kernels in order from one thread.
+        if backend.device() == crate::backend::Device::Cpu {
+            work.into_par_iter()
+                .map(update)
+                .collect::<Result<Vec<()>>>()?;
+        } else {
+            work.into_iter().try_for_each(update)?;
+        }
         Ok(())
     }
 }

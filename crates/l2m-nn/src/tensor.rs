@@ -1,12 +1,80 @@
 //! Dense f32 tensors (row-major, NCHW for images) and int64 class targets.
+//!
+//! A [`Tensor`] keeps its values in one of two stores: host memory (a
+//! `Vec<f32>`, what the CPU backend computes on) or a device buffer of the
+//! wgpu backend ([`crate::gpu_backend::GpuBackend`]), which keeps
+//! parameters, activations, gradients and optimiser moments on the device
+//! for their whole life. The host sees a device tensor's values only when
+//! it asks ([`Tensor::data`], [`Tensor::try_data`], [`Tensor::into_data`]):
+//! the first read downloads them once (counted by the context's
+//! [`crate::gpu::GpuContext::transfers`]) and keeps the copy until the
+//! tensor is written. Clones share a device buffer; writes go through
+//! [`Tensor::data_mut`] (which moves the tensor to the host) or through a
+//! backend's in-place op, which copies a shared buffer first, so a clone
+//! never sees another's writes.
+
+use std::sync::{Arc, OnceLock};
 
 use crate::error::{NnError, Result};
+use crate::gpu::{GpuContext, GpuTensor};
 
-/// A contiguous row-major f32 tensor on the host. Images are NCHW.
-#[derive(Clone, Debug, PartialEq)]
+/// A contiguous row-major f32 tensor, on the host or on a device. Images are NCHW.
+#[derive(Clone)]
 pub struct Tensor {
     shape: Vec<usize>,
-    data: Vec<f32>,
+    store: Store,
+}
+
+#[derive(Clone)]
+enum Store {
+    Host(Vec<f32>),
+    Device(Arc<DeviceData>),
+}
+
+/// A device buffer and the context it lives in, with the host copy made by
+/// the first read.
+pub(crate) struct DeviceData {
+    /// The buffer (its own shape is not used: the tensor's shape is).
+    pub(crate) buf: GpuTensor,
+    /// The context that owns the buffer.
+    pub(crate) ctx: Arc<GpuContext>,
+    host: OnceLock<Vec<f32>>,
+}
+
+impl DeviceData {
+    fn host(&self) -> Result<&[f32]> {
+        if let Some(v) = self.host.get() {
+            return Ok(v);
+        }
+        let v = self
+            .ctx
+            .download(&self.buf)
+            .map_err(|e| NnError::Device(format!("reading a device tensor back: {e}")))?;
+        // Another thread may have set it meanwhile: both copies are equal.
+        let _ = self.host.set(v);
+        Ok(self.host.get().map_or(&[][..], |v| &v[..]))
+    }
+}
+
+impl std::fmt::Debug for Tensor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut d = f.debug_struct("Tensor");
+        d.field("shape", &self.shape);
+        match &self.store {
+            Store::Host(v) if v.len() <= 16 => d.field("data", v),
+            Store::Host(v) => d.field("data", &format_args!("[{} values]", v.len())),
+            Store::Device(_) => d.field("data", &"<device>"),
+        };
+        d.finish()
+    }
+}
+
+impl PartialEq for Tensor {
+    /// Same shape and same values (a device tensor is read back to compare).
+    fn eq(&self, other: &Self) -> bool {
+        self.shape == other.shape
+            && matches!((self.try_data(), other.try_data()), (Ok(a), Ok(b)) if a == b)
+    }
 }
 
 impl Tensor {
@@ -23,29 +91,73 @@ impl Tensor {
         }
         Ok(Self {
             shape: shape.to_vec(),
-            data,
+            store: Store::Host(data),
         })
     }
     /// All-zero tensor.
     pub fn zeros(shape: &[usize]) -> Self {
-        Self {
-            shape: shape.to_vec(),
-            data: vec![0.0; shape.iter().product()],
-        }
+        Self::full(shape, 0.0)
     }
     /// Tensor filled with `v`.
     pub fn full(shape: &[usize], v: f32) -> Self {
         Self {
             shape: shape.to_vec(),
-            data: vec![v; shape.iter().product()],
+            store: Store::Host(vec![v; shape.iter().product()]),
         }
     }
     /// Scalar as a shape-[1] tensor.
     pub fn scalar(v: f32) -> Self {
+        Self::full(&[1], v)
+    }
+    /// A tensor of `shape` in the device buffer `buf` of `ctx` (which must
+    /// hold at least that many elements).
+    pub(crate) fn from_device(shape: &[usize], buf: GpuTensor, ctx: Arc<GpuContext>) -> Self {
         Self {
-            shape: vec![1],
-            data: vec![v],
+            shape: shape.to_vec(),
+            store: Store::Device(Arc::new(DeviceData {
+                buf,
+                ctx,
+                host: OnceLock::new(),
+            })),
         }
+    }
+    /// True when the values live in a device buffer.
+    pub fn is_on_device(&self) -> bool {
+        matches!(self.store, Store::Device(_))
+    }
+    /// The device buffer when the tensor lives in `ctx`, viewed with the
+    /// tensor's shape.
+    pub(crate) fn device_view(&self, ctx: &Arc<GpuContext>) -> Option<GpuTensor> {
+        match &self.store {
+            Store::Device(d) if Arc::ptr_eq(&d.ctx, ctx) => d.buf.reshape(&self.shape).ok(),
+            _ => None,
+        }
+    }
+    /// The device buffer of a tensor living in `ctx`, for an in-place write:
+    /// a buffer shared with a clone is copied first, and the host copy is
+    /// dropped. `None` when the tensor is not in `ctx`.
+    pub(crate) fn device_for_write(&mut self, ctx: &Arc<GpuContext>) -> Result<Option<GpuTensor>> {
+        let Store::Device(d) = &mut self.store else {
+            return Ok(None);
+        };
+        if !Arc::ptr_eq(&d.ctx, ctx) {
+            return Ok(None);
+        }
+        if Arc::get_mut(d).is_none() {
+            let copy = ctx
+                .duplicate(&d.buf)
+                .map_err(|e| NnError::Device(e.to_string()))?;
+            *d = Arc::new(DeviceData {
+                buf: copy,
+                ctx: ctx.clone(),
+                host: OnceLock::new(),
+            });
+        }
+        let Some(dd) = Arc::get_mut(d) else {
+            return Ok(None);
+        };
+        dd.host = OnceLock::new();
+        Ok(dd.buf.reshape(&self.shape).ok())
     }
     /// The shape.
     pub fn shape(&self) -> &[usize] {
@@ -53,28 +165,79 @@ impl Tensor {
     }
     /// Number of elements.
     pub fn len(&self) -> usize {
-        self.data.len()
+        self.shape.iter().product()
     }
     /// True when the tensor has no elements.
     pub fn is_empty(&self) -> bool {
-        self.data.is_empty()
+        self.len() == 0
     }
-    /// The data, row-major.
+    /// The data, row-major. A device tensor is read back on the first call.
+    ///
+    /// # Panics
+    /// When the device fails to read a device tensor back (a lost device);
+    /// [`Tensor::try_data`] returns that as an error instead.
     pub fn data(&self) -> &[f32] {
-        &self.data
+        match self.try_data() {
+            Ok(d) => d,
+            Err(e) => panic!("{e}"),
+        }
     }
-    /// Mutable data, row-major.
+    /// The data, row-major; a device tensor is read back on the first call,
+    /// and a device failure is an [`NnError::Device`].
+    pub fn try_data(&self) -> Result<&[f32]> {
+        match &self.store {
+            Store::Host(v) => Ok(v),
+            Store::Device(d) => d.host(),
+        }
+    }
+    /// Mutable data, row-major. A device tensor moves to the host first.
     pub fn data_mut(&mut self) -> &mut [f32] {
-        &mut self.data
+        if let Store::Device(d) = &self.store {
+            let v = d
+                .host()
+                .map(<[f32]>::to_vec)
+                .unwrap_or_else(|e| panic!("{e}"));
+            self.store = Store::Host(v);
+        }
+        match &mut self.store {
+            Store::Host(v) => v,
+            Store::Device(_) => unreachable!("moved to the host above"),
+        }
     }
-    /// Consumes the tensor into its data.
+    /// The same values in host memory (a host tensor is returned as it is).
+    pub fn to_host(self) -> Result<Self> {
+        match self.store {
+            Store::Host(_) => Ok(self),
+            Store::Device(d) => {
+                let v = match Arc::try_unwrap(d) {
+                    Ok(dd) => match dd.host.into_inner() {
+                        Some(v) => v,
+                        None => dd
+                            .ctx
+                            .download(&dd.buf)
+                            .map_err(|e| NnError::Device(e.to_string()))?,
+                    },
+                    Err(d) => d.host()?.to_vec(),
+                };
+                Tensor::new(&self.shape, v)
+            }
+        }
+    }
+    /// Consumes the tensor into its data (read back from a device).
     pub fn into_data(self) -> Vec<f32> {
-        self.data
+        match self.to_host() {
+            Ok(Tensor {
+                store: Store::Host(v),
+                ..
+            }) => v,
+            Ok(_) => unreachable!("to_host gives a host tensor"),
+            Err(e) => panic!("{e}"),
+        }
     }
     /// Same data, new shape of equal element count.
     pub fn reshape(mut self, shape: &[usize]) -> Result<Self> {
         let n: usize = shape.iter().product();
-        if n != self.data.len() {
+        if n != self.len() {
             return Err(NnError::Shape {
                 what: "reshape".into(),
                 expected: self.shape.clone(),
@@ -96,25 +259,26 @@ impl Tensor {
     }
     /// Largest absolute value (0 for an empty tensor).
     pub fn max_abs(&self) -> f32 {
-        self.data.iter().fold(0.0f32, |m, v| m.max(v.abs()))
+        self.data().iter().fold(0.0f32, |m, v| m.max(v.abs()))
     }
     /// Sum of all elements, accumulated in f64.
     pub fn sum(&self) -> f64 {
-        self.data.iter().map(|&v| v as f64).sum()
+        self.data().iter().map(|&v| v as f64).sum()
     }
     /// Element-wise `self += other`; fails on a shape mismatch.
     pub fn add_assign(&mut self, other: &Tensor) -> Result<()> {
         check_same(&self.shape, &other.shape, "add_assign")?;
+        let src = other.try_data()?;
+        let dst = self.data_mut();
         // Element-wise, so the parallel split cannot change the result.
-        if self.data.len() >= 1 << 15 && rayon::current_num_threads() > 1 {
+        if dst.len() >= 1 << 15 && rayon::current_num_threads() > 1 {
             use rayon::prelude::*;
-            self.data
-                .par_iter_mut()
-                .zip(&other.data)
+            dst.par_iter_mut()
+                .zip(src)
                 .with_min_len(1 << 14)
                 .for_each(|(a, b)| *a += *b);
         } else {
-            for (a, b) in self.data.iter_mut().zip(&other.data) {
+            for (a, b) in dst.iter_mut().zip(src) {
                 *a += *b;
             }
         }
@@ -132,7 +296,8 @@ impl Tensor {
         }
         let (b, c) = (self.shape[0], self.shape[1]);
         let s: usize = self.shape[2..].iter().product();
-        let mut out = vec![0.0f32; self.data.len()];
+        let data = self.try_data()?;
+        let mut out = vec![0.0f32; data.len()];
         // Channel-major planes are walked contiguously (a per-position loop
         // over channels strides by a whole plane and thrashes the TLB).
         let mut mx = vec![f32::NEG_INFINITY; s];
@@ -142,13 +307,13 @@ impl Tensor {
             se.fill(0.0);
             let base = bi * c * s;
             for ci in 0..c {
-                let plane = &self.data[base + ci * s..base + (ci + 1) * s];
+                let plane = &data[base + ci * s..base + (ci + 1) * s];
                 for (m, &x) in mx.iter_mut().zip(plane) {
                     *m = m.max(x);
                 }
             }
             for ci in 0..c {
-                let plane = &self.data[base + ci * s..base + (ci + 1) * s];
+                let plane = &data[base + ci * s..base + (ci + 1) * s];
                 let o = &mut out[base + ci * s..base + (ci + 1) * s];
                 for (((o, &x), &m), acc) in o.iter_mut().zip(plane).zip(&mx).zip(se.iter_mut()) {
                     // One f32 exp per element (within an ulp); sums in f64.

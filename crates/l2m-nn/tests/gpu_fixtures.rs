@@ -209,6 +209,7 @@ impl Fixture {
             beta1: get("adam_beta1", 0.5),
             beta2: get("adam_beta2", 0.999),
             eps: get("adam_eps", 1e-8),
+            weight_decay: 0.0,
         }
     }
 

@@ -180,7 +180,7 @@ fn cross_entropy_hand_values() {
     let z = Tensor::new(&[2, 2], vec![0.0, 0.0, 3f32.ln(), 0.0]).unwrap();
     let t = Labels::new(&[2], vec![0, 1]).unwrap();
     let (l, g) = be.cross_entropy(&z, &t, &CeOptions::default()).unwrap();
-    assert!((l - (2f64.ln() + 4f64.ln()) / 2.0).abs() < 1e-6);
+    assert!((l.data()[0] as f64 - (2f64.ln() + 4f64.ln()) / 2.0).abs() < 1e-6);
     let want = [(0.5 - 1.0) / 2.0, 0.5 / 2.0, 0.75 / 2.0, (0.25 - 1.0) / 2.0];
     for (a, b) in g.data().iter().zip(want) {
         assert!((*a as f64 - b).abs() < 1e-6, "{a} vs {b}");
@@ -191,13 +191,13 @@ fn cross_entropy_hand_values() {
         ignore_index: None,
     };
     let (lw, _) = be.cross_entropy(&z, &t, &w).unwrap();
-    assert!((lw - (2f64.ln() + 3.0 * 4f64.ln()) / 4.0).abs() < 1e-6);
+    assert!((lw.data()[0] as f64 - (2f64.ln() + 3.0 * 4f64.ln()) / 4.0).abs() < 1e-6);
     let ig = CeOptions {
         class_weights: None,
         ignore_index: Some(1),
     };
     let (li, gi) = be.cross_entropy(&z, &t, &ig).unwrap();
-    assert!((li - 2f64.ln()).abs() < 1e-6);
+    assert!((li.data()[0] as f64 - 2f64.ln()).abs() < 1e-6);
     assert_eq!(&gi.data()[2..], &[0.0, 0.0]);
     // Large logits stay finite.
     let zl = Tensor::new(&[1, 2], vec![1000.0, -1000.0]).unwrap();
@@ -208,7 +208,7 @@ fn cross_entropy_hand_values() {
             &CeOptions::default(),
         )
         .unwrap();
-    assert!((ll - 2000.0).abs() < 1e-3);
+    assert!((ll.data()[0] as f64 - 2000.0).abs() < 1e-3);
     // Out-of-range targets are an error.
     assert!(
         be.cross_entropy(
@@ -237,7 +237,7 @@ fn max_pool_takes_the_first_maximum_and_pads_with_minus_infinity() {
         .unwrap();
     assert_eq!(y.shape(), &[1, 1, 1, 1]);
     assert_eq!(y.data(), &[-1.0]);
-    assert_eq!(idx, vec![0]);
+    assert_eq!(&idx.to_host().unwrap()[..], &[0]);
     let dx = be
         .max_pool2d_backward(
             x.shape(),

@@ -16,7 +16,8 @@ use std::sync::Mutex;
 use rayon::prelude::*;
 
 use crate::backend::{
-    AdamStep, Backend, BnBatchStats, CeOptions, ConvGrads, ConvParams, Device, PoolParams,
+    AdamStep, Backend, BnBatchStats, CeOptions, ConvGrads, ConvParams, Device, PoolIndices,
+    PoolParams,
 };
 use crate::error::{NnError, Result};
 use crate::math::exp_nonpositive;
@@ -930,9 +931,10 @@ impl Backend for CpuBackend {
         Ok((
             Tensor::new(x.shape(), y)?,
             BnBatchStats {
-                mean,
-                var,
-                invstd,
+                mean: Tensor::new(&[c], mean)?,
+                var: Tensor::new(&[c], var)?,
+                invstd: Some(Tensor::new(&[c], invstd)?),
+                eps,
                 count,
             },
         ))
@@ -948,19 +950,33 @@ impl Backend for CpuBackend {
         let (n, c, hw) = per_channel(x, "batch_norm backward input")?;
         check_same(x.shape(), dy.shape(), "batch_norm backward dy")?;
         check_vec(gamma, c, "batch_norm weight")?;
-        if st.mean.len() != c || st.invstd.len() != c {
+        if st.mean.len() != c || st.var.len() != c {
             return Err(NnError::Shape {
                 what: "batch_norm backward batch statistics".into(),
                 expected: vec![c],
                 got: vec![st.mean.len()],
             });
         }
+        let recomputed;
+        let invstd: &[f32] = match &st.invstd {
+            Some(t) if t.len() == c => t.try_data()?,
+            _ => {
+                recomputed = st
+                    .var
+                    .try_data()?
+                    .iter()
+                    .map(|&v| (1.0 / (v as f64 + st.eps as f64).sqrt()) as f32)
+                    .collect::<Vec<f32>>();
+                &recomputed
+            }
+        };
+        let mean = st.mean.try_data()?;
         let (xd, dyd) = (x.data(), dy.data());
         let par = par_worth(x.len());
         let cnt = (n * hw) as f64;
         // Per channel: Σdy and Σdy·x̂ in f64.
         let sums = map_indices(c, par, |ch| {
-            let (m, is) = (st.mean[ch] as f64, st.invstd[ch] as f64);
+            let (m, is) = (mean[ch] as f64, invstd[ch] as f64);
             let (mut sdy, mut sdyx) = (0.0f64, 0.0f64);
             for b in 0..n {
                 let r = (b * c + ch) * hw..(b * c + ch + 1) * hw;
@@ -979,7 +995,7 @@ impl Backend for CpuBackend {
         // wide where the f64 form ran two wide.
         let coef: Vec<[f32; 4]> = (0..c)
             .map(|ch| {
-                let (m, is) = (st.mean[ch] as f64, st.invstd[ch] as f64);
+                let (m, is) = (mean[ch] as f64, invstd[ch] as f64);
                 let k = gamma.data()[ch] as f64 * is;
                 let (a, bq) = (sums[ch].0 / cnt, sums[ch].1 / cnt);
                 [k as f32, (k * a) as f32, (k * bq * is) as f32, m as f32]
@@ -1110,7 +1126,7 @@ impl Backend for CpuBackend {
         Tensor::new(x.shape(), d)
     }
 
-    fn max_pool2d(&self, x: &Tensor, p: PoolParams) -> Result<(Tensor, Vec<u32>)> {
+    fn max_pool2d(&self, x: &Tensor, p: PoolParams) -> Result<(Tensor, PoolIndices)> {
         let [n, c, h, w] = x.dims4("max_pool2d input")?;
         if p.kernel == 0 || p.stride == 0 || 2 * p.padding > p.kernel {
             return Err(NnError::Invalid(format!(
@@ -1166,16 +1182,18 @@ impl Backend for CpuBackend {
                     .for_each(|(pl, (yp, ip))| pool_plane(pl, yp, ip));
             }
         }
-        Ok((Tensor::new(&[n, c, ho, wo], y)?, idx))
+        Ok((Tensor::new(&[n, c, ho, wo], y)?, PoolIndices::Host(idx)))
     }
 
     fn max_pool2d_backward(
         &self,
         x_shape: &[usize],
-        argmax: &[u32],
+        argmax: &PoolIndices,
         dy: &Tensor,
         _p: PoolParams,
     ) -> Result<Tensor> {
+        let argmax = argmax.to_host()?;
+        let argmax = &argmax[..];
         let (n, c, h, w) = match x_shape {
             [n, c, h, w] => (*n, *c, *h, *w),
             _ => {
@@ -1340,7 +1358,7 @@ impl Backend for CpuBackend {
         logits: &Tensor,
         target: &Labels,
         opts: &CeOptions,
-    ) -> Result<(f64, Tensor)> {
+    ) -> Result<(Tensor, Tensor)> {
         let sh = logits.shape();
         if sh.len() < 2 {
             return Err(NnError::Invalid(format!(
@@ -1385,7 +1403,7 @@ impl Backend for CpuBackend {
         let wsum: f64 = tg.iter().map(|&t| weight(t)).sum();
         if wsum == 0.0 {
             // Every position ignored or weighted 0: no loss, no gradient.
-            return Ok((0.0, Tensor::zeros(sh)));
+            return Ok((Tensor::scalar(0.0), Tensor::zeros(sh)));
         }
         let inv = 1.0 / wsum;
         let mut grad = vec![0.0f32; z.len()];
@@ -1453,7 +1471,47 @@ impl Backend for CpuBackend {
                 .collect()
         };
         let total: f64 = parts.iter().sum();
-        Ok((total / wsum, Tensor::new(sh, grad)?))
+        Ok((
+            Tensor::scalar((total / wsum) as f32),
+            Tensor::new(sh, grad)?,
+        ))
+    }
+
+    fn bn_running_update(
+        &self,
+        running: &mut Tensor,
+        batch: &Tensor,
+        momentum: f32,
+        unbias: Option<f64>,
+    ) -> Result<()> {
+        check_same(
+            running.shape(),
+            batch.shape(),
+            "batch norm running statistic",
+        )?;
+        let b = batch.try_data()?;
+        let m = momentum;
+        match unbias {
+            None => {
+                for (r, &mu) in running.data_mut().iter_mut().zip(b) {
+                    *r = (1.0 - m) * *r + m * mu;
+                }
+            }
+            Some(u) => {
+                for (r, &v) in running.data_mut().iter_mut().zip(b) {
+                    *r = ((1.0 - m as f64) * *r as f64 + m as f64 * v as f64 * u) as f32;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn accumulate(&self, acc: &mut Tensor, g: &Tensor) -> Result<()> {
+        acc.add_assign(g)
+    }
+
+    fn scale(&self, x: &Tensor, s: f32) -> Result<Tensor> {
+        Tensor::new(x.shape(), x.try_data()?.iter().map(|v| v * s).collect())
     }
 
     fn adam_update(
@@ -1475,9 +1533,11 @@ impl Backend for CpuBackend {
         let bc2s = (1.0 - b2.powi(h.t as i32)).sqrt();
         let step = h.lr as f64 / bc1;
         let eps = h.eps as f64;
+        let wd = h.weight_decay;
         // Element-wise, so any split gives bit-identical results.
         let update = |(((pv, &gv), mv), vv): (((&mut f32, &f32), &mut f32), &mut f32)| {
-            let gd = gv as f64;
+            // Weight decay in f32, as torch adds it to the gradient.
+            let gd = if wd != 0.0 { gv + wd * *pv } else { gv } as f64;
             let mn = b1 * *mv as f64 + (1.0 - b1) * gd;
             let vn = b2 * *vv as f64 + (1.0 - b2) * gd * gd;
             *mv = mn as f32;

@@ -2,6 +2,7 @@
 
 use std::collections::HashMap;
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use wgpu::util::DeviceExt;
 
@@ -40,6 +41,76 @@ struct CachedPipeline {
     layout: wgpu::BindGroupLayout,
 }
 
+/// Host↔device traffic counted by a [`GpuContext`] since it was made
+/// ([`GpuContext::transfers`]); subtract two readings for the traffic
+/// between them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Transfers {
+    /// Tensor uploads (`upload*`, `write`).
+    pub uploads: u64,
+    /// Bytes uploaded by them.
+    pub upload_bytes: u64,
+    /// Tensor read-backs (`download*`).
+    pub downloads: u64,
+    /// Bytes read back by them.
+    pub download_bytes: u64,
+    /// Kernel dispatches.
+    pub dispatches: u64,
+    /// Bytes of the kernels' parameter blocks (a uniform buffer of a few
+    /// words per dispatch: sizes, strides, scalars), counted apart from
+    /// the tensors' traffic.
+    pub param_bytes: u64,
+}
+
+impl std::ops::Sub for Transfers {
+    type Output = Transfers;
+    fn sub(self, o: Transfers) -> Transfers {
+        Transfers {
+            uploads: self.uploads - o.uploads,
+            upload_bytes: self.upload_bytes - o.upload_bytes,
+            downloads: self.downloads - o.downloads,
+            download_bytes: self.download_bytes - o.download_bytes,
+            dispatches: self.dispatches - o.dispatches,
+            param_bytes: self.param_bytes - o.param_bytes,
+        }
+    }
+}
+
+#[derive(Debug, Default)]
+pub(crate) struct Counters {
+    uploads: AtomicU64,
+    upload_bytes: AtomicU64,
+    downloads: AtomicU64,
+    download_bytes: AtomicU64,
+    dispatches: AtomicU64,
+    param_bytes: AtomicU64,
+}
+
+impl Counters {
+    pub(crate) fn upload(&self, bytes: u64) {
+        self.uploads.fetch_add(1, Ordering::Relaxed);
+        self.upload_bytes.fetch_add(bytes, Ordering::Relaxed);
+    }
+    pub(crate) fn download(&self, bytes: u64) {
+        self.downloads.fetch_add(1, Ordering::Relaxed);
+        self.download_bytes.fetch_add(bytes, Ordering::Relaxed);
+    }
+    fn dispatch(&self, param_bytes: u64) {
+        self.dispatches.fetch_add(1, Ordering::Relaxed);
+        self.param_bytes.fetch_add(param_bytes, Ordering::Relaxed);
+    }
+    fn read(&self) -> Transfers {
+        Transfers {
+            uploads: self.uploads.load(Ordering::Relaxed),
+            upload_bytes: self.upload_bytes.load(Ordering::Relaxed),
+            downloads: self.downloads.load(Ordering::Relaxed),
+            download_bytes: self.download_bytes.load(Ordering::Relaxed),
+            dispatches: self.dispatches.load(Ordering::Relaxed),
+            param_bytes: self.param_bytes.load(Ordering::Relaxed),
+        }
+    }
+}
+
 /// A wgpu device and queue with a cache of compiled compute pipelines.
 ///
 /// Create one per process (creating a device is slow) and share it by reference;
@@ -54,6 +125,9 @@ pub struct GpuContext {
     pipelines: Mutex<HashMap<PipelineKey, std::sync::Arc<CachedPipeline>>>,
     /// A 16-byte storage buffer bound where a kernel's optional input is absent.
     pub(crate) dummy: wgpu::Buffer,
+    /// A storage buffer holding the f32 1.0 (the default upstream gradient).
+    pub(crate) one: wgpu::Buffer,
+    pub(crate) counters: Counters,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -135,7 +209,13 @@ impl GpuContext {
             usage: wgpu::BufferUsages::STORAGE,
             mapped_at_creation: false,
         });
+        let one = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("l2m-nn one"),
+            contents: bytemuck::bytes_of(&1.0f32),
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        });
         Ok(GpuContext {
+            one,
             device,
             queue,
             info,
@@ -144,6 +224,7 @@ impl GpuContext {
             modules: Mutex::new(HashMap::new()),
             pipelines: Mutex::new(HashMap::new()),
             dummy,
+            counters: Counters::default(),
         })
     }
 
@@ -177,6 +258,11 @@ impl GpuContext {
     /// The im2col chunk budget in bytes (see [`GpuOptions::im2col_budget_bytes`]).
     pub fn im2col_budget_bytes(&self) -> u64 {
         self.im2col_budget_bytes
+    }
+
+    /// The host↔device traffic so far (see [`Transfers`]).
+    pub fn transfers(&self) -> Transfers {
+        self.counters.read()
     }
 
     /// Number of pipelines compiled so far (for tests of the cache).
@@ -308,6 +394,7 @@ impl Batch<'_> {
         while words.is_empty() || !words.len().is_multiple_of(4) {
             words.push(0);
         }
+        self.ctx.counters.dispatch(4 * words.len() as u64);
         let uniform = self
             .ctx
             .device

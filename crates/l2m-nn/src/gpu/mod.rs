@@ -25,7 +25,7 @@ mod tensor;
 use std::fmt;
 use std::str::FromStr;
 
-pub use context::{GpuContext, GpuOptions};
+pub use context::{GpuContext, GpuOptions, Transfers};
 pub use shaders::shader_sources;
 pub use tensor::{DType, GpuTensor};
 

@@ -41,6 +41,8 @@ shaders! {
     MAXPOOL_FWD => "maxpool_fwd.wgsl",
     RELU_BWD => "relu_bwd.wgsl",
     RELU_FWD => "relu_fwd.wgsl",
+    RUNNING_UPDATE => "running_update.wgsl",
+    SCALE => "scale.wgsl",
     UPSAMPLE_BWD => "upsample_bwd.wgsl",
     UPSAMPLE_FWD => "upsample_fwd.wgsl",
 }

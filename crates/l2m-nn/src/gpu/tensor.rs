@@ -141,6 +141,7 @@ impl GpuContext {
         }
         let t = self.zeros(shape, dtype)?;
         if !data.is_empty() {
+            self.counters.upload(4 * data.len() as u64);
             self.queue
                 .write_buffer(&t.buffer, 0, bytemuck::cast_slice(data));
         }
@@ -197,6 +198,7 @@ impl GpuContext {
             });
         }
         if !data.is_empty() {
+            self.counters.upload(4 * data.len() as u64);
             self.queue
                 .write_buffer(&t.buffer, 0, bytemuck::cast_slice(data));
         }
@@ -217,6 +219,7 @@ impl GpuContext {
         if bytes == 0 {
             return Ok(Vec::new());
         }
+        self.counters.download(bytes);
         let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("l2m-nn staging"),
             size: bytes,

@@ -1,8 +1,8 @@
 //! ReLU, addition, channel concat and split.
 
-use super::super::shaders::{ADD, ADD_ASSIGN, CHANNEL_COPY, RELU_BWD, RELU_FWD};
+use super::super::shaders::{ADD, ADD_ASSIGN, CHANNEL_COPY, RELU_BWD, RELU_FWD, SCALE};
 use super::super::{DType, GpuContext, GpuError, GpuTensor};
-use super::{WG, expect_dtype, same_shape, shape_err, w};
+use super::{WG, expect_dtype, fw, same_shape, shape_err, w};
 
 fn unary(
     ctx: &GpuContext,
@@ -59,6 +59,26 @@ pub fn add(ctx: &GpuContext, a: &GpuTensor, b: &GpuTensor) -> Result<GpuTensor, 
     expect_dtype(OP, "b", b, DType::F32)?;
     same_shape(OP, ("a", a), ("b", b))?;
     unary(ctx, &ADD, &[a, b], &a.shape)
+}
+
+/// `y = s · x`.
+pub fn scale(ctx: &GpuContext, x: &GpuTensor, s: f32) -> Result<GpuTensor, GpuError> {
+    expect_dtype("scale", "x", x, DType::F32)?;
+    let y = ctx.zeros(&x.shape, DType::F32)?;
+    let len = x.len();
+    if len > 0 {
+        let mut batch = ctx.batch();
+        batch.dispatch(
+            &SCALE,
+            "main",
+            &[],
+            &[w(len), fw(s), 0, 0],
+            &[&x.buffer, &y.buffer],
+            ctx.groups_1d(len, WG),
+        )?;
+        batch.submit();
+    }
+    Ok(y)
 }
 
 /// In place `dst += src` (gradient accumulation).

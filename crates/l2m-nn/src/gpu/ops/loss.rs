@@ -139,7 +139,12 @@ pub fn cross_entropy_backward(
             d
         }
         None => {
-            one = ctx.upload(&[1.0], &[1])?;
+            // The context's constant 1.0 (made once, not uploaded per call).
+            one = GpuTensor {
+                buffer: ctx.one.clone(),
+                shape: vec![1],
+                dtype: DType::F32,
+            };
             &one
         }
     };

@@ -19,13 +19,13 @@ pub use conv::{
     conv2d_backward_weight, conv2d_forward,
 };
 pub use elementwise::{
-    add, add_assign, concat_channels, relu_backward, relu_forward, split_channels,
+    add, add_assign, concat_channels, relu_backward, relu_forward, scale, split_channels,
 };
 pub use gemm::{Transpose, matmul};
 pub use loss::{CrossEntropyOpts, CrossEntropyOut, cross_entropy_backward, cross_entropy_forward};
 pub use norm::{
     BatchNormGrads, BatchNormStats, RunningStats, batch_norm_backward, batch_norm_eval_forward,
-    batch_norm_train_forward,
+    batch_norm_train_forward, running_update,
 };
 pub use optim::{AdamConfig, adam_step};
 pub use pool::{

@@ -1,6 +1,6 @@
 //! Batch normalisation over N, H, W per channel (PyTorch `BatchNorm2d` semantics).
 
-use super::super::shaders::{BN_APPLY, BN_BWD_DX, BN_BWD_REDUCE, BN_STATS};
+use super::super::shaders::{BN_APPLY, BN_BWD_DX, BN_BWD_REDUCE, BN_STATS, RUNNING_UPDATE};
 use super::super::{DType, GpuContext, GpuError, GpuTensor};
 use super::{WG, expect_dtype, fw, same_shape, shape_err, vector, w};
 
@@ -234,4 +234,35 @@ pub fn batch_norm_backward(
     )?;
     batch.submit();
     Ok(BatchNormGrads { dx, dgamma, dbeta })
+}
+
+/// One running statistic in place from the batch's:
+/// `running ← (1 − momentum)·running + momentum·factor·batch` (`factor` 1 for
+/// the mean, count/(count − 1) for the unbiased variance).
+pub fn running_update(
+    ctx: &GpuContext,
+    running: &GpuTensor,
+    batch: &GpuTensor,
+    momentum: f32,
+    factor: f32,
+) -> Result<(), GpuError> {
+    const OP: &str = "running_update";
+    expect_dtype(OP, "running", running, DType::F32)?;
+    expect_dtype(OP, "batch", batch, DType::F32)?;
+    same_shape(OP, ("running", running), ("batch", batch))?;
+    let len = running.len();
+    if len == 0 {
+        return Ok(());
+    }
+    let mut b = ctx.batch();
+    b.dispatch(
+        &RUNNING_UPDATE,
+        "main",
+        &[],
+        &[w(len), fw(momentum), fw(factor), 0],
+        &[&batch.buffer, &running.buffer],
+        ctx.groups_1d(len, WG),
+    )?;
+    b.submit();
+    Ok(())
 }

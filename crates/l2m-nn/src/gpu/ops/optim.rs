@@ -4,7 +4,7 @@ use super::super::shaders::ADAM;
 use super::super::{DType, GpuContext, GpuError, GpuTensor};
 use super::{WG, expect_dtype, fw, same_shape, shape_err, w};
 
-/// Adam hyper-parameters (`torch.optim.Adam` with no weight decay and no amsgrad).
+/// Adam hyper-parameters (`torch.optim.Adam`, no amsgrad).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AdamConfig {
     /// Learning rate (apply any decay schedule before the step).
@@ -15,6 +15,8 @@ pub struct AdamConfig {
     pub beta2: f32,
     /// ε, added outside the square root.
     pub eps: f32,
+    /// L2 weight decay added to the gradient (`g + weight_decay · p`); 0 for none.
+    pub weight_decay: f32,
 }
 
 impl Default for AdamConfig {
@@ -25,11 +27,13 @@ impl Default for AdamConfig {
             beta1: 0.5,
             beta2: 0.999,
             eps: 1e-8,
+            weight_decay: 0.0,
         }
     }
 }
 
-/// One Adam step in place, `step` counting from 1:
+/// One Adam step in place, `step` counting from 1, with `g ← g + wd·p` first
+/// when `cfg.weight_decay` is not 0:
 /// `m ← β1 m + (1 − β1) g`, `v ← β2 v + (1 − β2) g²`,
 /// `p ← p − lr/(1 − β1^t) · m / (sqrt(v)/sqrt(1 − β2^t) + ε)`.
 /// `m` and `v` start as zeros of the parameter's shape. The bias corrections are
@@ -74,7 +78,7 @@ pub fn adam_step(
             fw(cfg.beta2),
             fw(cfg.eps),
             fw(bc2_sqrt),
-            0,
+            fw(cfg.weight_decay),
             0,
         ],
         &[&grad.buffer, &param.buffer, &m.buffer, &v.buffer],
