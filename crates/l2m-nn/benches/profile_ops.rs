@@ -6,7 +6,10 @@
 //! segmentation channel, 5 timed steps after one warm-up; the figures are
 //! means per step; the small preset's members are `0.125 --batch 20
 //! --segm-channels 27`). With `RAYON_NUM_THREADS=1` and `=2` the two runs show
-//! which op families do not scale with the cores.
+//! which op families do not scale with the cores. `--gpu` profiles the
+//! wgpu backend (device-resident) instead, waiting for the device after
+//! every op so that each kernel's time is its own (that wait adds a little
+//! to every op); it names the adapter.
 
 #![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
 
@@ -19,23 +22,44 @@ use std::time::Instant;
 
 use l2m_nn::backend::*;
 use l2m_nn::cpu::CpuBackend;
+use l2m_nn::gpu_backend::GpuBackend;
 use l2m_nn::model::{Architecture, Model, ModelConfig};
 use l2m_nn::optim::{Adam, AdamConfig};
 use l2m_nn::rng::SplitMix64;
 use l2m_nn::{Labels, Result, Tensor};
 
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct Timed {
-    inner: CpuBackend,
+    inner: Arc<dyn Backend>,
+    /// The wgpu backend when profiling it: waited for after every op.
+    gpu: Option<Arc<GpuBackend>>,
     times: Mutex<BTreeMap<&'static str, (f64, usize)>>,
     /// Convolution time by direction and geometry.
     convs: Mutex<BTreeMap<String, (f64, usize)>>,
 }
 
 impl Timed {
+    fn new(gpu: Option<Arc<GpuBackend>>) -> Self {
+        let inner: Arc<dyn Backend> = match &gpu {
+            Some(g) => g.clone(),
+            None => Arc::new(CpuBackend::new()),
+        };
+        Self {
+            inner,
+            gpu,
+            times: Mutex::default(),
+            convs: Mutex::default(),
+        }
+    }
+    fn wait(&self) {
+        if let Some(g) = &self.gpu {
+            g.context().synchronize().unwrap();
+        }
+    }
     fn t<R>(&self, name: &'static str, f: impl FnOnce() -> R) -> R {
         let t0 = Instant::now();
         let r = f();
+        self.wait();
         let mut m = self.times.lock().unwrap();
         let e = m.entry(name).or_default();
         e.0 += t0.elapsed().as_secs_f64();
@@ -52,6 +76,7 @@ impl Timed {
     ) -> R {
         let t0 = Instant::now();
         let r = f();
+        self.wait();
         let dt = t0.elapsed().as_secs_f64();
         let (xs, ws) = (x.shape(), w.shape());
         let key = format!(
@@ -68,7 +93,10 @@ impl Timed {
 
 impl Backend for Timed {
     fn device(&self) -> Device {
-        Device::Cpu
+        self.inner.device()
+    }
+    fn adopt(&self, t: Tensor) -> Tensor {
+        self.inner.adopt(t)
     }
     fn conv2d(&self, x: &Tensor, w: &Tensor, b: Option<&Tensor>, p: ConvParams) -> Result<Tensor> {
         self.t("conv2d", || {
@@ -214,7 +242,7 @@ fn main() {
         .enumerate()
         .filter(|&(i, _)| {
             let named = |j: usize| matches!(args[j].as_str(), "--batch" | "--segm-channels");
-            !named(i) && (i == 0 || !named(i - 1))
+            !named(i) && (i == 0 || !named(i - 1)) && args[i] != "--gpu"
         })
         .map(|(_, a)| a.clone())
         .collect();
@@ -243,7 +271,18 @@ fn main() {
         (0..b * s * s).map(|_| rng.below(27) as i64).collect(),
     )
     .unwrap();
-    let timed = Arc::new(Timed::default());
+    let gpu = if args.iter().any(|a| a == "--gpu") {
+        let g = GpuBackend::new().expect("--gpu: no wgpu adapter");
+        let info = g.context().adapter_info();
+        println!(
+            "wgpu adapter: {} ({:?}, {:?}, driver {} {})",
+            info.name, info.device_type, info.backend, info.driver, info.driver_info
+        );
+        Some(Arc::new(g))
+    } else {
+        None
+    };
+    let timed = Arc::new(Timed::new(gpu));
     let be: Arc<dyn Backend> = timed.clone();
     let cfg = ModelConfig {
         arch: Architecture::Hierarchical {

@@ -14,7 +14,11 @@
 //! (`--threaded-gemm` adds a run with batch splitting off; `--no-winograd`
 //! adds a run with the GEMM lowerings only, `ConvAlgo::GemmOnly`; `--gpu` adds the
 //! same step on the wgpu backend, 2 steps per repetition, naming the adapter,
-//! or says that no adapter exists).
+//! or says that no adapter exists: once with device-resident tensors and once
+//! host-resident, as the backend was at `1bbf0b3` (every op uploads its
+//! operands and reads its results back), each with its transfers per step;
+//! with `--torch` too, PyTorch runs the step on CUDA when it has a CUDA
+//! device, or says that it has none).
 
 #![allow(clippy::unwrap_used)] // test and benchmark code may unwrap
 
@@ -26,6 +30,7 @@ use std::time::Instant;
 
 use l2m_nn::backend::{Backend, CeOptions};
 use l2m_nn::cpu::{ConvAlgo, CpuBackend};
+use l2m_nn::gpu_backend::GpuBackend;
 use l2m_nn::model::{Architecture, Model, ModelConfig};
 use l2m_nn::optim::{Adam, AdamConfig};
 use l2m_nn::rng::SplitMix64;
@@ -62,8 +67,9 @@ fn cpu_seconds() -> f64 {
     f.iter().sum::<f64>() / 100.0
 }
 
-/// Runs the PyTorch side for width `w`; returns (ms/step, peak RSS MiB).
-fn torch_step_ms(w: f64, threads: usize) -> Option<(f64, f64)> {
+/// Runs the PyTorch side for width `w` on `device` (`cpu` or `cuda`);
+/// returns (ms/step, peak RSS MiB).
+fn torch_step_ms(w: f64, threads: usize, device: &str) -> Option<(f64, f64)> {
     let py = std::env::var("L2M_TORCH_PYTHON").unwrap_or_else(|_| "/usr/bin/python3".into());
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/torch/train_step.py");
     let out = std::process::Command::new(py)
@@ -73,10 +79,15 @@ fn torch_step_ms(w: f64, threads: usize) -> Option<(f64, f64)> {
             &threads.to_string(),
             "--widths",
             &w.to_string(),
+            "--device",
+            device,
         ])
         .output()
         .ok()?;
     let text = String::from_utf8_lossy(&out.stdout);
+    if let Some(l) = text.lines().find(|l| l.starts_with("no cuda")) {
+        println!("  (PyTorch: {l})");
+    }
     let line = text.lines().find(|l| l.contains("ms/step"))?;
     println!("  {line}");
     let num_before = |tag: &str| -> Option<f64> {
@@ -109,8 +120,8 @@ fn main() {
             Ok(g) => {
                 let info = g.context().adapter_info();
                 println!(
-                    "wgpu adapter: {} ({:?}, {:?})",
-                    info.name, info.device_type, info.backend
+                    "wgpu adapter: {} ({:?}, {:?}, driver {} {})",
+                    info.name, info.device_type, info.backend, info.driver, info.driver_info
                 );
                 Some(Arc::new(g))
             }
@@ -159,6 +170,7 @@ fn main() {
         Threaded,
         GemmOnly,
         Gpu,
+        GpuHost,
     }
     impl Mode {
         fn label(self) -> &'static str {
@@ -166,7 +178,8 @@ fn main() {
                 Mode::Split => "default: batch split across threads",
                 Mode::Threaded => "threaded GEMMs only",
                 Mode::GemmOnly => "batch split, no Winograd",
-                Mode::Gpu => "wgpu backend",
+                Mode::Gpu => "wgpu backend, device-resident",
+                Mode::GpuHost => "wgpu backend, host-resident as at 1bbf0b3",
             }
         }
     }
@@ -177,9 +190,16 @@ fn main() {
     if gemm_only_too {
         modes.push(Mode::GemmOnly);
     }
+    // The host-resident backend shares the resident one's context (and
+    // its compiled pipelines).
+    let gpu_host: Option<Arc<GpuBackend>> = gpu
+        .as_ref()
+        .map(|g| Arc::new(GpuBackend::with_context(g.context_arc().clone(), false)));
     if gpu.is_some() {
         modes.push(Mode::Gpu);
+        modes.push(Mode::GpuHost);
     }
+    let mut torch_gpu: Vec<(f64, Vec<f64>)> = widths.iter().map(|&w| (w, Vec::new())).collect();
     // (width, mode) -> our ms/step per repetition; width -> torch ms/step.
     let mut ours: Vec<((f64, Mode), Vec<f64>)> = Vec::new();
     let mut torch: Vec<(f64, Vec<f64>)> = widths.iter().map(|&w| (w, Vec::new())).collect();
@@ -189,8 +209,13 @@ fn main() {
     for rep in 0..reps {
         for (wi, &w) in widths.iter().enumerate() {
             for &mode in &modes {
-                let be: Arc<dyn Backend> = match (mode, &gpu) {
-                    (Mode::Gpu, Some(g)) => g.clone(),
+                let counted = match mode {
+                    Mode::Gpu => gpu.clone(),
+                    Mode::GpuHost => gpu_host.clone(),
+                    _ => None,
+                };
+                let be: Arc<dyn Backend> = match (mode, &counted) {
+                    (Mode::Gpu | Mode::GpuHost, Some(g)) => g.clone(),
                     (Mode::GemmOnly, _) => Arc::new(CpuBackend::with_conv_algo(ConvAlgo::GemmOnly)),
                     _ => Arc::new(CpuBackend::new().with_sample_parallel(mode != Mode::Threaded)),
                 };
@@ -213,15 +238,34 @@ fn main() {
                 };
                 step(&mut model, &mut opt); // warm-up (scratch allocation)
                 let steps = match mode {
-                    Mode::Gpu => 2,
+                    Mode::Gpu | Mode::GpuHost => 2,
                     _ if w >= 0.5 => 3,
                     _ => 10,
                 };
+                let moved0 = counted.as_ref().map(|g| g.transfers());
                 let (t0, c0) = (Instant::now(), cpu_seconds());
                 for _ in 0..steps {
                     step(&mut model, &mut opt);
                 }
+                if let Some(g) = &counted {
+                    // The last step's optimiser update is queued after its loss was read.
+                    g.context().synchronize().unwrap();
+                }
                 let dt = t0.elapsed().as_secs_f64() / steps as f64;
+                if let (Some(g), Some(m0)) = (&counted, moved0) {
+                    let d = g.transfers() - m0;
+                    let n = steps as u64;
+                    println!(
+                        "rep {rep}: w={w} ({}): per step {} uploads ({:.2} MiB), {} downloads ({:.2} MiB), {} dispatches ({} KiB of kernel parameters)",
+                        mode.label(),
+                        d.uploads / n,
+                        d.upload_bytes as f64 / n as f64 / (1 << 20) as f64,
+                        d.downloads / n,
+                        d.download_bytes as f64 / n as f64 / (1 << 20) as f64,
+                        d.dispatches / n,
+                        d.param_bytes / n / 1024
+                    );
+                }
                 let cpu = (cpu_seconds() - c0) / steps as f64;
                 println!(
                     "rep {rep}: hierarchical w={w} ({}): {:.1} ms/step, {:.2} samples/s (batch {b}, {s}x{s}), CPU {:.0} ms/step, peak RSS {:.0} MiB",
@@ -236,8 +280,17 @@ fn main() {
                     None => ours.push(((w, mode), vec![dt * 1e3])),
                 }
             }
+            if with_torch && gpu.is_some() {
+                match torch_step_ms(w, threads, "cuda") {
+                    Some((ms, _)) => {
+                        println!("rep {rep}: w={w}: PyTorch on CUDA {ms:.1} ms/step");
+                        torch_gpu[wi].1.push(ms);
+                    }
+                    None => println!("  (PyTorch on CUDA did not run)"),
+                }
+            }
             if with_torch {
-                match torch_step_ms(w, threads) {
+                match torch_step_ms(w, threads, "cpu") {
                     Some((ms, _)) => {
                         torch[wi].1.push(ms);
                         // This repetition's pair: our split run just before.
@@ -255,6 +308,25 @@ fn main() {
         }
     }
     println!("summary (median over {reps} repetitions):");
+    for (wi, &w) in widths.iter().enumerate() {
+        let mut med = |mode: Mode| {
+            ours.iter_mut()
+                .find(|(k, _)| *k == (w, mode))
+                .map(|(_, v)| median(v))
+        };
+        if let (Some(r), Some(h)) = (med(Mode::Gpu), med(Mode::GpuHost)) {
+            let t = median(&mut torch_gpu[wi].1);
+            println!(
+                "  w={w} wgpu: device-resident {r:.1} ms/step, host-resident (1bbf0b3) {h:.1} ms/step, host/resident {:.2}{}",
+                h / r,
+                if t.is_finite() {
+                    format!("; PyTorch CUDA {t:.1} ms/step, ours/torch {:.2}", r / t)
+                } else {
+                    String::new()
+                }
+            );
+        }
+    }
     for ((w, mode), v) in &mut ours {
         let m = median(v);
         let t = torch

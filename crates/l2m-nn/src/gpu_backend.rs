@@ -71,6 +71,10 @@ impl GpuBackend {
     pub fn context(&self) -> &GpuContext {
         &self.ctx
     }
+    /// The shared wgpu context (for another backend on the same device).
+    pub fn context_arc(&self) -> &Arc<GpuContext> {
+        &self.ctx
+    }
     /// True when results stay on the device ([`GpuBackend::new`]).
     pub fn is_resident(&self) -> bool {
         self.resident

@@ -156,6 +156,14 @@ impl Common {
     }
 }
 
+/// The mean training loss of each epoch run here, for the summary line:
+/// `train loss per epoch [l1, l2, …]` (6 decimals; what a comparison of
+/// two runs, e.g. on two devices, reads).
+fn loss_curve(out: &l2m_ensemble::train::TrainOutcome) -> String {
+    let v: Vec<String> = out.epoch_losses.iter().map(|l| format!("{l:.6}")).collect();
+    format!("train loss per epoch [{}]", v.join(", "))
+}
+
 /// Train the image segmenter.
 #[derive(Parser, Debug)]
 pub struct SegmenterArgs {
@@ -177,9 +185,10 @@ impl SegmenterArgs {
             c.backend()?,
         )?;
         eprintln!(
-            "segmenter: {} steps, {:.1} samples/s, weights {}",
+            "segmenter: {} steps, {:.1} samples/s, {}, weights {}",
             out.steps,
             out.samples_per_second,
+            loss_curve(&out),
             out.weights
                 .map(|p| p.display().to_string())
                 .unwrap_or_default()
@@ -357,8 +366,10 @@ impl Args {
             let (_, opts) = c.options(kind)?;
             let out = train_model(kind, &data, val.as_deref(), &c.out, &opts, backend.clone())?;
             eprintln!(
-                "member {k}: {} steps, {:.1} samples/s",
-                out.steps, out.samples_per_second
+                "member {k}: {} steps, {:.1} samples/s, {}",
+                out.steps,
+                out.samples_per_second,
+                loss_curve(&out)
             );
             Ok(())
         })?;
@@ -519,9 +530,10 @@ impl FinetuneArgs {
                 backend.clone(),
             )?;
             eprintln!(
-                "member {k}: fine-tuned {} steps, {:.1} samples/s{}",
+                "member {k}: fine-tuned {} steps, {:.1} samples/s, {}{}",
                 out.steps,
                 out.samples_per_second,
+                loss_curve(&out),
                 out.val_losses
                     .last()
                     .map_or(String::new(), |v| format!(", val loss {v:.4}"))

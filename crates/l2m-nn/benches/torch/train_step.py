@@ -2,9 +2,9 @@
 """PyTorch side of the `train_step` benchmark: the same hierarchical map
 predictor (layer lists and state-dict names of datasets/fixtures/README.md §5),
 64x64 crops, batch 8, one train-mode forward + CE losses + backward + Adam
-(lr 2e-4, betas 0.5/0.999) per step, on the CPU with N threads.
+(lr 2e-4, betas 0.5/0.999) per step, on the CPU with N threads or on CUDA.
 
-Run: /usr/bin/python3 crates/l2m-nn/benches/torch/train_step.py [--threads 2] [--widths 0.25 1.0]
+Run: /usr/bin/python3 crates/l2m-nn/benches/torch/train_step.py [--threads 2] [--widths 0.25 1.0] [--device cpu|cuda]
 Needs torch (Debian: apt-get install python3-torch). Nothing in the product depends on it.
 """
 import argparse
@@ -110,33 +110,44 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--widths", type=float, nargs="*", default=[0.25, 1.0])
     ap.add_argument("--batch", type=int, default=8)
+    ap.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     a = ap.parse_args()
+    if a.device == "cuda" and not torch.cuda.is_available():
+        print(f"no cuda device for torch {torch.__version__}")
+        return
+    dev = torch.device(a.device)
+    sync = torch.cuda.synchronize if a.device == "cuda" else (lambda: None)
     torch.set_num_threads(a.threads)
     torch.manual_seed(0)
     b, s = a.batch, 64
     occ, segm = torch.rand(b, 3, s, s), torch.rand(b, 27, s, s)
     y_occ, y_sem = torch.randint(0, 3, (b, s, s)), torch.randint(0, 27, (b, s, s))
     for w in a.widths:
-        m = Hierarchical(w).train()
+        m = Hierarchical(w).train().to(dev)
         opt = torch.optim.Adam(m.parameters(), lr=2e-4, betas=(0.5, 0.999))
 
         def step():
+            # As ours: the batch goes in and the loss comes out every step.
+            x1, x2, t1, t2 = (t.to(dev) for t in (occ, segm, y_occ, y_sem))
             opt.zero_grad(set_to_none=True)
-            o1, o2 = m(occ, segm)
-            loss = F.cross_entropy(o1, y_occ) + F.cross_entropy(o2, y_sem)
+            o1, o2 = m(x1, x2)
+            loss = F.cross_entropy(o1, t1) + F.cross_entropy(o2, t2)
             loss.backward()
             opt.step()
+            return loss.item()
 
         step()
-        n = 3 if w >= 0.5 else 10
+        n = 3 if (w >= 0.5 and a.device == "cpu") else 10
+        sync()
         t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n):
             step()
+        sync()
         dt = (time.perf_counter() - t0) / n
         cpu = (time.process_time() - c0) / n
         rss = peak_rss_mib()
         print(f"torch {torch.__version__} hierarchical w={w}: {dt*1e3:.1f} ms/step, {b/dt:.2f} samples/s "
-              f"(batch {b}, {s}x{s}, {a.threads} threads), CPU {cpu*1e3:.0f} ms/step, peak RSS {rss:.0f} MiB")
+              f"(batch {b}, {s}x{s}, {a.device}, {a.threads} threads), CPU {cpu*1e3:.0f} ms/step, peak RSS {rss:.0f} MiB")
 
 
 if __name__ == "__main__":
