@@ -35,7 +35,7 @@ use l2m_core::Rng;
 use l2m_core::camera::CameraIntrinsics;
 use l2m_core::grid::EgoGrid;
 use l2m_nn::autograd::Graph;
-use l2m_nn::backend::{AdamStep, CeOptions};
+use l2m_nn::backend::{AdamItem, AdamStep, CeOptions};
 use l2m_nn::model::{Model, ModelConfig};
 use l2m_nn::optim::AdamConfig;
 use l2m_nn::params::{ParamKind, write_safetensors};
@@ -491,28 +491,46 @@ impl Optimizer {
         model: &mut Model,
         grads: &BTreeMap<String, Tensor>,
     ) -> Result<()> {
-        for (name, g) in grads {
+        for name in grads.keys() {
             if model.params().kind(name) != Some(ParamKind::Trainable) {
                 return Err(EnsembleError::Invalid(format!(
                     "optimizer: `{name}` is not a trainable parameter"
                 )));
             }
-            let p = model.params_mut().get_mut(name)?;
+            let shape = model.params().get(name)?.shape().to_vec();
             let st = self
                 .moments
                 .entry(name.clone())
-                .or_insert_with(|| (Tensor::zeros(p.shape()), Tensor::zeros(p.shape()), 0));
+                .or_insert_with(|| (Tensor::zeros(&shape), Tensor::zeros(&shape), 0));
             st.2 += 1;
-            let h = AdamStep {
-                lr: self.lr,
-                beta1: self.cfg.beta1,
-                beta2: self.cfg.beta2,
-                eps: self.cfg.eps,
-                t: st.2,
-                weight_decay: self.cfg.weight_decay,
-            };
-            backend.adam_update(p, g, &mut st.0, &mut st.1, h)?;
         }
+        // Parameters and moments in name order (both maps are sorted).
+        let moments = self
+            .moments
+            .iter_mut()
+            .filter(|(k, _)| grads.contains_key(*k));
+        let items: Vec<AdamItem<'_>> = model
+            .params_mut()
+            .iter_mut()
+            .filter(|(k, _, _)| grads.contains_key(*k))
+            .zip(moments)
+            .map(|((_, p, _), (k, st))| AdamItem {
+                p,
+                g: &grads[k],
+                m: &mut st.0,
+                v: &mut st.1,
+                t: st.2,
+            })
+            .collect();
+        let h = AdamStep {
+            lr: self.lr,
+            beta1: self.cfg.beta1,
+            beta2: self.cfg.beta2,
+            eps: self.cfg.eps,
+            t: 1,
+            weight_decay: self.cfg.weight_decay,
+        };
+        backend.adam_update_all(items, h)?;
         Ok(())
     }
 }

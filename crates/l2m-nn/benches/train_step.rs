@@ -108,14 +108,9 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
-fn main() {
-    // Before rayon's pool starts, so its workers share glibc's one arena.
-    l2m_nn::cpu::alloc::retain_freed_memory();
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let with_torch = args.iter().any(|a| a == "--torch");
-    let threaded_too = args.iter().any(|a| a == "--threaded-gemm");
-    let gemm_only_too = args.iter().any(|a| a == "--no-winograd");
-    let gpu = if args.iter().any(|a| a == "--gpu") {
+/// The wgpu backend for `--gpu`, naming the adapter (or saying there is none).
+fn open_gpu(args: &[String]) -> Option<Arc<GpuBackend>> {
+    if args.iter().any(|a| a == "--gpu") {
         match l2m_nn::gpu_backend::GpuBackend::new() {
             Ok(g) => {
                 let info = g.context().adapter_info();
@@ -132,7 +127,65 @@ fn main() {
         }
     } else {
         None
-    };
+    }
+}
+
+// Our runs: CPU with batch splitting, CPU with threaded GEMMs only, wgpu.
+#[derive(Clone, Copy, PartialEq, Debug)]
+enum Mode {
+    Split,
+    Threaded,
+    GemmOnly,
+    Gpu,
+    GpuHost,
+}
+impl Mode {
+    fn label(self) -> &'static str {
+        match self {
+            Mode::Split => "default: batch split across threads",
+            Mode::Threaded => "threaded GEMMs only",
+            Mode::GemmOnly => "batch split, no Winograd",
+            Mode::Gpu => "wgpu backend, device-resident",
+            Mode::GpuHost => "wgpu backend, host-resident as at 1bbf0b3",
+        }
+    }
+}
+
+/// The summary line of each width's two wgpu runs (and PyTorch on CUDA).
+fn gpu_summary(
+    widths: &[f64],
+    ours: &mut [((f64, Mode), Vec<f64>)],
+    torch_gpu: &mut [(f64, Vec<f64>)],
+) {
+    for (wi, &w) in widths.iter().enumerate() {
+        let mut med = |mode: Mode| {
+            ours.iter_mut()
+                .find(|(k, _)| *k == (w, mode))
+                .map(|(_, v)| median(v))
+        };
+        if let (Some(r), Some(h)) = (med(Mode::Gpu), med(Mode::GpuHost)) {
+            let t = median(&mut torch_gpu[wi].1);
+            println!(
+                "  w={w} wgpu: device-resident {r:.1} ms/step, host-resident (1bbf0b3) {h:.1} ms/step, host/resident {:.2}{}",
+                h / r,
+                if t.is_finite() {
+                    format!("; PyTorch CUDA {t:.1} ms/step, ours/torch {:.2}", r / t)
+                } else {
+                    String::new()
+                }
+            );
+        }
+    }
+}
+
+fn main() {
+    // Before rayon's pool starts, so its workers share glibc's one arena.
+    l2m_nn::cpu::alloc::retain_freed_memory();
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let with_torch = args.iter().any(|a| a == "--torch");
+    let threaded_too = args.iter().any(|a| a == "--threaded-gemm");
+    let gemm_only_too = args.iter().any(|a| a == "--no-winograd");
+    let gpu = open_gpu(&args);
     let (reps, widths) = args::reps_and_numbers(&args, 1);
     let widths = if widths.is_empty() {
         vec![0.25, 1.0]
@@ -163,26 +216,6 @@ fn main() {
         (0..b * s * s).map(|_| rng.below(27) as i64).collect(),
     )
     .unwrap();
-    // Our runs: CPU with batch splitting, CPU with threaded GEMMs only, wgpu.
-    #[derive(Clone, Copy, PartialEq, Debug)]
-    enum Mode {
-        Split,
-        Threaded,
-        GemmOnly,
-        Gpu,
-        GpuHost,
-    }
-    impl Mode {
-        fn label(self) -> &'static str {
-            match self {
-                Mode::Split => "default: batch split across threads",
-                Mode::Threaded => "threaded GEMMs only",
-                Mode::GemmOnly => "batch split, no Winograd",
-                Mode::Gpu => "wgpu backend, device-resident",
-                Mode::GpuHost => "wgpu backend, host-resident as at 1bbf0b3",
-            }
-        }
-    }
     let mut modes = vec![Mode::Split];
     if threaded_too {
         modes.push(Mode::Threaded);
@@ -308,25 +341,7 @@ fn main() {
         }
     }
     println!("summary (median over {reps} repetitions):");
-    for (wi, &w) in widths.iter().enumerate() {
-        let mut med = |mode: Mode| {
-            ours.iter_mut()
-                .find(|(k, _)| *k == (w, mode))
-                .map(|(_, v)| median(v))
-        };
-        if let (Some(r), Some(h)) = (med(Mode::Gpu), med(Mode::GpuHost)) {
-            let t = median(&mut torch_gpu[wi].1);
-            println!(
-                "  w={w} wgpu: device-resident {r:.1} ms/step, host-resident (1bbf0b3) {h:.1} ms/step, host/resident {:.2}{}",
-                h / r,
-                if t.is_finite() {
-                    format!("; PyTorch CUDA {t:.1} ms/step, ours/torch {:.2}", r / t)
-                } else {
-                    String::new()
-                }
-            );
-        }
-    }
+    gpu_summary(&widths, &mut ours, &mut torch_gpu);
     for ((w, mode), v) in &mut ours {
         let m = median(v);
         let t = torch

@@ -23,11 +23,13 @@ enum Op {
         b: Option<Var>,
         p: ConvParams,
     },
+    /// Batch norm with batch statistics; `relu`: followed by a ReLU (one op).
     BnTrain {
         x: Var,
         gamma: Var,
         beta: Var,
         stats: BnBatchStats,
+        relu: bool,
     },
     BnEval {
         x: Var,
@@ -36,6 +38,7 @@ enum Op {
         mean: Tensor,
         var: Tensor,
         eps: f32,
+        relu: bool,
     },
     Relu {
         x: Var,
@@ -45,9 +48,11 @@ enum Op {
         argmax: PoolIndices,
         p: PoolParams,
     },
+    /// a + b; `relu`: max(a + b, 0) (one op).
     Add {
         a: Var,
         b: Var,
+        relu: bool,
     },
     Concat {
         a: Var,
@@ -189,12 +194,33 @@ impl Graph {
         beta: Var,
         eps: f32,
     ) -> Result<(Var, BnBatchStats)> {
-        let (y, stats) = self.backend.batch_norm_train(
-            self.value(x),
-            self.value(gamma),
-            self.value(beta),
-            eps,
-        )?;
+        self.bn_train(x, gamma, beta, eps, false)
+    }
+    /// Train-mode batch norm followed by a ReLU, as one op (one kernel on
+    /// the wgpu backend; the same values as the two ops on the CPU).
+    pub fn batch_norm_relu_train(
+        &mut self,
+        x: Var,
+        gamma: Var,
+        beta: Var,
+        eps: f32,
+    ) -> Result<(Var, BnBatchStats)> {
+        self.bn_train(x, gamma, beta, eps, true)
+    }
+    fn bn_train(
+        &mut self,
+        x: Var,
+        gamma: Var,
+        beta: Var,
+        eps: f32,
+        relu: bool,
+    ) -> Result<(Var, BnBatchStats)> {
+        let (xv, gv, bv) = (self.value(x), self.value(gamma), self.value(beta));
+        let (y, stats) = if relu {
+            self.backend.batch_norm_relu_train(xv, gv, bv, eps)?
+        } else {
+            self.backend.batch_norm_train(xv, gv, bv, eps)?
+        };
         let ng = self.ng(x) || self.ng(gamma) || self.ng(beta);
         let out = self.push(
             y,
@@ -203,6 +229,7 @@ impl Graph {
                 gamma,
                 beta,
                 stats: stats.clone(),
+                relu,
             },
             ng,
         );
@@ -218,14 +245,36 @@ impl Graph {
         var: &Tensor,
         eps: f32,
     ) -> Result<Var> {
-        let y = self.backend.batch_norm_eval(
-            self.value(x),
-            self.value(gamma),
-            self.value(beta),
-            mean,
-            var,
-            eps,
-        )?;
+        self.bn_eval(x, gamma, beta, [mean, var], eps, false)
+    }
+    /// Eval-mode batch norm followed by a ReLU, as one op.
+    pub fn batch_norm_relu_eval(
+        &mut self,
+        x: Var,
+        gamma: Var,
+        beta: Var,
+        mean: &Tensor,
+        var: &Tensor,
+        eps: f32,
+    ) -> Result<Var> {
+        self.bn_eval(x, gamma, beta, [mean, var], eps, true)
+    }
+    fn bn_eval(
+        &mut self,
+        x: Var,
+        gamma: Var,
+        beta: Var,
+        [mean, var]: [&Tensor; 2],
+        eps: f32,
+        relu: bool,
+    ) -> Result<Var> {
+        let (xv, gv, bv) = (self.value(x), self.value(gamma), self.value(beta));
+        let y = if relu {
+            self.backend
+                .batch_norm_relu_eval(xv, gv, bv, mean, var, eps)?
+        } else {
+            self.backend.batch_norm_eval(xv, gv, bv, mean, var, eps)?
+        };
         let ng = self.ng(x) || self.ng(gamma) || self.ng(beta);
         Ok(self.push(
             y,
@@ -236,6 +285,7 @@ impl Graph {
                 mean: mean.clone(),
                 var: var.clone(),
                 eps,
+                relu,
             },
             ng,
         ))
@@ -256,7 +306,13 @@ impl Graph {
     pub fn add(&mut self, a: Var, b: Var) -> Result<Var> {
         let y = self.backend.add(self.value(a), self.value(b))?;
         let ng = self.ng(a) || self.ng(b);
-        Ok(self.push(y, Op::Add { a, b }, ng))
+        Ok(self.push(y, Op::Add { a, b, relu: false }, ng))
+    }
+    /// max(a + b, 0), as one op (a residual block's add and ReLU).
+    pub fn add_relu(&mut self, a: Var, b: Var) -> Result<Var> {
+        let y = self.backend.add_relu(self.value(a), self.value(b))?;
+        let ng = self.ng(a) || self.ng(b);
+        Ok(self.push(y, Op::Add { a, b, relu: true }, ng))
     }
     /// Channel concatenation, `a` first.
     pub fn concat(&mut self, a: Var, b: Var) -> Result<Var> {
@@ -312,7 +368,19 @@ impl Graph {
             if !node.needs_grad || matches!(node.op, Op::Leaf) {
                 continue;
             }
-            let Some(g) = grads[i].take() else { continue };
+            let Some(mut g) = grads[i].take() else {
+                continue;
+            };
+            // A fused ReLU first: the gradient passes where the output is
+            // positive (exactly where its input was, as relu_backward's).
+            if matches!(
+                node.op,
+                Op::BnTrain { relu: true, .. }
+                    | Op::BnEval { relu: true, .. }
+                    | Op::Add { relu: true, .. }
+            ) {
+                g = be.relu_backward(&node.value, &g)?;
+            }
             match &node.op {
                 Op::Leaf => {}
                 Op::Conv { x, w, b, p } => {
@@ -341,6 +409,7 @@ impl Graph {
                     gamma,
                     beta,
                     stats,
+                    ..
                 } => {
                     let (dx, dg, db) = be.batch_norm_train_backward(
                         self.value(*x),
@@ -357,6 +426,7 @@ impl Graph {
                     mean,
                     var,
                     eps,
+                    ..
                 } => {
                     let (dx, dg, db) = be.batch_norm_eval_backward(
                         self.value(*x),
@@ -374,7 +444,7 @@ impl Graph {
                     *x,
                     be.max_pool2d_backward(self.value(*x).shape(), argmax, &g, *p)?,
                 )?,
-                Op::Add { a, b } => {
+                Op::Add { a, b, .. } => {
                     if self.ng(*a) && self.ng(*b) {
                         acc(&mut grads, *a, g.clone())?;
                         acc(&mut grads, *b, g)?;

@@ -178,6 +178,21 @@ pub struct AdamStep {
     pub weight_decay: f32,
 }
 
+/// One parameter of [`Backend::adam_update_all`].
+#[derive(Debug)]
+pub struct AdamItem<'a> {
+    /// The parameter, updated in place.
+    pub p: &'a mut Tensor,
+    /// Its gradient.
+    pub g: &'a Tensor,
+    /// First moment, updated in place.
+    pub m: &'a mut Tensor,
+    /// Second moment, updated in place.
+    pub v: &'a mut Tensor,
+    /// This parameter's step number t ≥ 1 (overrides `AdamStep::t`).
+    pub t: u64,
+}
+
 /// The op families a backend provides. All tensors are NCHW.
 pub trait Backend: Send + Sync + std::fmt::Debug {
     /// Which device this is.
@@ -211,6 +226,19 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
         beta: &Tensor,
         eps: f32,
     ) -> Result<(Tensor, BnBatchStats)>;
+    /// [`Backend::batch_norm_train`] followed by a ReLU: `max(bn(x), 0)` and
+    /// the batch norm's statistics. The default runs the two ops; the wgpu
+    /// backend runs one kernel.
+    fn batch_norm_relu_train(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        beta: &Tensor,
+        eps: f32,
+    ) -> Result<(Tensor, BnBatchStats)> {
+        let (y, st) = self.batch_norm_train(x, gamma, beta, eps)?;
+        Ok((self.relu(&y), st))
+    }
     /// Backward of train-mode batch norm: (dx, dgamma, dbeta).
     fn batch_norm_train_backward(
         &self,
@@ -229,6 +257,19 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
         var: &Tensor,
         eps: f32,
     ) -> Result<Tensor>;
+    /// [`Backend::batch_norm_eval`] followed by a ReLU (one kernel on the
+    /// wgpu backend).
+    fn batch_norm_relu_eval(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        beta: &Tensor,
+        mean: &Tensor,
+        var: &Tensor,
+        eps: f32,
+    ) -> Result<Tensor> {
+        Ok(self.relu(&self.batch_norm_eval(x, gamma, beta, mean, var, eps)?))
+    }
     /// Backward of eval-mode batch norm: (dx, dgamma, dbeta).
     fn batch_norm_eval_backward(
         &self,
@@ -272,6 +313,11 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
     fn upsample_bilinear2x_backward(&self, x_shape: &[usize], dy: &Tensor) -> Result<Tensor>;
     /// a + b (same shapes).
     fn add(&self, a: &Tensor, b: &Tensor) -> Result<Tensor>;
+    /// `max(a + b, 0)`: a residual block's add and ReLU (one kernel on the
+    /// wgpu backend).
+    fn add_relu(&self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
+        Ok(self.relu(&self.add(a, b)?))
+    }
     /// `acc += g` in place (same shapes): gradient accumulation.
     fn accumulate(&self, acc: &mut Tensor, g: &Tensor) -> Result<()>;
     /// s · x.
@@ -299,4 +345,15 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
         v: &mut Tensor,
         h: AdamStep,
     ) -> Result<()>;
+    /// [`Backend::adam_update`] of every item, each with its own step
+    /// number and `h`'s other settings: what an optimiser step does. The
+    /// default updates them one by one; the CPU backend spreads them over
+    /// its threads and the wgpu backend updates all in one dispatch. The
+    /// update is element-wise, so every way gives the same result.
+    fn adam_update_all(&self, items: Vec<AdamItem<'_>>, h: AdamStep) -> Result<()> {
+        for it in items {
+            self.adam_update(it.p, it.g, it.m, it.v, AdamStep { t: it.t, ..h })?;
+        }
+        Ok(())
+    }
 }

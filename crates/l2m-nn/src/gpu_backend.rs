@@ -20,8 +20,8 @@
 use std::sync::Arc;
 
 use crate::backend::{
-    AdamStep, Backend, BnBatchStats, CeOptions, ConvGrads, ConvParams, Device, PoolIndices,
-    PoolParams,
+    AdamItem, AdamStep, Backend, BnBatchStats, CeOptions, ConvGrads, ConvParams, Device,
+    PoolIndices, PoolParams,
 };
 use crate::cpu::CpuBackend;
 use crate::error::{NnError, Result};
@@ -121,6 +121,37 @@ impl GpuBackend {
         }
         Ok(())
     }
+    fn bn_train(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        beta: &Tensor,
+        eps: f32,
+        relu: bool,
+    ) -> Result<(Tensor, BnBatchStats)> {
+        let (gx, gg, gb) = (self.g(x)?, self.g(gamma)?, self.g(beta)?);
+        let (y, st) = ops::batch_norm_train_forward_act(&self.ctx, &gx, &gg, &gb, None, eps, relu)
+            .map_err(gerr)?;
+        let [n, _, h, w] = x.dims4("batch_norm input")?;
+        Ok((
+            self.out(y)?,
+            BnBatchStats {
+                mean: self.out(st.mean)?,
+                var: self.out(st.var)?,
+                invstd: None,
+                eps,
+                count: n * h * w,
+            },
+        ))
+    }
+    /// Eval-mode batch norm with `[gamma, beta, running mean, running var]`.
+    fn bn_eval(&self, x: &Tensor, p: [&Tensor; 4], eps: f32, relu: bool) -> Result<Tensor> {
+        let gx = self.g(x)?;
+        let [gg, gb, gm, gv] = [self.g(p[0])?, self.g(p[1])?, self.g(p[2])?, self.g(p[3])?];
+        let y = ops::batch_norm_eval_forward_act(&self.ctx, &gx, &gg, &gb, &gm, &gv, eps, relu)
+            .map_err(gerr)?;
+        self.out(y)
+    }
     fn conv_opts(p: ConvParams) -> Conv2dOpts {
         Conv2dOpts {
             stride: [p.stride, p.stride],
@@ -200,20 +231,34 @@ impl Backend for GpuBackend {
         beta: &Tensor,
         eps: f32,
     ) -> Result<(Tensor, BnBatchStats)> {
-        let (gx, gg, gb) = (self.g(x)?, self.g(gamma)?, self.g(beta)?);
-        let (y, st) =
-            ops::batch_norm_train_forward(&self.ctx, &gx, &gg, &gb, None, eps).map_err(gerr)?;
-        let [n, _, h, w] = x.dims4("batch_norm input")?;
-        Ok((
-            self.out(y)?,
-            BnBatchStats {
-                mean: self.out(st.mean)?,
-                var: self.out(st.var)?,
-                invstd: None,
-                eps,
-                count: n * h * w,
-            },
-        ))
+        self.bn_train(x, gamma, beta, eps, false)
+    }
+
+    fn batch_norm_relu_train(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        beta: &Tensor,
+        eps: f32,
+    ) -> Result<(Tensor, BnBatchStats)> {
+        self.bn_train(x, gamma, beta, eps, true)
+    }
+
+    fn batch_norm_relu_eval(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        beta: &Tensor,
+        mean: &Tensor,
+        var: &Tensor,
+        eps: f32,
+    ) -> Result<Tensor> {
+        self.bn_eval(x, [gamma, beta, mean, var], eps, true)
+    }
+
+    fn add_relu(&self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
+        let y = ops::add_relu(&self.ctx, &self.g(a)?, &self.g(b)?).map_err(gerr)?;
+        self.out(y)
     }
 
     fn batch_norm_train_backward(
@@ -242,16 +287,7 @@ impl Backend for GpuBackend {
         var: &Tensor,
         eps: f32,
     ) -> Result<Tensor> {
-        let (gx, gg, gb, gm, gv) = (
-            self.g(x)?,
-            self.g(gamma)?,
-            self.g(beta)?,
-            self.g(mean)?,
-            self.g(var)?,
-        );
-        let y =
-            ops::batch_norm_eval_forward(&self.ctx, &gx, &gg, &gb, &gm, &gv, eps).map_err(gerr)?;
-        self.out(y)
+        self.bn_eval(x, [gamma, beta, mean, var], eps, false)
     }
 
     fn batch_norm_eval_backward(
@@ -439,5 +475,46 @@ impl Backend for GpuBackend {
         self.written(p, &gp)?;
         self.written(m, &gm)?;
         self.written(v, &gv)
+    }
+
+    fn adam_update_all(&self, items: Vec<AdamItem<'_>>, h: AdamStep) -> Result<()> {
+        if !self.resident {
+            // As before residency: one update (and its transfers) per parameter.
+            for it in items {
+                self.adam_update(it.p, it.g, it.m, it.v, AdamStep { t: it.t, ..h })?;
+            }
+            return Ok(());
+        }
+        let mut bufs = Vec::with_capacity(items.len());
+        for it in items {
+            let t = u32::try_from(it.t)
+                .map_err(|_| NnError::Invalid(format!("adam step {} does not fit u32", it.t)))?;
+            let g = self.g(it.g)?;
+            bufs.push((
+                self.for_write(it.p)?,
+                g,
+                self.for_write(it.m)?,
+                self.for_write(it.v)?,
+                t,
+            ));
+        }
+        let all: Vec<ops::AdamTensors<'_>> = bufs
+            .iter()
+            .map(|(param, grad, m, v, step)| ops::AdamTensors {
+                param,
+                grad,
+                m,
+                v,
+                step: *step,
+            })
+            .collect();
+        let cfg = AdamConfig {
+            lr: h.lr,
+            beta1: h.beta1,
+            beta2: h.beta2,
+            eps: h.eps,
+            weight_decay: h.weight_decay,
+        };
+        ops::adam_step_all(&self.ctx, &all, cfg).map_err(gerr)
     }
 }

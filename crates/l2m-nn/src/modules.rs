@@ -91,11 +91,22 @@ impl Forward<'_> {
     }
     /// BatchNorm2d with `prefix.{weight,bias,running_mean,running_var}`.
     pub fn bn(&mut self, prefix: &str, x: Var) -> Result<Var> {
+        self.bn_act(prefix, x, false)
+    }
+    /// [`Forward::bn`] followed by a ReLU, as one op.
+    pub fn bn_relu(&mut self, prefix: &str, x: Var) -> Result<Var> {
+        self.bn_act(prefix, x, true)
+    }
+    fn bn_act(&mut self, prefix: &str, x: Var, relu: bool) -> Result<Var> {
         let g = self.p(&join(prefix, "weight"))?;
         let b = self.p(&join(prefix, "bias"))?;
         let (mk, vk) = (join(prefix, "running_mean"), join(prefix, "running_var"));
         if self.train {
-            let (y, st) = self.graph.batch_norm_train(x, g, b, BN_EPS)?;
+            let (y, st) = if relu {
+                self.graph.batch_norm_relu_train(x, g, b, BN_EPS)?
+            } else {
+                self.graph.batch_norm_train(x, g, b, BN_EPS)?
+            };
             if st.count < 2 {
                 return Err(NnError::Invalid(format!(
                     "batch norm `{prefix}` in train mode needs more than 1 value per channel, got {}",
@@ -114,7 +125,11 @@ impl Forward<'_> {
             Ok(y)
         } else {
             let (rm, rv) = (self.params.get(&mk)?.clone(), self.params.get(&vk)?.clone());
-            self.graph.batch_norm_eval(x, g, b, &rm, &rv, BN_EPS)
+            if relu {
+                self.graph.batch_norm_relu_eval(x, g, b, &rm, &rv, BN_EPS)
+            } else {
+                self.graph.batch_norm_eval(x, g, b, &rm, &rv, BN_EPS)
+            }
         }
     }
 }
@@ -217,8 +232,7 @@ impl Cbr {
     /// Forward.
     pub fn forward(&self, f: &mut Forward<'_>, x: Var) -> Result<Var> {
         let y = f.conv(&join(&self.prefix, "0"), x, 1, self.pad, true)?;
-        let y = f.bn(&join(&self.prefix, "1"), y)?;
-        Ok(f.graph.relu(y))
+        f.bn_relu(&join(&self.prefix, "1"), y)
     }
 }
 
@@ -281,8 +295,7 @@ impl BasicBlock {
     pub fn forward(&self, f: &mut Forward<'_>, x: Var) -> Result<Var> {
         let p = &self.prefix;
         let o = f.conv(&join(p, "conv1"), x, self.stride, 1, false)?;
-        let o = f.bn(&join(p, "bn1"), o)?;
-        let o = f.graph.relu(o);
+        let o = f.bn_relu(&join(p, "bn1"), o)?;
         let o = f.conv(&join(p, "conv2"), o, 1, 1, false)?;
         let o = f.bn(&join(p, "bn2"), o)?;
         let id = if self.has_downsample() {
@@ -291,8 +304,7 @@ impl BasicBlock {
         } else {
             x
         };
-        let s = f.graph.add(o, id)?;
-        Ok(f.graph.relu(s))
+        f.graph.add_relu(o, id)
     }
 }
 
@@ -414,8 +426,7 @@ impl ResNetUnet {
         let s = self.cbr("conv_original_size1").forward(f, s)?;
         // Encoder.
         let l0 = f.conv(&k("layer0.0"), x, 2, 3, false)?;
-        let l0 = f.bn(&k("layer0.1"), l0)?;
-        let l0 = f.graph.relu(l0);
+        let l0 = f.bn_relu(&k("layer0.1"), l0)?;
         let mut t = f.graph.max_pool2d(
             l0,
             PoolParams {

@@ -3,9 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use rayon::prelude::*;
-
-use crate::backend::{AdamStep, Backend};
+use crate::backend::{AdamItem, AdamStep, Backend};
 use crate::error::{NnError, Result};
 use crate::params::{ParamKind, ParamStore};
 use crate::tensor::Tensor;
@@ -114,41 +112,34 @@ impl Adam {
             });
             st.t += 1;
         }
-        // The updates are element-wise and independent, so the tensors are
-        // updated in parallel (most are too small to split on their own);
-        // the result does not depend on the order.
         let moments = self
             .state
             .iter_mut()
             .filter(|(k, _)| grads.contains_key(*k));
         let tensors = params.iter_mut().filter(|(k, _, _)| grads.contains_key(*k));
-        let work: Vec<(&Tensor, &mut Tensor, &mut Moments)> = tensors
+        let items: Vec<AdamItem<'_>> = tensors
             .zip(moments)
             .map(|((k, p, _), (km, st))| {
                 debug_assert_eq!(k, km.as_str());
-                (&grads[km], p, st)
+                AdamItem {
+                    p,
+                    g: &grads[km],
+                    m: &mut st.m,
+                    v: &mut st.v,
+                    t: st.t,
+                }
             })
             .collect();
-        let (lr, cfg) = (self.lr, self.cfg);
-        let update = |(g, p, st): (&Tensor, &mut Tensor, &mut Moments)| {
-            let h = AdamStep {
-                lr,
-                beta1: cfg.beta1,
-                beta2: cfg.beta2,
-                eps: cfg.eps,
-                t: st.t,
-                weight_decay: cfg.weight_decay,
-            };
-            backend.adam_update(p, g, &mut st.m, &mut st.v, h)
+        let cfg = self.cfg;
+        let h = AdamStep {
+            lr: self.lr,
+            beta1: cfg.beta1,
+            beta2: cfg.beta2,
+            eps: cfg.eps,
+            t: 1,
+            weight_decay: cfg.weight_decay,
         };
-        // A device backend queues its kernels in order from one thread.
-        if backend.device() == crate::backend::Device::Cpu {
-            work.into_par_iter()
-                .map(update)
-                .collect::<Result<Vec<()>>>()?;
-        } else {
-            work.into_iter().try_for_each(update)?;
-        }
+        backend.adam_update_all(items, h)?;
         Ok(())
     }
 }

@@ -112,8 +112,19 @@ fn train(
 
 fn check_step_traffic(cfg: ModelConfig, what: &str) {
     let gpu = Arc::new(GpuBackend::new().unwrap());
-    let (_, t, model, _) = train(gpu.clone(), Some(&gpu), cfg, SMALL, 3);
+    let (_, _, mut model, mut opt) = train(gpu.clone(), Some(&gpu), cfg, SMALL, 2);
     let (x, y) = batch(&cfg, SMALL, 102);
+    let (t0, p0) = (gpu.transfers(), gpu.context().pool_stats());
+    model
+        .train_step(&x, &y, &CeOptions::default(), &mut opt)
+        .unwrap();
+    let (t, p) = (gpu.transfers() - t0, gpu.context().pool_stats());
+    println!("{what}: pool {p0:?} -> {p:?}");
+    assert_eq!(
+        p.created, p0.created,
+        "{what}: a step after the first takes every buffer from the pool"
+    );
+    assert!(p.reused > p0.reused + 100, "{what}: buffers reused");
     let want = batch_bytes(&x, &y);
     println!("{what}: one step moves {t:?}; the batch is {want} bytes");
     assert_eq!(
@@ -198,4 +209,70 @@ fn clones_of_a_device_tensor_do_not_see_in_place_writes() {
     c.data_mut()[0] = 0.0;
     assert!(!c.is_on_device() && b.is_on_device());
     assert_eq!(b.data()[0], 12.0);
+}
+
+#[test]
+fn adam_over_all_parameters_is_one_dispatch_and_equals_one_update_each() {
+    if !adapter() {
+        return;
+    }
+    use l2m_nn::backend::{AdamItem, AdamStep};
+    let gpu = GpuBackend::new().unwrap();
+    let mut rng = SplitMix64::new(11);
+    let mut rand = |n: usize| {
+        let v = (0..n).map(|_| rng.normal() as f32).collect();
+        gpu.adopt(Tensor::new(&[n], v).unwrap())
+    };
+    let sizes = [5usize, 300, 1, 4097];
+    let steps = [3u64, 3, 3, 7];
+    let g: Vec<Tensor> = sizes.iter().map(|&n| rand(n)).collect();
+    let p0: Vec<Tensor> = sizes.iter().map(|&n| rand(n)).collect();
+    let m0: Vec<Tensor> = sizes.iter().map(|&n| rand(n)).collect();
+    let v0: Vec<Tensor> = sizes
+        .iter()
+        .map(|&n| gpu.scale(&rand(n), 0.0).unwrap())
+        .collect();
+    let h = AdamStep {
+        lr: 1e-2,
+        beta1: 0.5,
+        beta2: 0.999,
+        eps: 1e-8,
+        t: 1,
+        weight_decay: 1e-3,
+    };
+    let (mut p1, mut m1, mut v1) = (p0.clone(), m0.clone(), v0.clone());
+    let before = gpu.transfers();
+    let items: Vec<AdamItem<'_>> = p1
+        .iter_mut()
+        .zip(m1.iter_mut())
+        .zip(v1.iter_mut())
+        .zip(&g)
+        .zip(steps)
+        .map(|((((p, m), v), g), t)| AdamItem { p, g, m, v, t })
+        .collect();
+    gpu.adam_update_all(items, h).unwrap();
+    let moved = gpu.transfers() - before;
+    // One dispatch per distinct step number (3 and 7), nothing moved.
+    assert_eq!(
+        (moved.dispatches, moved.uploads, moved.downloads),
+        (2, 0, 0)
+    );
+    let (mut p2, mut m2, mut v2) = (p0.clone(), m0.clone(), v0.clone());
+    for i in 0..sizes.len() {
+        gpu.adam_update(
+            &mut p2[i],
+            &g[i],
+            &mut m2[i],
+            &mut v2[i],
+            AdamStep { t: steps[i], ..h },
+        )
+        .unwrap();
+    }
+    for i in 0..sizes.len() {
+        assert_eq!(p1[i].data(), p2[i].data(), "param {i}");
+        assert_eq!(m1[i].data(), m2[i].data(), "m {i}");
+        assert_eq!(v1[i].data(), v2[i].data(), "v {i}");
+        // The originals were not written through (copy on write).
+        assert_ne!(p1[i].data(), p0[i].data(), "param {i} moved");
+    }
 }

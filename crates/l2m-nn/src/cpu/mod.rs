@@ -16,8 +16,8 @@ use std::sync::Mutex;
 use rayon::prelude::*;
 
 use crate::backend::{
-    AdamStep, Backend, BnBatchStats, CeOptions, ConvGrads, ConvParams, Device, PoolIndices,
-    PoolParams,
+    AdamItem, AdamStep, Backend, BnBatchStats, CeOptions, ConvGrads, ConvParams, Device,
+    PoolIndices, PoolParams,
 };
 use crate::error::{NnError, Result};
 use crate::math::exp_nonpositive;
@@ -1475,6 +1475,16 @@ impl Backend for CpuBackend {
             Tensor::scalar((total / wsum) as f32),
             Tensor::new(sh, grad)?,
         ))
+    }
+
+    fn adam_update_all(&self, items: Vec<AdamItem<'_>>, h: AdamStep) -> Result<()> {
+        // The tensors are updated in parallel (most are too small to split
+        // on their own); element-wise, so the order cannot matter.
+        items
+            .into_par_iter()
+            .map(|it| self.adam_update(it.p, it.g, it.m, it.v, AdamStep { t: it.t, ..h }))
+            .collect::<Result<Vec<()>>>()?;
+        Ok(())
     }
 
     fn bn_running_update(

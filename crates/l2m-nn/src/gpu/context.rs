@@ -6,7 +6,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use wgpu::util::DeviceExt;
 
+use std::sync::Arc;
+
 use super::GpuError;
+use super::pool::{BufferPool, DeviceBuffer, PoolStats};
 use super::shaders::Shader;
 
 /// How to pick the adapter.
@@ -124,9 +127,10 @@ pub struct GpuContext {
     modules: Mutex<HashMap<&'static str, wgpu::ShaderModule>>,
     pipelines: Mutex<HashMap<PipelineKey, std::sync::Arc<CachedPipeline>>>,
     /// A 16-byte storage buffer bound where a kernel's optional input is absent.
-    pub(crate) dummy: wgpu::Buffer,
+    pub(crate) dummy: DeviceBuffer,
     /// A storage buffer holding the f32 1.0 (the default upstream gradient).
-    pub(crate) one: wgpu::Buffer,
+    pub(crate) one: DeviceBuffer,
+    pub(crate) pool: Arc<BufferPool>,
     pub(crate) counters: Counters,
 }
 
@@ -214,8 +218,13 @@ impl GpuContext {
             contents: bytemuck::bytes_of(&1.0f32),
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
         });
+        // Free buffers kept for reuse: up to a quarter of the largest
+        // buffer the device allows, at least 256 MiB.
+        let pool = BufferPool::new((limits.max_buffer_size / 4).max(256 << 20));
         Ok(GpuContext {
-            one,
+            one: DeviceBuffer::unpooled(one),
+            dummy: DeviceBuffer::unpooled(dummy),
+            pool,
             device,
             queue,
             info,
@@ -223,7 +232,6 @@ impl GpuContext {
             im2col_budget_bytes: options.im2col_budget_bytes,
             modules: Mutex::new(HashMap::new()),
             pipelines: Mutex::new(HashMap::new()),
-            dummy,
             counters: Counters::default(),
         })
     }
@@ -258,6 +266,22 @@ impl GpuContext {
     /// The im2col chunk budget in bytes (see [`GpuOptions::im2col_budget_bytes`]).
     pub fn im2col_budget_bytes(&self) -> u64 {
         self.im2col_budget_bytes
+    }
+
+    /// Buffer allocations so far: created on the device or reused from the pool.
+    pub fn pool_stats(&self) -> PoolStats {
+        self.pool.stats()
+    }
+
+    /// Frees the pool's idle buffers (they are kept for reuse otherwise).
+    pub fn trim_pool(&self) {
+        self.pool.trim();
+    }
+
+    /// Submits the clears owed to reused buffers now.
+    pub(crate) fn flush_clears(&self) {
+        self.pool
+            .submit_after_clears(&self.device, &self.queue, None);
     }
 
     /// The host↔device traffic so far (see [`Transfers`]).
@@ -354,6 +378,7 @@ impl GpuContext {
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                     label: Some("l2m-nn"),
                 }),
+            held: Vec::new(),
         }
     }
 
@@ -375,6 +400,10 @@ impl GpuContext {
 pub(crate) struct Batch<'a> {
     ctx: &'a GpuContext,
     encoder: wgpu::CommandEncoder,
+    /// Every buffer recorded so far, held until the submit: a buffer
+    /// dropped by its op before then must not go back to the pool, where
+    /// another op could take it and be submitted first.
+    held: Vec<DeviceBuffer>,
 }
 
 impl Batch<'_> {
@@ -386,7 +415,7 @@ impl Batch<'_> {
         entry: &'static str,
         constants: &[(&'static str, f64)],
         params: &[u32],
-        buffers: &[&wgpu::Buffer],
+        buffers: &[&DeviceBuffer],
         groups: [u32; 3],
     ) -> Result<(), GpuError> {
         let cached = self.ctx.pipeline(shader, entry, constants)?;
@@ -408,6 +437,7 @@ impl Batch<'_> {
             binding: 0,
             resource: uniform.as_entire_binding(),
         });
+        self.held.extend(buffers.iter().map(|b| (*b).clone()));
         for (i, b) in buffers.iter().enumerate() {
             entries.push(wgpu::BindGroupEntry {
                 binding: i as u32 + 1,
@@ -435,16 +465,36 @@ impl Batch<'_> {
     }
 
     /// Records a buffer-to-buffer copy of `bytes` bytes.
-    pub(crate) fn copy(&mut self, src: &wgpu::Buffer, dst: &wgpu::Buffer, bytes: u64) {
+    pub(crate) fn copy(&mut self, src: &DeviceBuffer, dst: &DeviceBuffer, bytes: u64) {
+        self.copy_at(src, 0, dst, 0, bytes);
+    }
+
+    /// Records a copy of `bytes` bytes from `src` at `src_off` to `dst` at
+    /// `dst_off` (offsets and size multiples of 4).
+    pub(crate) fn copy_at(
+        &mut self,
+        src: &DeviceBuffer,
+        src_off: u64,
+        dst: &DeviceBuffer,
+        dst_off: u64,
+        bytes: u64,
+    ) {
         if bytes > 0 {
-            self.encoder.copy_buffer_to_buffer(src, 0, dst, 0, bytes);
+            self.held.extend([src.clone(), dst.clone()]);
+            self.encoder
+                .copy_buffer_to_buffer(src, src_off, dst, dst_off, bytes);
         }
     }
 
-    /// Submits the recorded work (does not wait for it).
+    /// Submits the recorded work (does not wait for it), after the clears
+    /// owed to reused buffers, in the same submission.
     pub(crate) fn submit(self) {
-        self.ctx
-            .queue
-            .submit(std::iter::once(self.encoder.finish()));
+        self.ctx.pool.submit_after_clears(
+            &self.ctx.device,
+            &self.ctx.queue,
+            Some(self.encoder.finish()),
+        );
+        // Back to the pool only now: later work is queued after this.
+        drop(self.held);
     }
 }

@@ -19,6 +19,7 @@
 
 mod context;
 pub mod ops;
+mod pool;
 mod shaders;
 mod tensor;
 
@@ -26,6 +27,7 @@ use std::fmt;
 use std::str::FromStr;
 
 pub use context::{GpuContext, GpuOptions, Transfers};
+pub use pool::{DeviceBuffer, PoolStats};
 pub use shaders::shader_sources;
 pub use tensor::{DType, GpuTensor};
 

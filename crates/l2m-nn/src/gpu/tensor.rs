@@ -3,6 +3,7 @@
 use std::fmt;
 use std::sync::mpsc;
 
+use super::pool::DeviceBuffer;
 use super::{GpuContext, GpuError};
 
 /// Element type of a [`GpuTensor`]; every type is 4 bytes.
@@ -34,8 +35,9 @@ impl fmt::Display for DType {
 /// through every clone.
 #[derive(Clone)]
 pub struct GpuTensor {
-    /// The storage buffer (usages STORAGE | COPY_SRC | COPY_DST).
-    pub buffer: wgpu::Buffer,
+    /// The storage buffer (usages STORAGE | COPY_SRC | COPY_DST), from the
+    /// context's pool.
+    pub buffer: DeviceBuffer,
     /// The shape, outermost first.
     pub shape: Vec<usize>,
     /// The element type.
@@ -105,20 +107,17 @@ impl GpuContext {
         Ok(bytes)
     }
 
-    /// A zero-filled tensor (wgpu zero-initialises new buffers).
+    /// A zero-filled tensor: a buffer from the pool, cleared on the device
+    /// before the next submitted work (wgpu zero-fills new buffers).
     pub fn zeros(&self, shape: &[usize], dtype: DType) -> Result<GpuTensor, GpuError> {
+        self.alloc(shape, dtype, true)
+    }
+
+    fn alloc(&self, shape: &[usize], dtype: DType, zeroed: bool) -> Result<GpuTensor, GpuError> {
         let elems: usize = shape.iter().product();
         let size = self.check_size("zeros", elems)?;
-        let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("l2m-nn tensor"),
-            size,
-            usage: wgpu::BufferUsages::STORAGE
-                | wgpu::BufferUsages::COPY_SRC
-                | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
         Ok(GpuTensor {
-            buffer,
+            buffer: self.pool.take(&self.device, size, zeroed),
             shape: shape.to_vec(),
             dtype,
         })
@@ -139,8 +138,12 @@ impl GpuContext {
                 got: data.len(),
             });
         }
-        let t = self.zeros(shape, dtype)?;
+        // Overwritten whole below (an empty tensor's one element is never read).
+        let t = self.alloc(shape, dtype, false)?;
         if !data.is_empty() {
+            // A clear still owed to this buffer by an earlier owner would
+            // run after the write: owed clears go first.
+            self.flush_clears();
             self.counters.upload(4 * data.len() as u64);
             self.queue
                 .write_buffer(&t.buffer, 0, bytemuck::cast_slice(data));
@@ -198,6 +201,9 @@ impl GpuContext {
             });
         }
         if !data.is_empty() {
+            // Owed clears go first: a clear submitted after this write
+            // would wipe it (writes run before the next submit's work).
+            self.flush_clears();
             self.counters.upload(4 * data.len() as u64);
             self.queue
                 .write_buffer(&t.buffer, 0, bytemuck::cast_slice(data));
@@ -227,7 +233,7 @@ impl GpuContext {
             mapped_at_creation: false,
         });
         let mut batch = self.batch();
-        batch.copy(&t.buffer, &staging, bytes);
+        batch.copy(&t.buffer, &DeviceBuffer::unpooled(staging.clone()), bytes);
         batch.submit();
         let (tx, rx) = mpsc::channel();
         staging.map_async(wgpu::MapMode::Read, .., move |r| {

@@ -11,6 +11,7 @@ use super::super::shaders::{CHANNEL_SUM, COL2IM, IM2COL};
 use super::super::{DType, GpuContext, GpuError, GpuTensor};
 use super::gemm::{GemmArgs, Transpose, record_gemm};
 use super::{WG, expect_dtype, nchw, shape_err, vector, w};
+use crate::gpu::DeviceBuffer;
 
 /// Stride and zero padding of a convolution, `[along H, along W]`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -181,8 +182,8 @@ fn record_im2col(
     ctx: &GpuContext,
     batch: &mut Batch<'_>,
     g: &Geom,
-    x: &wgpu::Buffer,
-    col: &wgpu::Buffer,
+    x: &DeviceBuffer,
+    col: &DeviceBuffer,
     n0: usize,
     nb: usize,
 ) -> Result<(), GpuError> {
@@ -224,7 +225,7 @@ fn for_each_chunk<'a>(
     op: &'static str,
     g: &Geom,
     x: &'a GpuTensor,
-    mut gemm: impl FnMut(&mut Batch<'a>, usize, usize, &wgpu::Buffer, usize) -> Result<(), GpuError>,
+    mut gemm: impl FnMut(&mut Batch<'a>, usize, usize, &DeviceBuffer, usize) -> Result<(), GpuError>,
 ) -> Result<(), GpuError> {
     let (nb, col) = chunk_columns(ctx, op, g)?;
     let mut batch = ctx.batch();

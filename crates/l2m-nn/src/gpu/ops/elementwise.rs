@@ -3,10 +3,21 @@
 use super::super::shaders::{ADD, ADD_ASSIGN, CHANNEL_COPY, RELU_BWD, RELU_FWD, SCALE};
 use super::super::{DType, GpuContext, GpuError, GpuTensor};
 use super::{WG, expect_dtype, fw, same_shape, shape_err, w};
+use crate::gpu::DeviceBuffer;
 
 fn unary(
     ctx: &GpuContext,
     shader: &super::super::shaders::Shader,
+    inputs: &[&GpuTensor],
+    shape: &[usize],
+) -> Result<GpuTensor, GpuError> {
+    elementwise(ctx, shader, &[], inputs, shape)
+}
+
+fn elementwise(
+    ctx: &GpuContext,
+    shader: &super::super::shaders::Shader,
+    constants: &[(&'static str, f64)],
     inputs: &[&GpuTensor],
     shape: &[usize],
 ) -> Result<GpuTensor, GpuError> {
@@ -15,13 +26,13 @@ fn unary(
     if len == 0 {
         return Ok(out);
     }
-    let mut bufs: Vec<&wgpu::Buffer> = inputs.iter().map(|t| &t.buffer).collect();
+    let mut bufs: Vec<&DeviceBuffer> = inputs.iter().map(|t| &t.buffer).collect();
     bufs.push(&out.buffer);
     let mut batch = ctx.batch();
     batch.dispatch(
         shader,
         "main",
-        &[],
+        constants,
         &[w(len), 0, 0, 0],
         &bufs,
         ctx.groups_1d(len, WG),
@@ -79,6 +90,15 @@ pub fn scale(ctx: &GpuContext, x: &GpuTensor, s: f32) -> Result<GpuTensor, GpuEr
         batch.submit();
     }
     Ok(y)
+}
+
+/// `max(a + b, 0)` in one kernel (a residual block's add and ReLU).
+pub fn add_relu(ctx: &GpuContext, a: &GpuTensor, b: &GpuTensor) -> Result<GpuTensor, GpuError> {
+    const OP: &str = "add_relu";
+    expect_dtype(OP, "a", a, DType::F32)?;
+    expect_dtype(OP, "b", b, DType::F32)?;
+    same_shape(OP, ("a", a), ("b", b))?;
+    elementwise(ctx, &ADD, &[("RELU", 1.0)], &[a, b], &a.shape)
 }
 
 /// In place `dst += src` (gradient accumulation).

@@ -4,6 +4,7 @@ use super::super::context::Batch;
 use super::super::shaders::GEMM;
 use super::super::{DType, GpuContext, GpuError, GpuTensor};
 use super::{expect_dtype, fw, shape_err, w};
+use crate::gpu::DeviceBuffer;
 
 /// Whether a GEMM operand is read as stored or transposed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
@@ -19,10 +20,10 @@ pub enum Transpose {
 /// `C[z] = alpha * sum_{r < reduce} op(A[z, r]) op(B[z, r]) + beta * C[z]`, plus
 /// `bias[bias_off + row]` on every row when `bias` is set.
 pub(crate) struct GemmArgs<'a> {
-    pub a: &'a wgpu::Buffer,
-    pub b: &'a wgpu::Buffer,
-    pub c: &'a wgpu::Buffer,
-    pub bias: Option<&'a wgpu::Buffer>,
+    pub a: &'a DeviceBuffer,
+    pub b: &'a DeviceBuffer,
+    pub c: &'a DeviceBuffer,
+    pub bias: Option<&'a DeviceBuffer>,
     pub trans_a: Transpose,
     pub trans_b: Transpose,
     pub m: usize,
@@ -48,11 +49,11 @@ pub(crate) struct GemmArgs<'a> {
 impl<'a> GemmArgs<'a> {
     /// Dense `C = op(A) op(B)` with natural leading dimensions, batch 1, reduce 1.
     pub(crate) fn dense(
-        a: &'a wgpu::Buffer,
+        a: &'a DeviceBuffer,
         trans_a: Transpose,
-        b: &'a wgpu::Buffer,
+        b: &'a DeviceBuffer,
         trans_b: Transpose,
-        c: &'a wgpu::Buffer,
+        c: &'a DeviceBuffer,
         m: usize,
         n: usize,
         k: usize,

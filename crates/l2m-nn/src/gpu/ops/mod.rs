@@ -19,15 +19,16 @@ pub use conv::{
     conv2d_backward_weight, conv2d_forward,
 };
 pub use elementwise::{
-    add, add_assign, concat_channels, relu_backward, relu_forward, scale, split_channels,
+    add, add_assign, add_relu, concat_channels, relu_backward, relu_forward, scale, split_channels,
 };
 pub use gemm::{Transpose, matmul};
 pub use loss::{CrossEntropyOpts, CrossEntropyOut, cross_entropy_backward, cross_entropy_forward};
 pub use norm::{
     BatchNormGrads, BatchNormStats, RunningStats, batch_norm_backward, batch_norm_eval_forward,
-    batch_norm_train_forward, running_update,
+    batch_norm_eval_forward_act, batch_norm_train_forward, batch_norm_train_forward_act,
+    running_update,
 };
-pub use optim::{AdamConfig, adam_step};
+pub use optim::{AdamConfig, AdamTensors, adam_step, adam_step_all};
 pub use pool::{
     MaxPool2dOpts, MaxPoolOut, max_pool2d_backward, max_pool2d_forward,
     upsample_bilinear2x_backward, upsample_bilinear2x_forward,

@@ -49,14 +49,14 @@ fn dims(op: &'static str, x: &GpuTensor) -> Result<(usize, usize, usize), GpuErr
     Ok((x.shape[0], x.shape[1], x.shape[2..].iter().product()))
 }
 
+/// `y = gamma (x − mean)/√(var + eps) + beta` (then ReLU when `relu`), with
+/// `[mean, var, gamma, beta]`.
 fn apply(
     ctx: &GpuContext,
     x: &GpuTensor,
-    mean: &GpuTensor,
-    var: &GpuTensor,
-    gamma: &GpuTensor,
-    beta: &GpuTensor,
+    [mean, var, gamma, beta]: [&GpuTensor; 4],
     eps: f32,
+    relu: bool,
     batch: &mut super::super::context::Batch<'_>,
 ) -> Result<GpuTensor, GpuError> {
     let (_, c, hw) = dims("batch_norm", x)?;
@@ -66,7 +66,7 @@ fn apply(
         batch.dispatch(
             &BN_APPLY,
             "main",
-            &[],
+            if relu { &[("RELU", 1.0)] } else { &[] },
             &[w(len), w(c), w(hw), fw(eps)],
             &[
                 &x.buffer,
@@ -96,6 +96,20 @@ pub fn batch_norm_train_forward(
     beta: &GpuTensor,
     running: Option<RunningStats<'_>>,
     eps: f32,
+) -> Result<(GpuTensor, BatchNormStats), GpuError> {
+    batch_norm_train_forward_act(ctx, x, gamma, beta, running, eps, false)
+}
+
+/// [`batch_norm_train_forward`], followed by a ReLU in the same kernel when
+/// `relu` (`y = max(bn(x), 0)`; the statistics are the batch norm's).
+pub fn batch_norm_train_forward_act(
+    ctx: &GpuContext,
+    x: &GpuTensor,
+    gamma: &GpuTensor,
+    beta: &GpuTensor,
+    running: Option<RunningStats<'_>>,
+    eps: f32,
+    relu: bool,
 ) -> Result<(GpuTensor, BatchNormStats), GpuError> {
     const OP: &str = "batch_norm_train_forward";
     let (n, c, hw) = dims(OP, x)?;
@@ -138,7 +152,7 @@ pub fn batch_norm_train_forward(
             ctx.groups_1d(c * WG as usize, WG),
         )?;
     }
-    let y = apply(ctx, x, &mean, &var, gamma, beta, eps, &mut batch)?;
+    let y = apply(ctx, x, [&mean, &var, gamma, beta], eps, relu, &mut batch)?;
     batch.submit();
     Ok((y, BatchNormStats { mean, var }))
 }
@@ -153,6 +167,21 @@ pub fn batch_norm_eval_forward(
     running_var: &GpuTensor,
     eps: f32,
 ) -> Result<GpuTensor, GpuError> {
+    batch_norm_eval_forward_act(ctx, x, gamma, beta, running_mean, running_var, eps, false)
+}
+
+/// [`batch_norm_eval_forward`], followed by a ReLU in the same kernel when `relu`.
+#[allow(clippy::too_many_arguments)] // the batch norm's five tensors, ε and the activation
+pub fn batch_norm_eval_forward_act(
+    ctx: &GpuContext,
+    x: &GpuTensor,
+    gamma: &GpuTensor,
+    beta: &GpuTensor,
+    running_mean: &GpuTensor,
+    running_var: &GpuTensor,
+    eps: f32,
+    relu: bool,
+) -> Result<GpuTensor, GpuError> {
     const OP: &str = "batch_norm_eval_forward";
     let (_, c, _) = dims(OP, x)?;
     vector(OP, "gamma", gamma, c)?;
@@ -163,11 +192,9 @@ pub fn batch_norm_eval_forward(
     let y = apply(
         ctx,
         x,
-        running_mean,
-        running_var,
-        gamma,
-        beta,
+        [running_mean, running_var, gamma, beta],
         eps,
+        relu,
         &mut batch,
     )?;
     batch.submit();

@@ -1,4 +1,7 @@
-// Elementwise sum: c = a + b.
+// Elementwise sum: c = a + b; with RELU, c = max(a + b, 0) (a residual block's
+// add + ReLU in one pass).
+
+override RELU: bool = false;
 
 struct Params {
     len: u32, pad0: u32, pad1: u32, pad2: u32,
@@ -16,5 +19,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     if (idx >= p.len) {
         return;
     }
-    c[idx] = a[idx] + b[idx];
+    let v = a[idx] + b[idx];
+    if (RELU) {
+        c[idx] = max(v, 0.0);
+    } else {
+        c[idx] = v;
+    }
 }

@@ -1,5 +1,8 @@
 // Batch-norm normalisation: y = gamma (x - mean) / sqrt(var + eps) + beta, per channel
-// (batch statistics in train mode, running statistics in eval mode).
+// (batch statistics in train mode, running statistics in eval mode); with RELU,
+// y = max(that, 0): the batch norm + ReLU of a CBR block in one pass.
+
+override RELU: bool = false;
 
 struct Params {
     len: u32, c: u32, hw: u32, eps: f32,
@@ -22,5 +25,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
     let ch = (idx / p.hw) % p.c;
     let inv = 1.0 / sqrt(var_in[ch] + p.eps);
-    y[idx] = gamma[ch] * ((x[idx] - mean[ch]) * inv) + beta[ch];
+    let v = gamma[ch] * ((x[idx] - mean[ch]) * inv) + beta[ch];
+    if (RELU) {
+        y[idx] = max(v, 0.0);
+    } else {
+        y[idx] = v;
+    }
 }
