@@ -193,6 +193,23 @@ impl Backend for Timed {
     fn add(&self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
         self.t("add", || self.inner.add(a, b))
     }
+    fn batch_norm_relu_train(
+        &self,
+        x: &Tensor,
+        g: &Tensor,
+        b: &Tensor,
+        eps: f32,
+    ) -> Result<(Tensor, BnBatchStats)> {
+        self.t("bn_relu_train", || {
+            self.inner.batch_norm_relu_train(x, g, b, eps)
+        })
+    }
+    fn add_relu(&self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
+        self.t("add_relu", || self.inner.add_relu(a, b))
+    }
+    fn adam_update_all(&self, items: Vec<AdamItem<'_>>, h: AdamStep) -> Result<()> {
+        self.t("adam_all", || self.inner.adam_update_all(items, h))
+    }
     fn accumulate(&self, a: &mut Tensor, g: &Tensor) -> Result<()> {
         self.t("accumulate", || self.inner.accumulate(a, g))
     }

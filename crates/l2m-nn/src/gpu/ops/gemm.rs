@@ -98,8 +98,11 @@ pub(crate) fn record_gemm(
     if g.m == 0 || g.n == 0 || g.batch == 0 {
         return Ok(());
     }
+    // Row blocks of 16 per tile: as few as cover M (up to the full 64).
+    let rows = g.m.div_ceil(16).clamp(1, 4);
+    let rows = if rows == 3 { 4 } else { rows };
     let gx = g.n.div_ceil(TILE);
-    let gy = g.m.div_ceil(TILE);
+    let gy = g.m.div_ceil(16 * rows);
     let max = ctx.limits().max_compute_workgroups_per_dimension as usize;
     if gx > max || gy > max || g.batch > max {
         return Err(shape_err(
@@ -135,6 +138,7 @@ pub(crate) fn record_gemm(
     let constants = [
         ("TRANS_A", f64::from(u8::from(g.trans_a == Transpose::Yes))),
         ("TRANS_B", f64::from(u8::from(g.trans_b == Transpose::Yes))),
+        ("ROWS", rows as f64),
     ];
     let bias = g.bias.unwrap_or(&ctx.dummy);
     batch.dispatch(

@@ -1,12 +1,16 @@
 // Tiled GEMM: C[z] = alpha * sum_r op(A[z, r]) * op(B[z, r]) + beta * C[z] (+ bias per row).
-// op(A) is M x K, op(B) is K x N. A 64 x 64 output tile per workgroup of 16 x 16
-// threads, each thread owning a 4 x 4 block (rows ly + 16 i, cols lx + 16 j); K is
+// op(A) is M x K, op(B) is K x N. A (16 ROWS) x 64 output tile per workgroup of 16 x 16
+// threads, each thread owning a ROWS x 4 block (rows ly + 16 i, cols lx + 16 j); K is
 // walked in slices of 16 staged in workgroup memory. The reduce loop over r (used
 // for the conv weight gradient, summing over images) runs in a fixed order, so the
 // result is deterministic.
 
 override TRANS_A: bool = false;
 override TRANS_B: bool = false;
+// 16-row blocks per output tile (1, 2 or 4): the tile is 16 ROWS x 64, each
+// thread owning ROWS x 4 outputs. A GEMM of few rows (a convolution with few
+// output channels) takes 1 or 2 and computes no rows past M.
+override ROWS: u32 = 4u;
 
 struct Params {
     m: u32, n: u32, k: u32, reduce: u32,
@@ -52,7 +56,8 @@ fn load_b(base: u32, row: u32, col: u32) -> f32 {
 @compute @workgroup_size(16, 16, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let z = wid.z;
-    let row0 = wid.y * BM;
+    let bm = 16u * ROWS;
+    let row0 = wid.y * bm;
     let col0 = wid.x * BN;
     let tid = lid.y * 16u + lid.x;
     var acc0 = vec4<f32>(0.0);
@@ -63,18 +68,21 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
         let abase = p.a_off + z * p.a_zs + r * p.a_rs;
         let bbase = p.b_off + z * p.b_zs + r * p.b_rs;
         for (var k0 = 0u; k0 < p.k; k0 = k0 + BK) {
-            for (var i = 0u; i < 4u; i = i + 1u) {
+            for (var i = 0u; i < ROWS; i = i + 1u) {
                 let e = tid + i * 256u;
                 var mm: u32;
                 var ka: u32;
                 if (TRANS_A) {
-                    mm = e % BM;
-                    ka = e / BM;
+                    mm = e % bm;
+                    ka = e / bm;
                 } else {
                     ka = e % BK;
                     mm = e / BK;
                 }
                 tile_a[ka * BM + mm] = load_a(abase, row0 + mm, k0 + ka);
+            }
+            for (var i = 0u; i < 4u; i = i + 1u) {
+                let e = tid + i * 256u;
                 var nn: u32;
                 var kb: u32;
                 if (TRANS_B) {
@@ -92,14 +100,18 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
                 let tb = kk * BN + lid.x;
                 let bv = vec4<f32>(tile_b[tb], tile_b[tb + 16u], tile_b[tb + 32u], tile_b[tb + 48u]);
                 acc0 = fma(vec4<f32>(tile_a[ta]), bv, acc0);
-                acc1 = fma(vec4<f32>(tile_a[ta + 16u]), bv, acc1);
-                acc2 = fma(vec4<f32>(tile_a[ta + 32u]), bv, acc2);
-                acc3 = fma(vec4<f32>(tile_a[ta + 48u]), bv, acc3);
+                if (ROWS > 1u) {
+                    acc1 = fma(vec4<f32>(tile_a[ta + 16u]), bv, acc1);
+                }
+                if (ROWS > 2u) {
+                    acc2 = fma(vec4<f32>(tile_a[ta + 32u]), bv, acc2);
+                    acc3 = fma(vec4<f32>(tile_a[ta + 48u]), bv, acc3);
+                }
             }
             workgroupBarrier();
         }
     }
-    for (var i = 0u; i < 4u; i = i + 1u) {
+    for (var i = 0u; i < ROWS; i = i + 1u) {
         let row = row0 + lid.y + 16u * i;
         if (row >= p.m) {
             continue;
