@@ -15,8 +15,10 @@
 //! adds a run with the GEMM lowerings only, `ConvAlgo::GemmOnly`; `--gpu` adds the
 //! same step on the wgpu backend, 2 steps per repetition, naming the adapter,
 //! or says that no adapter exists: once with device-resident tensors and once
-//! host-resident, as the backend was at `1bbf0b3` (every op uploads its
-//! operands and reads its results back), each with its transfers per step;
+//! host-resident (every op uploads its operands and reads its results back,
+//! as the backend did at `1bbf0b3`, on this commit's kernels), each with its
+//! transfers per step (`benches/gpu_vs_1bbf0b3.sh` runs 1bbf0b3's own binary
+//! beside this one);
 //! with `--torch` too, PyTorch runs the step on CUDA when it has a CUDA
 //! device, or says that it has none).
 
@@ -166,7 +168,7 @@ fn gpu_summary(
         if let (Some(r), Some(h)) = (med(Mode::Gpu), med(Mode::GpuHost)) {
             let t = median(&mut torch_gpu[wi].1);
             println!(
-                "  w={w} wgpu: device-resident {r:.1} ms/step, host-resident (1bbf0b3) {h:.1} ms/step, host/resident {:.2}{}",
+                "  w={w} wgpu: device-resident {r:.1} ms/step, host-resident {h:.1} ms/step, host/resident {:.2}{}",
                 h / r,
                 if t.is_finite() {
                     format!("; PyTorch CUDA {t:.1} ms/step, ours/torch {:.2}", r / t)
