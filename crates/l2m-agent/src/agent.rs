@@ -23,7 +23,7 @@ use l2m_policy::{
     NavStats, Navigator, PlannerConfig, RandomActions, RandomWalk, StopRule, UncertaintyGoal,
     UncertaintyGoalConfig,
 };
-use l2m_projection::{ProjectionParams, occupancy_crop};
+use l2m_projection::{ProjectionParams, occupancy_crop_windowed};
 
 use crate::error::AgentError;
 use crate::oracle::{ArcOracle, SharedGtPath};
@@ -627,7 +627,7 @@ impl<'s> SensorMapAgent<'s> {
         let mut errors = Vec::new();
 
         let t0 = Instant::now();
-        let occ = occupancy_crop(
+        let occ = occupancy_crop_windowed(
             &obs.depth,
             &self.camera,
             &self.cfg.projection,
@@ -637,10 +637,7 @@ impl<'s> SensorMapAgent<'s> {
         self.stats.timings.project_s += (t1 - t0).as_secs_f64();
         match occ {
             Ok(crop) => {
-                if let Err(source) =
-                    st.map
-                        .register_occupancy(&pose, &crop.data, &self.cfg.occupancy_grid)
-                {
+                if let Err(source) = st.map.register_occupancy_windowed(&pose, &crop) {
                     errors.push(AgentError::Map {
                         what: "occupancy",
                         step,
@@ -655,11 +652,14 @@ impl<'s> SensorMapAgent<'s> {
             }),
         }
         if let (Some(params), Some(nav_map)) = (&self.cfg.navigation, st.nav_map.as_mut()) {
-            match occupancy_crop(&obs.depth, &self.camera, params, &self.cfg.occupancy_grid) {
+            match occupancy_crop_windowed(
+                &obs.depth,
+                &self.camera,
+                params,
+                &self.cfg.occupancy_grid,
+            ) {
                 Ok(crop) => {
-                    if let Err(source) =
-                        nav_map.register_occupancy(&pose, &crop.data, &self.cfg.occupancy_grid)
-                    {
+                    if let Err(source) = nav_map.register_occupancy_windowed(&pose, &crop) {
                         errors.push(AgentError::Map {
                             what: "navigation occupancy",
                             step,

@@ -216,6 +216,89 @@ impl EgoGrid {
     }
 }
 
+/// A `C x G x G` egocentric crop kept as one window of its cells: every
+/// cell outside the window holds `fill` in every channel. A single depth
+/// frame touches a few thousand cells of the reference's 384 x 384 grid,
+/// so projection and registration work on the window instead of
+/// writing and scanning the whole crop; [`WindowedCrop::to_dense`] gives
+/// the dense crop back, value for value.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WindowedCrop {
+    /// Number of channels `C`.
+    pub channels: usize,
+    /// The crop's geometry (side `G`).
+    pub grid: EgoGrid,
+    /// The value of every channel outside the window.
+    pub fill: f32,
+    /// First row of the window.
+    pub row0: usize,
+    /// First column of the window.
+    pub col0: usize,
+    /// Rows of the window (0: no cell differs from `fill`).
+    pub rows: usize,
+    /// Columns of the window.
+    pub cols: usize,
+    /// `C * rows * cols` values, channel-major, row-major within the window.
+    pub data: Vec<f32>,
+}
+
+impl WindowedCrop {
+    /// A crop whose every cell holds `fill` (an empty window).
+    pub fn uniform(channels: usize, grid: EgoGrid, fill: f32) -> Self {
+        Self {
+            channels,
+            grid,
+            fill,
+            row0: 0,
+            col0: 0,
+            rows: 0,
+            cols: 0,
+            data: Vec::new(),
+        }
+    }
+
+    /// Cells per channel of the window, `rows * cols`.
+    pub fn window_area(&self) -> usize {
+        self.rows * self.cols
+    }
+
+    /// True if the window lies inside the crop and `data` has
+    /// `channels * rows * cols` values.
+    pub fn is_consistent(&self) -> bool {
+        self.row0 + self.rows <= self.grid.size
+            && self.col0 + self.cols <= self.grid.size
+            && self.data.len() == self.channels * self.window_area()
+    }
+
+    /// The value of channel `k` at crop cell `(row, col)`.
+    pub fn get(&self, k: usize, row: usize, col: usize) -> f32 {
+        if row >= self.row0
+            && row < self.row0 + self.rows
+            && col >= self.col0
+            && col < self.col0 + self.cols
+        {
+            self.data[k * self.window_area() + (row - self.row0) * self.cols + (col - self.col0)]
+        } else {
+            self.fill
+        }
+    }
+
+    /// The dense `C x G x G` crop (channel-major).
+    pub fn to_dense(&self) -> Vec<f32> {
+        let g = self.grid.size;
+        let mut out = vec![self.fill; self.channels * g * g];
+        let area = self.window_area();
+        for k in 0..self.channels {
+            for r in 0..self.rows {
+                let src = &self.data[k * area + r * self.cols..][..self.cols];
+                let dst = k * g * g + (self.row0 + r) * g + self.col0;
+                out[dst..dst + self.cols].copy_from_slice(src);
+            }
+        }
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -53,7 +53,7 @@ pub use camera::{CameraIntrinsics, Pinhole};
 pub use classes::{GoalCategory, OccupancyClass, SemanticClass};
 pub use frame::{EgoLayers, FrameSource, MapLayers, StepFrame};
 pub use geometry::{Pose2, wrap_angle};
-pub use grid::{EgoGrid, Grid, GridSpec};
+pub use grid::{EgoGrid, Grid, GridSpec, WindowedCrop};
 pub use image::Image;
 pub use obs::{Action, Observation, StepOutcome};
 pub use rng::Rng;

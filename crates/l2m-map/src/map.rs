@@ -4,12 +4,12 @@
 
 use l2m_core::classes::{NUM_OCCUPANCY, NUM_SEMANTIC};
 use l2m_core::grid::{CELL_SIZE, CROP_SIZE, GLOBAL_SIZE};
-use l2m_core::{EgoGrid, Pose2};
+use l2m_core::{EgoGrid, Pose2, WindowedCrop};
 
-use crate::error::{MapError, check_buffer};
+use crate::error::{MapError, check_buffer, check_windowed};
 use crate::frame::MapFrame;
 use crate::warp::{
-    CropRect, Plan, Window, ego_to_global_plan, ego_to_global_plan_rect, sample_global,
+    CropRect, Plan, Tap, Window, ego_to_global_plan, ego_to_global_plan_rect, sample_global,
 };
 
 /// The constant the reference adds to every warped observation.
@@ -371,12 +371,88 @@ impl GlobalMap {
             BayesLayer::Semantic => (semantic, config.semantic_classes, "semantic crop"),
         };
         check_buffer(what, crop, c, crop_grid.size)?;
-        let Some(rect) = informative_rect(crop, c, crop_grid.size) else {
+        let Some(rect) = informative_rect(crop, c, crop_grid.size, crop_grid.size) else {
             return Ok(None);
         };
         let plan = ego_to_global_plan_rect(frame, pose, crop_grid, rect);
-        bayes_update(values, c, plane, &plan, crop, crop_grid, config.bayes);
+        let cplane = crop_grid.size * crop_grid.size;
+        bayes_update(values, c, plane, &plan.taps, crop, cplane, config.bayes);
         Ok(Some(plan))
+    }
+
+    /// [`GlobalMap::register_occupancy`] of a [`WindowedCrop`] (e.g.
+    /// `l2m_projection::occupancy_crop_windowed`): the same update, bit for
+    /// bit, as registering its dense crop, reading and checking only the
+    /// window (every cell outside it holds the fill in every channel, so
+    /// carries no evidence). Returns the window of global cells that may
+    /// have changed.
+    pub fn register_occupancy_windowed(
+        &mut self,
+        pose: &Pose2,
+        crop: &WindowedCrop,
+    ) -> Result<Window, MapError> {
+        let c = self.config.occupancy_classes;
+        check_windowed("occupancy crop", crop, c)?;
+        let Some(rect) = informative_rect_windowed(crop) else {
+            return Ok(Window::default());
+        };
+        let plane = self.plane();
+        let plan = ego_to_global_plan_rect(&self.frame, pose, &crop.grid, rect);
+        // The window's planes with the fill appended to each, and the taps
+        // pointing into them: the same values with the same weights.
+        let area = crop.window_area();
+        let lplane = area + 1;
+        let mut local = Vec::with_capacity(c * lplane);
+        for k in 0..c {
+            local.extend_from_slice(&crop.data[k * area..(k + 1) * area]);
+            local.push(crop.fill);
+        }
+        let g = crop.grid.size;
+        let taps: Vec<Tap> = plan
+            .taps
+            .iter()
+            .map(|tap| {
+                let mut t = *tap;
+                for s in &mut t.src {
+                    let (r, col) = (*s / g, *s % g);
+                    *s = if r >= crop.row0
+                        && r < crop.row0 + crop.rows
+                        && col >= crop.col0
+                        && col < crop.col0 + crop.cols
+                    {
+                        (r - crop.row0) * crop.cols + (col - crop.col0)
+                    } else {
+                        area
+                    };
+                }
+                t
+            })
+            .collect();
+        bayes_update(
+            &mut self.occupancy,
+            c,
+            plane,
+            &taps,
+            &local,
+            lplane,
+            self.config.bayes,
+        );
+        self.refresh_explored(&plan.taps);
+        Ok(plan.window)
+    }
+
+    /// The explored mask at the targets of `taps`, from the occupancy.
+    fn refresh_explored(&mut self, taps: &[Tap]) {
+        let c = self.config.occupancy_classes;
+        let n = self.plane();
+        let t = self.config.explored_threshold;
+        for tap in taps {
+            let i = tap.target;
+            let max = (0..c)
+                .map(|k| self.occupancy[k * n + i])
+                .fold(f32::MIN, f32::max);
+            self.explored[i] = max > t;
+        }
     }
 
     /// Bayes-updates the occupancy `P` with a `3 x G x G` egocentric
@@ -394,19 +470,10 @@ impl GlobalMap {
         crop: &[f32],
         crop_grid: &EgoGrid,
     ) -> Result<Window, MapError> {
-        let c = self.config.occupancy_classes;
         let Some(plan) = self.register_bayes(BayesLayer::Occupancy, pose, crop, crop_grid)? else {
             return Ok(Window::default());
         };
-        let n = self.plane();
-        let t = self.config.explored_threshold;
-        for tap in &plan.taps {
-            let i = tap.target;
-            let max = (0..c)
-                .map(|k| self.occupancy[k * n + i])
-                .fold(f32::MIN, f32::max);
-            self.explored[i] = max > t;
-        }
+        self.refresh_explored(&plan.taps);
         Ok(plan.window)
     }
 
@@ -528,16 +595,29 @@ impl GlobalMap {
     }
 }
 
+/// [`informative_rect`] of a windowed crop, in crop coordinates: only the
+/// window can hold cells whose channels differ.
+fn informative_rect_windowed(crop: &WindowedCrop) -> Option<CropRect> {
+    let r = informative_rect(&crop.data, crop.channels, crop.rows, crop.cols)?;
+    Some(CropRect {
+        r0: crop.row0 + r.r0,
+        r1: crop.row0 + r.r1,
+        c0: crop.col0 + r.c0,
+        c1: crop.col0 + r.c1,
+    })
+}
+
 /// The bounding box of the crop cells whose channels are not all equal.
-fn informative_rect(crop: &[f32], c: usize, g: usize) -> Option<CropRect> {
-    let plane = g * g;
+/// `crop` is `c x rows x cols`, channel-major.
+fn informative_rect(crop: &[f32], c: usize, rows: usize, cols: usize) -> Option<CropRect> {
+    let plane = rows * cols;
     let mut rect: Option<CropRect> = None;
     for i in 0..plane {
         let v0 = crop[i];
         if (1..c).all(|k| crop[k * plane + i] == v0) {
             continue;
         }
-        let (r, col) = (i / g, i % g);
+        let (r, col) = (i / cols, i % cols);
         rect = Some(match rect {
             None => CropRect {
                 r0: r,
@@ -566,13 +646,11 @@ fn bayes_update(
     layer: &mut [f32],
     c: usize,
     plane: usize,
-    plan: &Plan,
+    taps: &[Tap],
     crop: &[f32],
-    crop_grid: &EgoGrid,
+    cplane: usize,
     mode: BayesMode,
 ) {
-    let cplane = crop_grid.size * crop_grid.size;
-    let taps = &plan.taps;
     let t = taps.len();
     if t == 0 {
         return;
@@ -733,7 +811,15 @@ mod tests {
             let mut layer: Vec<f32> = (0..c * n * n).map(|_| rng.f32()).collect();
             layer[5] = 0.0;
             let mut want = layer.clone();
-            bayes_update(&mut layer, c, n * n, &plan, &crop, &grid, mode);
+            bayes_update(
+                &mut layer,
+                c,
+                n * n,
+                &plan.taps,
+                &crop,
+                grid.size * grid.size,
+                mode,
+            );
             bayes_update_cellwise(&mut want, c, n * n, &plan, &crop, &grid, mode);
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&layer), bits(&want), "{mode:?}");

@@ -3,7 +3,7 @@
 
 use std::f32::consts::FRAC_PI_2;
 
-use l2m_core::{EgoGrid, Pose2, Rng};
+use l2m_core::{EgoGrid, Pose2, Rng, WindowedCrop};
 use l2m_map::*;
 
 const G: usize = 64;
@@ -391,4 +391,135 @@ fn a_full_384_frame_registers_like_its_64_centre() {
     assert_eq!(a.uncertainty_counts(), fresh.uncertainty_counts());
     assert_eq!(a.explored(), fresh.explored());
     assert_eq!(a.agent_cell(&new_start), Some((191, 191)));
+}
+
+/// A windowed crop of `grid` with a random window (sometimes touching the
+/// crop's edges), random class distributions inside it, some of its cells
+/// uniform, and `1/c` outside.
+fn random_windowed(rng: &mut Rng, c: usize, grid: EgoGrid) -> WindowedCrop {
+    let g = grid.size;
+    let pick = |rng: &mut Rng, n: usize| rng.below(n);
+    let (ra, rb) = (pick(rng, g), pick(rng, g));
+    let (ca, cb) = (pick(rng, g), pick(rng, g));
+    let (row0, col0) = (ra.min(rb), ca.min(cb));
+    let (rows, cols) = (ra.max(rb) - row0 + 1, ca.max(cb) - col0 + 1);
+    let area = rows * cols;
+    let fill = 1.0 / c as f32;
+    let mut data = vec![fill; c * area];
+    for i in 0..area {
+        if rng.f32() < 0.3 {
+            continue;
+        }
+        let v: Vec<f32> = (0..c).map(|_| 0.05 + rng.f32()).collect();
+        let s: f32 = v.iter().sum();
+        for k in 0..c {
+            data[k * area + i] = v[k] / s;
+        }
+    }
+    WindowedCrop {
+        channels: c,
+        grid,
+        fill,
+        row0,
+        col0,
+        rows,
+        cols,
+        data,
+    }
+}
+
+/// Registering a windowed crop is registering its dense crop, bit for bit:
+/// the occupancy, the explored mask and the returned window, over a
+/// sequence of poses (turns of any angle, so taps straddle the window's
+/// edges), on the 64 and the 384 grids.
+#[test]
+fn windowed_registration_is_the_dense_registration_bit_for_bit() {
+    let mut rng = Rng::new(17);
+    for grid in [EgoGrid::default(), EgoGrid::new(384, 0.1)] {
+        let start = Pose2::new(0.3, -0.2, 0.1);
+        let mut dense = GlobalMap::with_defaults(start);
+        let mut windowed = GlobalMap::with_defaults(start);
+        for step in 0..12 {
+            let pose = Pose2::new(
+                0.3 + 0.7 * rng.f32(),
+                -0.2 + 0.7 * rng.f32(),
+                6.0 * rng.f32() - 3.0,
+            );
+            let crop = if step == 5 {
+                WindowedCrop::uniform(3, grid, 1.0 / 3.0)
+            } else {
+                random_windowed(&mut rng, 3, grid)
+            };
+            let wd = dense
+                .register_occupancy(&pose, &crop.to_dense(), &grid)
+                .unwrap();
+            let ww = windowed.register_occupancy_windowed(&pose, &crop).unwrap();
+            assert_eq!(wd, ww, "window, step {step}, grid {}", grid.size);
+            assert!(
+                dense
+                    .occupancy()
+                    .iter()
+                    .zip(windowed.occupancy())
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "occupancy, step {step}, grid {}",
+                grid.size
+            );
+            assert_eq!(
+                dense.explored(),
+                windowed.explored(),
+                "explored, step {step}"
+            );
+        }
+        assert!(dense.explored().iter().any(|&e| e));
+    }
+}
+
+/// Bad windowed crops are refused with the field that is wrong and the map
+/// left as it was.
+#[test]
+fn bad_windowed_crops_are_named_errors() {
+    let start = Pose2::new(0.0, 0.0, 0.0);
+    let mut m = GlobalMap::with_defaults(start);
+    let before = m.occupancy().to_vec();
+    let mut rng = Rng::new(3);
+    let good = random_windowed(&mut rng, 3, ego());
+    let mut outside = good.clone();
+    outside.row0 = G - outside.rows + 1;
+    let e = m.register_occupancy_windowed(&start, &outside).unwrap_err();
+    assert!(matches!(e, MapError::Window { .. }), "{e}");
+    assert!(e.to_string().contains("occupancy crop"), "{e}");
+    let mut short = good.clone();
+    short.data.pop();
+    assert!(matches!(
+        m.register_occupancy_windowed(&start, &short),
+        Err(MapError::Window { .. })
+    ));
+    let mut wrong = good.clone();
+    wrong.channels = 27;
+    assert!(matches!(
+        m.register_occupancy_windowed(&start, &wrong),
+        Err(MapError::Window { .. })
+    ));
+    let mut nan = good.clone();
+    let last = nan.data.len() - 1;
+    nan.data[last] = f32::NAN;
+    match m.register_occupancy_windowed(&start, &nan).unwrap_err() {
+        MapError::InvalidValue {
+            channel, row, col, ..
+        } => {
+            assert_eq!(channel, 2);
+            assert_eq!(
+                (row, col),
+                (good.row0 + good.rows - 1, good.col0 + good.cols - 1)
+            );
+        }
+        e => panic!("{e}"),
+    }
+    let mut fill = good;
+    fill.fill = -1.0;
+    assert!(matches!(
+        m.register_occupancy_windowed(&start, &fill),
+        Err(MapError::InvalidValue { .. })
+    ));
+    assert_eq!(m.occupancy(), &before[..]);
 }

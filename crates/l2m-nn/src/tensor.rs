@@ -1,14 +1,15 @@
 //! Dense f32 tensors (row-major, NCHW for images) and int64 class targets.
 //!
 //! A [`Tensor`] keeps its values in one of two stores: host memory (a
-//! `Vec<f32>`, what the CPU backend computes on) or a device buffer of the
+//! shared `Vec<f32>`, what the CPU backend computes on) or a device buffer of the
 //! wgpu backend ([`crate::gpu_backend::GpuBackend`]), which keeps
 //! parameters, activations, gradients and optimiser moments on the device
 //! for their whole life. The host sees a device tensor's values only when
 //! it asks ([`Tensor::data`], [`Tensor::try_data`], [`Tensor::into_data`]):
 //! the first read downloads them once (counted by the context's
 //! [`crate::gpu::GpuContext::transfers`]) and keeps the copy until the
-//! tensor is written. Clones share a device buffer; writes go through
+//! tensor is written. Clones share the values (host or device: binding a
+//! parameter or an input to a graph copies nothing); writes go through
 //! [`Tensor::data_mut`] (which moves the tensor to the host) or through a
 //! backend's in-place op, which copies a shared buffer first, so a clone
 //! never sees another's writes.
@@ -27,7 +28,9 @@ pub struct Tensor {
 
 #[derive(Clone)]
 enum Store {
-    Host(Vec<f32>),
+    /// Host values, shared by clones until one of them is written
+    /// ([`Tensor::data_mut`] copies shared values first).
+    Host(Arc<Vec<f32>>),
     Device(Arc<DeviceData>),
 }
 
@@ -91,7 +94,7 @@ impl Tensor {
         }
         Ok(Self {
             shape: shape.to_vec(),
-            store: Store::Host(data),
+            store: Store::Host(Arc::new(data)),
         })
     }
     /// All-zero tensor.
@@ -102,7 +105,7 @@ impl Tensor {
     pub fn full(shape: &[usize], v: f32) -> Self {
         Self {
             shape: shape.to_vec(),
-            store: Store::Host(vec![v; shape.iter().product()]),
+            store: Store::Host(Arc::new(vec![v; shape.iter().product()])),
         }
     }
     /// Scalar as a shape-[1] tensor.
@@ -186,7 +189,7 @@ impl Tensor {
     /// and a device failure is an [`NnError::Device`].
     pub fn try_data(&self) -> Result<&[f32]> {
         match &self.store {
-            Store::Host(v) => Ok(v),
+            Store::Host(v) => Ok(&v[..]),
             Store::Device(d) => d.host(),
         }
     }
@@ -197,10 +200,10 @@ impl Tensor {
                 .host()
                 .map(<[f32]>::to_vec)
                 .unwrap_or_else(|e| panic!("{e}"));
-            self.store = Store::Host(v);
+            self.store = Store::Host(Arc::new(v));
         }
         match &mut self.store {
-            Store::Host(v) => v,
+            Store::Host(v) => Arc::make_mut(v).as_mut_slice(),
             Store::Device(_) => unreachable!("moved to the host above"),
         }
     }
@@ -229,7 +232,7 @@ impl Tensor {
             Ok(Tensor {
                 store: Store::Host(v),
                 ..
-            }) => v,
+            }) => Arc::try_unwrap(v).unwrap_or_else(|shared| (*shared).clone()),
             Ok(_) => unreachable!("to_host gives a host tensor"),
             Err(e) => panic!("{e}"),
         }
@@ -411,5 +414,33 @@ mod tests {
             Err(NnError::Shape { .. })
         ));
         assert!(Tensor::zeros(&[4]).reshape(&[2, 2]).is_ok());
+    }
+
+    /// Host clones share their values until one is written: the write
+    /// copies, so neither sees the other's changes; consuming a shared
+    /// tensor copies, an unshared one gives its buffer back.
+    #[test]
+    fn host_clones_share_until_written() {
+        let a = Tensor::new(&[3], vec![1.0, 2.0, 3.0]).unwrap();
+        let mut b = a.clone();
+        assert_eq!(
+            a.data().as_ptr(),
+            b.data().as_ptr(),
+            "a clone copies nothing"
+        );
+        b.data_mut()[0] = 9.0;
+        assert_eq!(a.data(), &[1.0, 2.0, 3.0]);
+        assert_eq!(b.data(), &[9.0, 2.0, 3.0]);
+        assert_ne!(a.data().as_ptr(), b.data().as_ptr());
+        let c = a.clone();
+        let p = a.data().as_ptr();
+        assert_eq!(c.into_data(), vec![1.0, 2.0, 3.0]);
+        assert_eq!(a.data(), &[1.0, 2.0, 3.0]);
+        let v = a.into_data();
+        assert_eq!(v.as_ptr(), p, "the last owner gets the buffer back");
+        let mut d = b.clone();
+        d.data_mut()[1] = 7.0;
+        assert_eq!(b.data(), &[9.0, 2.0, 3.0]);
+        assert_eq!(d.data(), &[9.0, 7.0, 3.0]);
     }
 }

@@ -27,7 +27,9 @@
 //! map plus the part of the field between the goal and the agent.
 
 use std::cmp::Reverse;
-use std::collections::{BinaryHeap, VecDeque};
+use std::collections::VecDeque;
+
+use radix_heap::RadixHeapMap;
 
 use l2m_core::{Action, OccupancyClass, Pose2, Rng, StepOutcome, wrap_angle};
 
@@ -282,17 +284,23 @@ pub fn distance_field(
     stop_after: Option<(usize, f32)>,
 ) -> Vec<f32> {
     let mut dist = vec![UNREACHED; rows * cols];
-    let mut heap = BinaryHeap::new();
+    // Cells settle in the order of (distance, index): a distance's bits
+    // order like the distance (all are >= 0), so the key `bits << 64 | i`
+    // orders the same. Every push is for a larger distance than the last
+    // pop (steps are >= 1), which is what a radix heap needs; it gives
+    // exactly a binary heap's order, at a fraction of its cost.
+    let key = |d: f32, i: usize| Reverse((u128::from(d.to_bits()) << 64) | i as u128);
+    let mut heap: RadixHeapMap<Reverse<u128>, ()> = RadixHeapMap::new();
     for &s in sources {
         if s < trav.len() && trav[s] && dist[s] > 0.0 {
             dist[s] = 0.0;
-            heap.push(Reverse((0f32.to_bits(), s)));
+            heap.push(key(0.0, s), ());
         }
     }
     let mut limit = f32::INFINITY;
     const DIAG: f32 = std::f32::consts::SQRT_2;
-    while let Some(Reverse((bits, i))) = heap.pop() {
-        let d = f32::from_bits(bits);
+    while let Some((Reverse(k), ())) = heap.pop() {
+        let (d, i) = (f32::from_bits((k >> 64) as u32), k as u64 as usize);
         if d > dist[i] {
             continue;
         }
@@ -338,7 +346,7 @@ pub fn distance_field(
             let nd = d + step;
             if nd < dist[j] {
                 dist[j] = nd;
-                heap.push(Reverse((nd.to_bits(), j)));
+                heap.push(key(nd, j), ());
             }
         }
     }

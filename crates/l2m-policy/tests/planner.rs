@@ -441,3 +441,101 @@ fn a_start_boxed_in_only_by_the_full_dilation_is_freed_by_the_relaxed_one() {
     // Facing down the alcove (heading pi): straight ahead.
     assert_eq!(planner.act(&view, (10, 8)), Ok(Action::MoveForward));
 }
+
+/// The binary-heap Dijkstra the planner used first (settling cells in the
+/// order of distance, then index): the reference for `distance_field`.
+fn reference_field(
+    trav: &[bool],
+    rows: usize,
+    cols: usize,
+    sources: &[usize],
+    stop_after: Option<(usize, f32)>,
+) -> Vec<f32> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let mut dist = vec![f32::INFINITY; rows * cols];
+    let mut heap = BinaryHeap::new();
+    for &s in sources {
+        if s < trav.len() && trav[s] && dist[s] > 0.0 {
+            dist[s] = 0.0;
+            heap.push(Reverse((0f32.to_bits(), s)));
+        }
+    }
+    let mut limit = f32::INFINITY;
+    let ok = |r: i64, c: i64| {
+        r >= 0
+            && c >= 0
+            && (r as usize) < rows
+            && (c as usize) < cols
+            && trav[r as usize * cols + c as usize]
+    };
+    while let Some(Reverse((bits, i))) = heap.pop() {
+        let d = f32::from_bits(bits);
+        if d > dist[i] {
+            continue;
+        }
+        if d > limit {
+            break;
+        }
+        if let Some((t, m)) = stop_after
+            && i == t
+        {
+            limit = d + m;
+        }
+        let (r, c) = ((i / cols) as i64, (i % cols) as i64);
+        for (dr, dc) in [
+            (-1i64, 0i64),
+            (1, 0),
+            (0, -1),
+            (0, 1),
+            (-1, -1),
+            (-1, 1),
+            (1, -1),
+            (1, 1),
+        ] {
+            if !ok(r + dr, c + dc) {
+                continue;
+            }
+            let step = if dr != 0 && dc != 0 {
+                if !ok(r + dr, c) || !ok(r, c + dc) {
+                    continue;
+                }
+                std::f32::consts::SQRT_2
+            } else {
+                1.0
+            };
+            let j = (r + dr) as usize * cols + (c + dc) as usize;
+            let nd = d + step;
+            if nd < dist[j] {
+                dist[j] = nd;
+                heap.push(Reverse((nd.to_bits(), j)));
+            }
+        }
+    }
+    dist
+}
+
+/// `distance_field` settles cells in the reference's order, so its field is
+/// the reference's bit for bit: random obstacle maps, one or several
+/// sources, with and without the early stop.
+#[test]
+fn distance_field_is_the_binary_heap_dijkstra_bit_for_bit() {
+    let mut rng = l2m_core::Rng::new(11);
+    for case in 0..40 {
+        let (rows, cols) = (20 + rng.below(60), 20 + rng.below(60));
+        let density = 0.1 + 0.3 * rng.f32();
+        let trav: Vec<bool> = (0..rows * cols).map(|_| rng.f32() > density).collect();
+        let sources: Vec<usize> = (0..1 + rng.below(4))
+            .map(|_| rng.below(rows * cols))
+            .collect();
+        let stop = (case % 2 == 0).then(|| (rng.below(rows * cols), 1.0 + 5.0 * rng.f32()));
+        let want = reference_field(&trav, rows, cols, &sources, stop);
+        let got = distance_field(&trav, rows, cols, &sources, stop);
+        assert!(
+            got.iter()
+                .zip(&want)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+            "case {case}: {rows} x {cols}, sources {sources:?}, stop {stop:?}"
+        );
+    }
+}

@@ -5,7 +5,7 @@
 use glam::Vec3;
 use l2m_core::classes::NUM_OCCUPANCY;
 use l2m_core::image::DepthImage;
-use l2m_core::{CameraIntrinsics, EgoGrid, Grid, OccupancyClass};
+use l2m_core::{CameraIntrinsics, EgoGrid, Grid, OccupancyClass, WindowedCrop};
 
 use crate::crop::EgoCrop;
 use crate::error::ProjectionError;
@@ -314,4 +314,78 @@ pub fn occupancy_crop(
     grid: &EgoGrid,
 ) -> Result<EgoCrop, ProjectionError> {
     Ok(occupancy_counts(depth, camera, params, grid)?.probabilities())
+}
+
+/// [`occupancy_crop`] as a [`WindowedCrop`]: the window is the bounding box
+/// of the cells that received a point, every other cell is the uniform
+/// `1/3`. The values are [`occupancy_crop`]'s, bit for bit (the same
+/// points, counts and per-cell arithmetic); only the cells no point fell
+/// in are not written. What the agent registers each step: a frame's
+/// points cover a few thousand of the 384 x 384 grid's cells.
+pub fn occupancy_crop_windowed(
+    depth: &DepthImage,
+    camera: &CameraIntrinsics,
+    params: &ProjectionParams,
+    grid: &EgoGrid,
+) -> Result<WindowedCrop, ProjectionError> {
+    let pts = filtered_points(depth, camera, params)?;
+    let third = 1.0f32 / 3.0;
+    // The cell and label of every point that lands in the grid, and their
+    // bounding box.
+    let mut hits = Vec::with_capacity(pts.len());
+    let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
+    for p in &pts {
+        let Some((row, col)) = params.cell(grid, p.point) else {
+            continue;
+        };
+        let occupied = params.label(camera, p.point.y) == OccupancyClass::Occupied;
+        hits.push((row, col, occupied));
+        r0 = r0.min(row);
+        r1 = r1.max(row);
+        c0 = c0.min(col);
+        c1 = c1.max(col);
+    }
+    if hits.is_empty() {
+        return Ok(WindowedCrop::uniform(NUM_OCCUPANCY, *grid, third));
+    }
+    let (rows, cols) = (r1 - r0 + 1, c1 - c0 + 1);
+    let area = rows * cols;
+    let mut occupied = vec![0u32; area];
+    let mut free = vec![0u32; area];
+    for &(row, col, occ) in &hits {
+        let i = (row - r0) * cols + (col - c0);
+        if occ {
+            occupied[i] += 1;
+        } else {
+            free[i] += 1;
+        }
+    }
+    let mut data = vec![third; NUM_OCCUPANCY * area];
+    for i in 0..area {
+        let (occ, fr) = (occupied[i], free[i]);
+        if occ == 0 && fr == 0 {
+            continue;
+        }
+        let mut p = [third; NUM_OCCUPANCY];
+        if occ > 0 {
+            p[OccupancyClass::Occupied.index()] = occ as f32 + COUNT_EPS;
+        }
+        if fr > 0 {
+            p[OccupancyClass::Free.index()] = fr as f32 + COUNT_EPS;
+        }
+        let s: f32 = p.iter().sum();
+        for (k, pk) in p.iter().enumerate() {
+            data[k * area + i] = pk / s;
+        }
+    }
+    Ok(WindowedCrop {
+        channels: NUM_OCCUPANCY,
+        grid: *grid,
+        fill: third,
+        row0: r0,
+        col0: c0,
+        rows,
+        cols,
+        data,
+    })
 }

@@ -47,7 +47,7 @@ pub mod sensor;
 pub use crop::EgoCrop;
 pub use depth::{
     CameraPoint, OccupancyCounts, OutOfGrid, ProjectionParams, camera_points, ego_offsets,
-    filtered_points, is_return, occupancy_counts, occupancy_crop,
+    filtered_points, is_return, occupancy_counts, occupancy_crop, occupancy_crop_windowed,
 };
 pub use error::ProjectionError;
 pub use gt::{GtCropOptions, gt_crop, gt_crop_i64};

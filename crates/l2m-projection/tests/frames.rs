@@ -238,3 +238,73 @@ fn projected_semantic_sensor_matches_ground_truth_crops() {
         assert!(r[1] < r[0] + 0.05, "{r:.3?}");
     }
 }
+
+/// The windowed occupancy crop the agent registers is the dense crop, bit
+/// for bit, on rendered views of a house: at the predictor's 64 grid and the
+/// reference's 384 one, with both point filters the agent uses and with
+/// out-of-grid points clamped or dropped; outside its window every cell is
+/// the uniform 1/3 and the window is exactly the cells that got points.
+#[test]
+fn windowed_occupancy_crop_is_the_dense_crop_bit_for_bit() {
+    let scene = generate_house("windowed-test", 3, &HouseConfig::default());
+    let renderer = Renderer::new(&scene);
+    let cam = CameraIntrinsics::default().with_size(96, 96);
+    let opts = RenderOptions {
+        semantic: false,
+        threads: 1,
+        clamp_far: false,
+    };
+    let mut checked = 0;
+    for (i, room) in scene.rooms.iter().enumerate() {
+        let c = 0.5 * (room.min() + room.max());
+        let pose = Pose2::new(c.x, c.y, 0.9 * i as f32);
+        let obs = renderer.render(&pose, &cam, &opts);
+        for grid in [
+            EgoGrid::default(),
+            EgoGrid::new(384, 0.1),
+            EgoGrid::new(20, 0.1),
+        ] {
+            for params in [
+                ProjectionParams::default(),
+                ProjectionParams {
+                    max_height: 1.5,
+                    ..ProjectionParams::default()
+                },
+                ProjectionParams {
+                    out_of_grid: OutOfGrid::Drop,
+                    ..ProjectionParams::default()
+                },
+            ] {
+                let dense = occupancy_crop(&obs.depth, &cam, &params, &grid).unwrap();
+                let w = occupancy_crop_windowed(&obs.depth, &cam, &params, &grid).unwrap();
+                assert!(w.is_consistent());
+                let got = w.to_dense();
+                assert_eq!(got.len(), dense.data.len());
+                assert!(
+                    got.iter()
+                        .zip(&dense.data)
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "room {i}, grid {}, {params:?}",
+                    grid.size
+                );
+                // The window is the bounding box of the cells with points.
+                let counts = occupancy_counts(&obs.depth, &cam, &params, &grid).unwrap();
+                let g = grid.size;
+                let hit: Vec<(usize, usize)> = (0..g * g)
+                    .filter(|&k| counts.occupied.data[k] + counts.free.data[k] > 0)
+                    .map(|k| (k / g, k % g))
+                    .collect();
+                if hit.is_empty() {
+                    assert_eq!(w.rows * w.cols, 0);
+                } else {
+                    assert_eq!(w.row0, hit.iter().map(|h| h.0).min().unwrap());
+                    assert_eq!(w.col0, hit.iter().map(|h| h.1).min().unwrap());
+                    assert_eq!(w.row0 + w.rows - 1, hit.iter().map(|h| h.0).max().unwrap());
+                    assert_eq!(w.col0 + w.cols - 1, hit.iter().map(|h| h.1).max().unwrap());
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert!(checked > 10, "only {checked} views had points");
+}

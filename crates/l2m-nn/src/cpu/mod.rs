@@ -471,15 +471,109 @@ fn affine_planes(
     scale: &[f32],
     shift: &[f32],
     par: bool,
+    relu: bool,
 ) -> Vec<f32> {
     let mut y = vec![0.0f32; x.len()];
     for_planes(&mut y, hw, par, |pl, o| {
         let (sc, sh) = (scale[pl % c], shift[pl % c]);
-        for (o, &xv) in o.iter_mut().zip(&x[pl * hw..(pl + 1) * hw]) {
-            *o = xv * sc + sh;
+        let src = &x[pl * hw..(pl + 1) * hw];
+        if relu {
+            // `relu` of the affine value, as the separate op computes it.
+            for (o, &xv) in o.iter_mut().zip(src) {
+                let v = xv * sc + sh;
+                *o = if v > 0.0 { v } else { 0.0 };
+            }
+        } else {
+            for (o, &xv) in o.iter_mut().zip(src) {
+                *o = xv * sc + sh;
+            }
         }
     });
     y
+}
+
+/// Train-mode batch norm (batch statistics), followed by ReLU in the same
+/// pass when `relu`.
+fn bn_train(
+    x: &Tensor,
+    gamma: &Tensor,
+    beta: &Tensor,
+    eps: f32,
+    relu: bool,
+) -> Result<(Tensor, BnBatchStats)> {
+    let (n, c, hw) = per_channel(x, "batch_norm input")?;
+    check_vec(gamma, c, "batch_norm weight")?;
+    check_vec(beta, c, "batch_norm bias")?;
+    let count = n * hw;
+    if count == 0 {
+        return Err(NnError::Invalid("batch_norm: empty batch".into()));
+    }
+    let xd = x.data();
+    let par = par_worth(x.len());
+    // Per channel: mean and biased variance in f64 (two passes), one task per channel.
+    let mv = map_indices(c, par, |ch| {
+        let planes = || (0..n).map(|b| &xd[(b * c + ch) * hw..(b * c + ch + 1) * hw]);
+        let s: f64 = planes().map(sum_f64).sum();
+        let m = s / count as f64;
+        let ss: f64 = planes().map(|p| sum_sq_dev(p, m)).sum();
+        (m, ss / count as f64)
+    });
+    let mut mean = Vec::with_capacity(c);
+    let mut var = Vec::with_capacity(c);
+    let mut invstd = Vec::with_capacity(c);
+    let mut scale = Vec::with_capacity(c);
+    let mut shift = Vec::with_capacity(c);
+    for (ch, &(m, v)) in mv.iter().enumerate() {
+        let is = 1.0 / (v + eps as f64).sqrt();
+        let (ga, be) = (gamma.data()[ch] as f64, beta.data()[ch] as f64);
+        scale.push((ga * is) as f32);
+        shift.push((be - m * ga * is) as f32);
+        mean.push(m as f32);
+        var.push(v as f32);
+        invstd.push(is as f32);
+    }
+    let y = affine_planes(xd, hw, c, &scale, &shift, par, relu);
+    Ok((
+        Tensor::new(x.shape(), y)?,
+        BnBatchStats {
+            mean: Tensor::new(&[c], mean)?,
+            var: Tensor::new(&[c], var)?,
+            invstd: Some(Tensor::new(&[c], invstd)?),
+            eps,
+            count,
+        },
+    ))
+}
+
+/// Eval-mode batch norm (running statistics), followed by ReLU in the same
+/// pass when `relu`.
+fn bn_eval(
+    x: &Tensor,
+    gamma: &Tensor,
+    beta: &Tensor,
+    mean: &Tensor,
+    var: &Tensor,
+    eps: f32,
+    relu: bool,
+) -> Result<Tensor> {
+    let (_, c, hw) = per_channel(x, "batch_norm input")?;
+    for (t, what) in [
+        (gamma, "weight"),
+        (beta, "bias"),
+        (mean, "running_mean"),
+        (var, "running_var"),
+    ] {
+        check_vec(t, c, &format!("batch_norm {what}"))?;
+    }
+    let (mut scale, mut shift) = (Vec::with_capacity(c), Vec::with_capacity(c));
+    for ch in 0..c {
+        let is = 1.0 / (var.data()[ch] as f64 + eps as f64).sqrt();
+        let ga = gamma.data()[ch] as f64;
+        scale.push((ga * is) as f32);
+        shift.push((beta.data()[ch] as f64 - mean.data()[ch] as f64 * ga * is) as f32);
+    }
+    let y = affine_planes(x.data(), hw, c, &scale, &shift, par_worth(x.len()), relu);
+    Tensor::new(x.shape(), y)
 }
 
 fn grow(v: &mut Vec<f32>, n: usize) {
@@ -512,6 +606,51 @@ fn upsample_taps(n: usize) -> Vec<(usize, usize, f32)> {
             (i0, i1, (u - i0 as f64) as f32)
         })
         .collect()
+}
+
+/// The horizontal pass of the bilinear upsampling,
+/// `o[j] = (1 − wx_j)·src[x0_j] + wx_j·src[x1_j]`, grouped by source pair:
+/// the output columns of one `(x0, x1)` are consecutive (x0 never
+/// decreases), so each pair is read once and its columns written in a
+/// run, with the weights and their complements made once per column. The
+/// same products and sum per column as the per-column formula.
+struct UpsampleRuns {
+    /// `(x0, x1, first column, end column)` per source pair.
+    runs: Vec<(usize, usize, usize, usize)>,
+    /// `1 − wx` per output column.
+    a: Vec<f32>,
+    /// `wx` per output column.
+    b: Vec<f32>,
+}
+
+impl UpsampleRuns {
+    fn new(taps: &[(usize, usize, f32)]) -> Self {
+        let mut runs: Vec<(usize, usize, usize, usize)> = Vec::new();
+        for (j, &(x0, x1, _)) in taps.iter().enumerate() {
+            match runs.last_mut() {
+                Some(r) if r.0 == x0 && r.1 == x1 => r.3 = j + 1,
+                _ => runs.push((x0, x1, j, j + 1)),
+            }
+        }
+        Self {
+            runs,
+            a: taps.iter().map(|t| 1.0 - t.2).collect(),
+            b: taps.iter().map(|t| t.2).collect(),
+        }
+    }
+
+    fn apply(&self, src: &[f32], out: &mut [f32]) {
+        for &(x0, x1, j0, j1) in &self.runs {
+            let (p, q) = (src[x0], src[x1]);
+            for ((o, &a), &b) in out[j0..j1]
+                .iter_mut()
+                .zip(&self.a[j0..j1])
+                .zip(&self.b[j0..j1])
+            {
+                *o = a * p + b * q;
+            }
+        }
+    }
 }
 
 /// For each input column x of an upsampling backward, the output columns
@@ -896,48 +1035,17 @@ impl Backend for CpuBackend {
         beta: &Tensor,
         eps: f32,
     ) -> Result<(Tensor, BnBatchStats)> {
-        let (n, c, hw) = per_channel(x, "batch_norm input")?;
-        check_vec(gamma, c, "batch_norm weight")?;
-        check_vec(beta, c, "batch_norm bias")?;
-        let count = n * hw;
-        if count == 0 {
-            return Err(NnError::Invalid("batch_norm: empty batch".into()));
-        }
-        let xd = x.data();
-        let par = par_worth(x.len());
-        // Per channel: mean and biased variance in f64 (two passes), one task per channel.
-        let mv = map_indices(c, par, |ch| {
-            let planes = || (0..n).map(|b| &xd[(b * c + ch) * hw..(b * c + ch + 1) * hw]);
-            let s: f64 = planes().map(sum_f64).sum();
-            let m = s / count as f64;
-            let ss: f64 = planes().map(|p| sum_sq_dev(p, m)).sum();
-            (m, ss / count as f64)
-        });
-        let mut mean = Vec::with_capacity(c);
-        let mut var = Vec::with_capacity(c);
-        let mut invstd = Vec::with_capacity(c);
-        let mut scale = Vec::with_capacity(c);
-        let mut shift = Vec::with_capacity(c);
-        for (ch, &(m, v)) in mv.iter().enumerate() {
-            let is = 1.0 / (v + eps as f64).sqrt();
-            let (ga, be) = (gamma.data()[ch] as f64, beta.data()[ch] as f64);
-            scale.push((ga * is) as f32);
-            shift.push((be - m * ga * is) as f32);
-            mean.push(m as f32);
-            var.push(v as f32);
-            invstd.push(is as f32);
-        }
-        let y = affine_planes(xd, hw, c, &scale, &shift, par);
-        Ok((
-            Tensor::new(x.shape(), y)?,
-            BnBatchStats {
-                mean: Tensor::new(&[c], mean)?,
-                var: Tensor::new(&[c], var)?,
-                invstd: Some(Tensor::new(&[c], invstd)?),
-                eps,
-                count,
-            },
-        ))
+        bn_train(x, gamma, beta, eps, false)
+    }
+
+    fn batch_norm_relu_train(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        beta: &Tensor,
+        eps: f32,
+    ) -> Result<(Tensor, BnBatchStats)> {
+        bn_train(x, gamma, beta, eps, true)
     }
 
     fn batch_norm_train_backward(
@@ -1025,24 +1133,19 @@ impl Backend for CpuBackend {
         var: &Tensor,
         eps: f32,
     ) -> Result<Tensor> {
-        let (_, c, hw) = per_channel(x, "batch_norm input")?;
-        for (t, what) in [
-            (gamma, "weight"),
-            (beta, "bias"),
-            (mean, "running_mean"),
-            (var, "running_var"),
-        ] {
-            check_vec(t, c, &format!("batch_norm {what}"))?;
-        }
-        let (mut scale, mut shift) = (Vec::with_capacity(c), Vec::with_capacity(c));
-        for ch in 0..c {
-            let is = 1.0 / (var.data()[ch] as f64 + eps as f64).sqrt();
-            let ga = gamma.data()[ch] as f64;
-            scale.push((ga * is) as f32);
-            shift.push((beta.data()[ch] as f64 - mean.data()[ch] as f64 * ga * is) as f32);
-        }
-        let y = affine_planes(x.data(), hw, c, &scale, &shift, par_worth(x.len()));
-        Tensor::new(x.shape(), y)
+        bn_eval(x, gamma, beta, mean, var, eps, false)
+    }
+
+    fn batch_norm_relu_eval(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        beta: &Tensor,
+        mean: &Tensor,
+        var: &Tensor,
+        eps: f32,
+    ) -> Result<Tensor> {
+        bn_eval(x, gamma, beta, mean, var, eps, true)
     }
 
     fn batch_norm_eval_backward(
@@ -1231,6 +1334,7 @@ impl Backend for CpuBackend {
         let (ho, wo) = (2 * h, 2 * w);
         let mut y = vec![0.0f32; n * c * ho * wo];
         let par = par_worth(y.len());
+        let runs = UpsampleRuns::new(&tx);
         for_planes(&mut y, ho * wo, par, |pl, d| {
             let s = &x.data()[pl * h * w..(pl + 1) * h * w];
             // Separable: every input row interpolated along x once, then each
@@ -1239,9 +1343,7 @@ impl Backend for CpuBackend {
             // result is bit for bit the direct formula's.
             let mut rows = vec![0.0f32; h * wo];
             for (r, src) in rows.chunks_exact_mut(wo).zip(s.chunks_exact(w)) {
-                for (o, &(x0, x1, wx)) in r.iter_mut().zip(&tx) {
-                    *o = (1.0 - wx) * src[x0] + wx * src[x1];
-                }
+                runs.apply(src, r);
             }
             for (drow, &(y0, y1, wy)) in d.chunks_exact_mut(wo).zip(&ty) {
                 let (top, bot) = (&rows[y0 * wo..(y0 + 1) * wo], &rows[y1 * wo..(y1 + 1) * wo]);
