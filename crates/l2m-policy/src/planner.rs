@@ -284,23 +284,26 @@ pub fn distance_field(
     stop_after: Option<(usize, f32)>,
 ) -> Vec<f32> {
     let mut dist = vec![UNREACHED; rows * cols];
-    // Cells settle in the order of (distance, index): a distance's bits
-    // order like the distance (all are >= 0), so the key `bits << 64 | i`
-    // orders the same. Every push is for a larger distance than the last
-    // pop (steps are >= 1), which is what a radix heap needs; it gives
-    // exactly a binary heap's order, at a fraction of its cost.
-    let key = |d: f32, i: usize| Reverse((u128::from(d.to_bits()) << 64) | i as u128);
-    let mut heap: RadixHeapMap<Reverse<u128>, ()> = RadixHeapMap::new();
+    // Cells settle in the order of their distance (a distance's bits order
+    // like the distance, all being >= 0). Every push is for a larger
+    // distance than the last pop (steps are >= 1), which is what a radix
+    // heap needs. The order among equal distances does not matter: a
+    // settled distance is final (f32 addition is monotone and steps are
+    // positive), each cell's value is the minimum over its settled
+    // neighbours, and the early stop settles every cell up to the limit,
+    // so the field is the same for any such order, bit for bit.
+    let key = |d: f32| Reverse(d.to_bits());
+    let mut heap: RadixHeapMap<Reverse<u32>, usize> = RadixHeapMap::new();
     for &s in sources {
         if s < trav.len() && trav[s] && dist[s] > 0.0 {
             dist[s] = 0.0;
-            heap.push(key(0.0, s), ());
+            heap.push(key(0.0), s);
         }
     }
     let mut limit = f32::INFINITY;
     const DIAG: f32 = std::f32::consts::SQRT_2;
-    while let Some((Reverse(k), ())) = heap.pop() {
-        let (d, i) = (f32::from_bits((k >> 64) as u32), k as u64 as usize);
+    while let Some((Reverse(bits), i)) = heap.pop() {
+        let d = f32::from_bits(bits);
         if d > dist[i] {
             continue;
         }
@@ -346,7 +349,7 @@ pub fn distance_field(
             let nd = d + step;
             if nd < dist[j] {
                 dist[j] = nd;
-                heap.push(key(nd, j), ());
+                heap.push(key(nd), j);
             }
         }
     }

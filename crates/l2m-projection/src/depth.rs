@@ -251,25 +251,33 @@ impl OccupancyCounts {
         let third = 1.0f32 / 3.0;
         let mut crop = EgoCrop::filled(NUM_OCCUPANCY, g, third);
         for i in 0..n {
-            let occ = self.occupied.data[i];
-            let free = self.free.data[i];
-            if occ == 0 && free == 0 {
-                continue;
-            }
-            let mut p = [third; NUM_OCCUPANCY];
-            if occ > 0 {
-                p[OccupancyClass::Occupied.index()] = occ as f32 + COUNT_EPS;
-            }
-            if free > 0 {
-                p[OccupancyClass::Free.index()] = free as f32 + COUNT_EPS;
-            }
-            let s: f32 = p.iter().sum();
-            for (k, pk) in p.iter().enumerate() {
-                crop.data[k * n + i] = pk / s;
+            if let Some(p) = cell_probabilities(self.occupied.data[i], self.free.data[i]) {
+                for (k, pk) in p.into_iter().enumerate() {
+                    crop.data[k * n + i] = pk;
+                }
             }
         }
         crop
     }
+}
+
+/// The reference probabilities of one cell with `occ` occupied- and `free`
+/// free-labelled points ([`OccupancyCounts::probabilities`]); `None` for a
+/// cell without points (it stays uniform).
+fn cell_probabilities(occ: u32, free: u32) -> Option<[f32; NUM_OCCUPANCY]> {
+    if occ == 0 && free == 0 {
+        return None;
+    }
+    let third = 1.0f32 / 3.0;
+    let mut p = [third; NUM_OCCUPANCY];
+    if occ > 0 {
+        p[OccupancyClass::Occupied.index()] = occ as f32 + COUNT_EPS;
+    }
+    if free > 0 {
+        p[OccupancyClass::Free.index()] = free as f32 + COUNT_EPS;
+    }
+    let s: f32 = p.iter().sum();
+    Some(p.map(|pk| pk / s))
 }
 
 /// Counts the occupied- and free-labelled filtered points of one depth image
@@ -328,22 +336,34 @@ pub fn occupancy_crop_windowed(
     params: &ProjectionParams,
     grid: &EgoGrid,
 ) -> Result<WindowedCrop, ProjectionError> {
-    let pts = filtered_points(depth, camera, params)?;
+    params.validate()?;
+    check_depth(depth, camera)?;
     let third = 1.0f32 / 3.0;
-    // The cell and label of every point that lands in the grid, and their
-    // bounding box.
-    let mut hits = Vec::with_capacity(pts.len());
+    // The cell and label of every point of `filtered_points` that lands in
+    // the grid (the same unprojection and filters, without keeping the
+    // points), and their bounding box.
+    let rays = camera.ray_table();
+    let mut hits: Vec<(usize, usize, bool)> = Vec::new();
     let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
-    for p in &pts {
-        let Some((row, col)) = params.cell(grid, p.point) else {
-            continue;
-        };
-        let occupied = params.label(camera, p.point.y) == OccupancyClass::Occupied;
-        hits.push((row, col, occupied));
-        r0 = r0.min(row);
-        r1 = r1.max(row);
-        c0 = c0.min(col);
-        c1 = c1.max(col);
+    for (v, line) in depth.data.chunks_exact(depth.width).enumerate() {
+        for (u, &d) in line.iter().enumerate() {
+            if !is_return(d) {
+                continue;
+            }
+            let point = rays.unproject(u, v, d);
+            if !params.keeps(camera, d, point.y) {
+                continue;
+            }
+            let Some((row, col)) = params.cell(grid, point) else {
+                continue;
+            };
+            let occupied = params.label(camera, point.y) == OccupancyClass::Occupied;
+            hits.push((row, col, occupied));
+            r0 = r0.min(row);
+            r1 = r1.max(row);
+            c0 = c0.min(col);
+            c1 = c1.max(col);
+        }
     }
     if hits.is_empty() {
         return Ok(WindowedCrop::uniform(NUM_OCCUPANCY, *grid, third));
@@ -362,20 +382,10 @@ pub fn occupancy_crop_windowed(
     }
     let mut data = vec![third; NUM_OCCUPANCY * area];
     for i in 0..area {
-        let (occ, fr) = (occupied[i], free[i]);
-        if occ == 0 && fr == 0 {
-            continue;
-        }
-        let mut p = [third; NUM_OCCUPANCY];
-        if occ > 0 {
-            p[OccupancyClass::Occupied.index()] = occ as f32 + COUNT_EPS;
-        }
-        if fr > 0 {
-            p[OccupancyClass::Free.index()] = fr as f32 + COUNT_EPS;
-        }
-        let s: f32 = p.iter().sum();
-        for (k, pk) in p.iter().enumerate() {
-            data[k * area + i] = pk / s;
+        if let Some(p) = cell_probabilities(occupied[i], free[i]) {
+            for (k, pk) in p.into_iter().enumerate() {
+                data[k * area + i] = pk;
+            }
         }
     }
     Ok(WindowedCrop {

@@ -307,4 +307,19 @@ fn windowed_occupancy_crop_is_the_dense_crop_bit_for_bit() {
         }
     }
     assert!(checked > 10, "only {checked} views had points");
+    // Bad inputs give the dense crop's errors.
+    let obs = renderer.render(&Pose2::new(0.0, 0.0, 0.0), &cam, &opts);
+    let other = cam.with_size(64, 64);
+    let grid = EgoGrid::default();
+    let params = ProjectionParams::default();
+    let dense = occupancy_crop(&obs.depth, &other, &params, &grid).unwrap_err();
+    let windowed = occupancy_crop_windowed(&obs.depth, &other, &params, &grid).unwrap_err();
+    assert_eq!(dense.to_string(), windowed.to_string());
+    let bad = ProjectionParams {
+        min_depth: 4.0,
+        ..params
+    };
+    let dense = occupancy_crop(&obs.depth, &cam, &bad, &grid).unwrap_err();
+    let windowed = occupancy_crop_windowed(&obs.depth, &cam, &bad, &grid).unwrap_err();
+    assert_eq!(dense.to_string(), windowed.to_string());
 }
