@@ -24,10 +24,7 @@ fn adapter() -> bool {
     match l2m_nn::gpu_backend::GpuBackend::new() {
         Ok(_) => true,
         Err(e) => {
-            if std::env::var("L2M_REQUIRE_GPU_ADAPTER").as_deref() == Ok("1") {
-                panic!("L2M_REQUIRE_GPU_ADAPTER=1 but no GPU adapter: {e}");
-            }
-            eprintln!("no GPU adapter ({e})\nSKIPPED: no GPU adapter");
+            l2m_nn::gpu_backend::skip_without_adapter(&e);
             false
         }
     }

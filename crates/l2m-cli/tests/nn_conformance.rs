@@ -105,10 +105,7 @@ fn nn_conformance_cpu_writes_the_fixture_keys() {
 #[test]
 fn nn_conformance_gpu_writes_the_fixture_keys() {
     if let Err(e) = l2m_nn::gpu_backend::GpuBackend::new() {
-        if std::env::var("L2M_REQUIRE_GPU_ADAPTER").as_deref() == Ok("1") {
-            panic!("L2M_REQUIRE_GPU_ADAPTER=1 but no GPU adapter: {e}");
-        }
-        eprintln!("no GPU adapter ({e})\nSKIPPED: no GPU adapter");
+        l2m_nn::gpu_backend::skip_without_adapter(&e);
         return;
     }
     check_device("gpu");

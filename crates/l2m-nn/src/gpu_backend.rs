@@ -41,6 +41,17 @@ fn gerr(e: GpuError) -> NnError {
     NnError::Device(e.to_string())
 }
 
+/// For test harnesses, the one rule of every GPU test when no adapter
+/// could be opened (`error`): under `L2M_REQUIRE_GPU_ADAPTER=1` (CI, where
+/// lavapipe provides one) that is a failure, so this panics; otherwise it
+/// prints `SKIPPED: no GPU adapter` and the caller skips the test.
+pub fn skip_without_adapter(error: &dyn std::fmt::Display) {
+    if std::env::var("L2M_REQUIRE_GPU_ADAPTER").as_deref() == Ok("1") {
+        panic!("L2M_REQUIRE_GPU_ADAPTER=1 but no GPU adapter: {error}");
+    }
+    eprintln!("no GPU adapter ({error})\nSKIPPED: no GPU adapter");
+}
+
 impl GpuBackend {
     /// Opens the default adapter; fails with [`NnError::Device`] when none exists.
     pub fn new() -> Result<Self> {

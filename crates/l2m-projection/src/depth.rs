@@ -198,20 +198,8 @@ pub fn camera_points(
     camera: &CameraIntrinsics,
 ) -> Result<Vec<CameraPoint>, ProjectionError> {
     check_depth(depth, camera)?;
-    let rays = camera.ray_table();
     let mut out = Vec::with_capacity(depth.width * depth.height);
-    for (v, row) in depth.data.chunks_exact(depth.width).enumerate() {
-        for (u, &d) in row.iter().enumerate() {
-            if is_return(d) {
-                out.push(CameraPoint {
-                    u,
-                    v,
-                    depth: d,
-                    point: rays.unproject(u, v, d),
-                });
-            }
-        }
-    }
+    visit_points(depth, camera, |_, _| true, |p| out.push(*p));
     Ok(out)
 }
 
@@ -222,10 +210,51 @@ pub fn filtered_points(
     camera: &CameraIntrinsics,
     params: &ProjectionParams,
 ) -> Result<Vec<CameraPoint>, ProjectionError> {
+    let mut out = Vec::new();
+    for_each_filtered_point(depth, camera, params, |p| out.push(*p))?;
+    Ok(out)
+}
+
+/// Calls `f` on each point of [`filtered_points`], in pixel order, without
+/// collecting them (the per-step occupancy crops only bin them).
+fn for_each_filtered_point(
+    depth: &DepthImage,
+    camera: &CameraIntrinsics,
+    params: &ProjectionParams,
+    f: impl FnMut(&CameraPoint),
+) -> Result<(), ProjectionError> {
     params.validate()?;
-    let mut pts = camera_points(depth, camera)?;
-    pts.retain(|p| params.keeps(camera, p.depth, p.point.y));
-    Ok(pts)
+    check_depth(depth, camera)?;
+    visit_points(depth, camera, |d, y| params.keeps(camera, d, y), f);
+    Ok(())
+}
+
+/// The one back-projection loop: every returning pixel of a checked depth
+/// image whose planar depth and camera-frame `y` pass `keep`, in pixel
+/// order (rows top to bottom).
+fn visit_points(
+    depth: &DepthImage,
+    camera: &CameraIntrinsics,
+    keep: impl Fn(f32, f32) -> bool,
+    mut f: impl FnMut(&CameraPoint),
+) {
+    let rays = camera.ray_table();
+    for (v, row) in depth.data.chunks_exact(depth.width).enumerate() {
+        for (u, &d) in row.iter().enumerate() {
+            if !is_return(d) {
+                continue;
+            }
+            let point = rays.unproject(u, v, d);
+            if keep(d, point.y) {
+                f(&CameraPoint {
+                    u,
+                    v,
+                    depth: d,
+                    point,
+                });
+            }
+        }
+    }
 }
 
 /// Per-cell counts of occupied- and free-labelled points of one frame.
@@ -288,19 +317,18 @@ pub fn occupancy_counts(
     params: &ProjectionParams,
     grid: &EgoGrid,
 ) -> Result<OccupancyCounts, ProjectionError> {
-    let pts = filtered_points(depth, camera, params)?;
     let g = grid.size;
     let mut occupied = Grid::new(g, g, 0u32);
     let mut free = Grid::new(g, g, 0u32);
-    for p in &pts {
+    for_each_filtered_point(depth, camera, params, |p| {
         let Some((row, col)) = params.cell(grid, p.point) else {
-            continue;
+            return;
         };
         match params.label(camera, p.point.y) {
             OccupancyClass::Occupied => occupied[(row, col)] += 1,
             _ => free[(row, col)] += 1,
         }
-    }
+    })?;
     Ok(OccupancyCounts {
         grid: *grid,
         occupied,
@@ -336,35 +364,22 @@ pub fn occupancy_crop_windowed(
     params: &ProjectionParams,
     grid: &EgoGrid,
 ) -> Result<WindowedCrop, ProjectionError> {
-    params.validate()?;
-    check_depth(depth, camera)?;
     let third = 1.0f32 / 3.0;
-    // The cell and label of every point of `filtered_points` that lands in
-    // the grid (the same unprojection and filters, without keeping the
-    // points), and their bounding box.
-    let rays = camera.ray_table();
+    // The cell and label of every filtered point that lands in the grid,
+    // and their bounding box.
     let mut hits: Vec<(usize, usize, bool)> = Vec::new();
     let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
-    for (v, line) in depth.data.chunks_exact(depth.width).enumerate() {
-        for (u, &d) in line.iter().enumerate() {
-            if !is_return(d) {
-                continue;
-            }
-            let point = rays.unproject(u, v, d);
-            if !params.keeps(camera, d, point.y) {
-                continue;
-            }
-            let Some((row, col)) = params.cell(grid, point) else {
-                continue;
-            };
-            let occupied = params.label(camera, point.y) == OccupancyClass::Occupied;
-            hits.push((row, col, occupied));
-            r0 = r0.min(row);
-            r1 = r1.max(row);
-            c0 = c0.min(col);
-            c1 = c1.max(col);
-        }
-    }
+    for_each_filtered_point(depth, camera, params, |p| {
+        let Some((row, col)) = params.cell(grid, p.point) else {
+            return;
+        };
+        let occupied = params.label(camera, p.point.y) == OccupancyClass::Occupied;
+        hits.push((row, col, occupied));
+        r0 = r0.min(row);
+        r1 = r1.max(row);
+        c0 = c0.min(col);
+        c1 = c1.max(col);
+    })?;
     if hits.is_empty() {
         return Ok(WindowedCrop::uniform(NUM_OCCUPANCY, *grid, third));
     }

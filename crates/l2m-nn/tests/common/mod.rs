@@ -19,10 +19,7 @@ pub fn ctx() -> Option<&'static GpuContext> {
     match CTX.get_or_init(|| GpuContext::new().map_err(|e| e.to_string())) {
         Ok(c) => Some(c),
         Err(e) => {
-            if std::env::var("L2M_REQUIRE_GPU_ADAPTER").as_deref() == Ok("1") {
-                panic!("L2M_REQUIRE_GPU_ADAPTER=1 but no GPU adapter: {e}");
-            }
-            eprintln!("no GPU adapter ({e})\nSKIPPED: no GPU adapter");
+            l2m_nn::gpu_backend::skip_without_adapter(&e);
             None
         }
     }
@@ -33,10 +30,7 @@ pub fn adapter() -> bool {
     match GpuBackend::new() {
         Ok(_) => true,
         Err(e) => {
-            if std::env::var("L2M_REQUIRE_GPU_ADAPTER").as_deref() == Ok("1") {
-                panic!("L2M_REQUIRE_GPU_ADAPTER=1 but no GPU adapter: {e}");
-            }
-            eprintln!("no GPU adapter ({e})\nSKIPPED: no GPU adapter");
+            l2m_nn::gpu_backend::skip_without_adapter(&e);
             false
         }
     }
